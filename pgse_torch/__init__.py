@@ -1,0 +1,26 @@
+"""pgse_torch: shape- and pose-invariant correspondences (Tsoli & Black 2011) in PyTorch."""
+
+from .errors import MeshError, PGSEError, ResourceError, ShapeError
+from .lbp import max_product_lbp
+from .matcher import DataPrep, MatchResult, PGSEMatcher, match
+from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh, simplify_mesh
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DataPrep",
+    "MatchResult",
+    "Mesh",
+    "MeshError",
+    "PGSEError",
+    "PGSEMatcher",
+    "PreparedMesh",
+    "ResourceError",
+    "ShapeError",
+    "__version__",
+    "load_mesh",
+    "match",
+    "max_product_lbp",
+    "prepare_mesh",
+    "simplify_mesh",
+]

@@ -1,0 +1,350 @@
+"""Chunked, batched max-product loopy belief propagation in the log domain.
+
+The graph is the paper's: fully connected over the ``K`` markers of each data
+mesh, ``L`` states (model candidates) per marker. Pairwise log potentials have
+the form ``a_kl * D(x, y)^2 + b_kl * D(x, y)`` (see :mod:`pgse_torch.potentials`)
+where ``D`` is the model's normalized geodesic distance between the states, so
+the ``(K, K, L, L)`` potential tensor is never built: messages are computed in
+chunks of marker pairs, each chunk reading (or gathering) its ``(C, L, L)``
+distances, with ``C`` chosen so the step's working memory stays under
+``max_memory``.
+
+Notation: ``B`` data meshes, ``K`` markers, ``L`` states. ``messages[b, k, l]``
+is the message from marker k to marker l, a log-function over l's states.
+
+Schedules: "sequential" (default; markers send in turn and the receivers'
+beliefs are updated at once, a sweep costs one synchronous iteration and
+converges in several times fewer sweeps) or "synchronous" (flooding). Updates
+are damped in the log domain ``m <- damping * m_old + (1 - damping) * m_new``
+(default no damping), each message normalized to a maximum of 0; a mesh stops when the largest change of its messages falls under
+``tol`` or after ``max_iter`` iterations. Meshes of a batch converge
+independently, so a batch gives the same result as one-by-one calls.
+
+Kernels: ``"eager"`` (plain PyTorch, in place), ``"compiled"`` (``torch.compile``
+of the same expression, fused: no ``(C, L, L)`` temporary), ``"auto"``
+(compiled where it works, else eager with a warning). Max is exact and the
+sums are element-wise, so results do not depend on the chunk size.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+from dataclasses import dataclass
+
+import torch
+
+from .errors import ResourceError, ShapeError
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["LBPResult", "max_product_lbp", "lbp_reference", "brute_force_map", "parse_memory", "NEG"]
+
+NEG = -1e30  # log of "impossible" (finite, so NEG - NEG is not NaN)
+
+
+def parse_memory(value) -> int:
+    """``"512MB"``, ``"2GiB"``, ``"1.5G"``, ``1e9`` -> bytes (int). None -> 1 GiB."""
+    if value is None:
+        return 1 << 30
+    if isinstance(value, (int, float)):
+        if value <= 0:
+            raise ValueError(f"max_memory must be positive, got {value}")
+        return int(value)
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([kKmMgGtT]?)(i?)[bB]?\s*", str(value))
+    if not m:
+        raise ValueError(f"max_memory must look like '512MB' or '2GB', got {value!r}")
+    num = float(m.group(1))
+    unit = m.group(2).upper()
+    base = 1024 if (m.group(3) or unit) else 1
+    mult = {"": 1, "K": base, "M": base**2, "G": base**3, "T": base**4}[unit]
+    return int(num * mult)
+
+
+@dataclass
+class LBPResult:
+    """Output of :func:`max_product_lbp`.
+
+    Attributes:
+        beliefs: ``(B, K, L) float32`` log max-marginals (up to a constant per marker).
+        iterations: ``(B,) int64`` iterations run per mesh.
+        converged: ``(B,) bool``.
+        residual: ``(B,) float32`` last largest message change.
+        chunk_size: marker pairs per chunk.
+        work_bytes: estimated peak working memory of a step.
+    """
+
+    beliefs: torch.Tensor
+    iterations: torch.Tensor
+    converged: torch.Tensor
+    residual: torch.Tensor
+    chunk_size: int
+    work_bytes: int
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+def _kernel_eager(cav: torch.Tensor, a: torch.Tensor, b: torch.Tensor, dist: torch.Tensor) -> torch.Tensor:
+    """``out[c, y] = max_x cav[c, x] + (a[c] * D[x, y] + b[c]) * D[x, y]``; D is ``(L, L)`` or ``(C, L, L)``."""
+    t = dist * a[:, None, None]
+    t.add_(b[:, None, None])
+    t.mul_(dist)
+    t.add_(cav[:, :, None])
+    return t.amax(dim=1)
+
+
+def _kernel_expr(cav, a, b, dist):
+    return (((dist * a[:, None, None]) + b[:, None, None]) * dist + cav[:, :, None]).amax(dim=1)
+
+
+_COMPILED = None
+_COMPILE_FAILED = False
+
+
+def _get_kernel(kernel: str):
+    global _COMPILED, _COMPILE_FAILED
+    if kernel == "eager":
+        return _kernel_eager, False
+    if kernel not in ("auto", "compiled"):
+        raise ValueError(f"kernel must be 'auto', 'compiled' or 'eager', got {kernel!r}")
+    if kernel == "auto" and (os.environ.get("PGSE_KERNEL", "").lower() == "eager" or _COMPILE_FAILED):
+        return _kernel_eager, False
+    if _COMPILED is None:
+        _COMPILED = torch.compile(_kernel_expr, dynamic=True)
+    return _COMPILED, True
+
+
+#: "auto" compiles only when one sweep does at least this many elementary updates
+#: (compilation costs seconds once per process; small problems are faster eager)
+AUTO_COMPILE_MIN_WORK = 1e8
+
+
+def _run_kernel(kernel: str, cav, a, b, dist):
+    global _COMPILE_FAILED
+    fn, compiled = _get_kernel(kernel)
+    if not compiled:
+        return fn(cav, a, b, dist)
+    try:
+        return fn(cav, a, b, dist)
+    except Exception as exc:  # no compiler, unsupported platform, ...
+        if kernel == "compiled":
+            raise
+        _COMPILE_FAILED = True
+        logger.warning("torch.compile unavailable (%s: %s); using the eager LBP kernel", type(exc).__name__, exc)
+        return _kernel_eager(cav, a, b, dist)
+
+
+# --------------------------------------------------------------------------- LBP
+
+
+def max_product_lbp(
+    unary: torch.Tensor,
+    a: torch.Tensor,
+    b: torch.Tensor,
+    dist: torch.Tensor,
+    domains: torch.Tensor | None = None,
+    state_mask: torch.Tensor | None = None,
+    *,
+    damping: float = 0.0,
+    tol: float = 1e-3,
+    max_iter: int = 100,
+    max_memory="1GB",
+    kernel: str = "auto",
+    schedule: str = "sequential",
+) -> LBPResult:
+    """Max-product LBP on fully connected graphs of ``K`` markers, batched over ``B`` meshes.
+
+    Args:
+        unary: ``(B, K, L) float32`` unary log potentials (padded states are ignored via ``state_mask``).
+        a, b: ``(B, K, K)`` pairwise coefficients, symmetric in (k, l); pairs with
+            ``a = b = 0`` carry no constraint (so chains and trees are special cases).
+        dist: without ``domains``: ``(L, L)`` distances between the states, shared by
+            all markers (round 1). With ``domains``: ``(N_X, N_X)`` distances between all
+            model vertices (round 2).
+        domains: ``(B, K, L) int64`` model vertex of each state of each marker (round 2).
+        state_mask: ``(B, K, L) bool``, False for padding.
+        damping: weight of the old message, in [0, 1).
+        schedule: "sequential" (default: markers send in turn, each receiver's belief
+            updated at once; converges in several times fewer sweeps here) or
+            "synchronous" (all messages from the previous iteration's beliefs).
+        tol: convergence threshold on the largest message change (log units).
+        max_iter: iteration cap.
+        max_memory: budget for the step's working memory ("512MB", bytes, ...).
+        kernel: "auto", "compiled" or "eager".
+
+    Raises:
+        ResourceError: the messages alone exceed ``max_memory``.
+    """
+    if unary.dim() != 3:
+        raise ShapeError(f"unary must be (B, K, L), got {tuple(unary.shape)}")
+    B, K, L = unary.shape
+    if a.shape != (B, K, K) or b.shape != (B, K, K):
+        raise ShapeError(f"a and b must be (B, K, K) = {(B, K, K)}, got {tuple(a.shape)} and {tuple(b.shape)}")
+    if schedule not in ("sequential", "synchronous"):
+        raise ValueError(f"schedule must be 'sequential' or 'synchronous', got {schedule!r}")
+    if not 0.0 <= damping < 1.0:
+        raise ValueError(f"damping must lie in [0, 1), got {damping}")
+    dtype = unary.dtype
+    budget = parse_memory(max_memory)
+    if domains is None:
+        if dist.shape != (L, L):
+            raise ShapeError(f"dist must be (L, L) = {(L, L)} without domains, got {tuple(dist.shape)}")
+        dist = dist.to(dtype).contiguous()
+    else:
+        if domains.shape != (B, K, L):
+            raise ShapeError(f"domains must be (B, K, L) = {(B, K, L)}, got {tuple(domains.shape)}")
+        n_x = dist.shape[0]
+        flat_dist = dist.to(dtype).reshape(-1)
+    if state_mask is None:
+        state_mask = torch.ones(B, K, L, dtype=torch.bool)
+    unary = torch.where(state_mask, unary, torch.full_like(unary, NEG))
+
+    esize = torch.finfo(dtype).bits // 8
+    msg_bytes = B * K * K * L * esize
+    fixed = (4 if schedule == "synchronous" else 1) * msg_bytes + 2 * B * K * L * esize + 3 * B * K * K * 8
+    per_pair = 4 * L * esize + 3 * 8  # cav, out, masks, indices
+    if domains is not None:
+        per_pair += L * L * (esize + 8)  # gathered distances and their linear index
+    # the eager kernel's (C, L, L) temporary; counted for the compiled kernel too, so
+    # that a fallback to eager stays within the budget
+    per_pair += L * L * esize
+    if fixed + per_pair > budget:
+        raise ResourceError(
+            f"LBP messages for B={B}, K={K}, L={L} need {(fixed + per_pair) / 2**20:.0f} MiB, over the budget of "
+            f"{budget / 2**20:.0f} MiB: raise max_memory, or use fewer markers, samples or meshes per batch"
+        )
+    chunk = int(max(1, min((budget - fixed) // per_pair, B * K * K)))
+    work_bytes = int(fixed + chunk * per_pair)
+
+    messages = torch.zeros(B, K, K, L, dtype=dtype)
+    iterations = torch.zeros(B, dtype=torch.int64)
+    converged = torch.zeros(B, dtype=torch.bool)
+    residual = torch.full((B,), float("inf"), dtype=dtype)
+    active = torch.ones(B, dtype=torch.bool)
+    offdiag = ~torch.eye(K, dtype=torch.bool)
+    kk, ll = torch.nonzero(offdiag, as_tuple=True)  # (K(K-1),) sender, receiver
+
+    def new_messages(beliefs, pb, pk, pl):
+        """Normalized messages pk -> pl of meshes pb, computed chunk by chunk: ``(P, L)``."""
+        new = torch.empty(len(pb), L, dtype=dtype)
+        for s in range(0, len(pb), chunk):
+            cb, ck, cl = pb[s:s + chunk], pk[s:s + chunk], pl[s:s + chunk]
+            cav = beliefs[cb, ck] - messages[cb, cl, ck]
+            if domains is None:
+                d = dist
+            else:
+                lin = domains[cb, ck][:, :, None] * n_x + domains[cb, cl][:, None, :]
+                d = flat_dist[lin]
+            out = _run_kernel(kernel, cav, a[cb, ck, cl], b[cb, ck, cl], d)
+            valid = state_mask[cb, cl]
+            out = torch.where(valid, out, torch.full_like(out, NEG))
+            out = out - out.amax(dim=1, keepdim=True)
+            new[s:s + chunk] = torch.where(valid, out, torch.zeros_like(out))
+        return new
+
+    if kernel == "auto" and B * K * K * L * L < AUTO_COMPILE_MIN_WORK:
+        kernel = "eager"
+    beliefs = unary + messages.sum(dim=1)  # (B, K, L): sum over senders
+    for it in range(max_iter):
+        act = torch.nonzero(active).reshape(-1)
+        if len(act) == 0:
+            break
+        res = torch.zeros(B, dtype=dtype)
+        if schedule == "synchronous":
+            pb = act.repeat_interleave(len(kk))
+            pk = kk.repeat(len(act))
+            pl = ll.repeat(len(act))
+            new = new_messages(beliefs, pb, pk, pl)
+            old = messages[pb, pk, pl]
+            upd = damping * old + (1.0 - damping) * new if damping > 0 else new
+            messages[pb, pk, pl] = upd
+            res.scatter_reduce_(0, pb, (upd - old).abs().amax(dim=1), reduce="amax")
+            beliefs = unary + messages.sum(dim=1)
+        else:
+            # sequential: one sender at a time, receivers' beliefs updated at once
+            others = [torch.cat([torch.arange(k), torch.arange(k + 1, K)]) for k in range(K)]
+            for k in range(K):
+                pb = act.repeat_interleave(K - 1)
+                pl = others[k].repeat(len(act))
+                pk = torch.full_like(pl, k)
+                new = new_messages(beliefs, pb, pk, pl)
+                old = messages[pb, pk, pl]
+                upd = damping * old + (1.0 - damping) * new if damping > 0 else new
+                messages[pb, pk, pl] = upd
+                beliefs[pb, pl] += upd - old
+                res.scatter_reduce_(0, pb, (upd - old).abs().amax(dim=1), reduce="amax")
+        residual[act] = res[act]
+        iterations[act] += 1
+        done = act[res[act] < tol]
+        converged[done] = True
+        active[done] = False
+        logger.debug("LBP iteration %d: residual %s", it + 1, residual.tolist())
+
+    beliefs = unary + messages.sum(dim=1)
+    beliefs = torch.where(state_mask, beliefs, torch.full_like(beliefs, NEG))
+    return LBPResult(beliefs=beliefs, iterations=iterations, converged=converged, residual=residual,
+                     chunk_size=chunk, work_bytes=work_bytes)
+
+
+# --------------------------------------------------------------------------- references (tests)
+
+
+def lbp_reference(unary, pairwise, damping=0.0, tol=1e-3, max_iter=100, schedule="sequential"):
+    """LBP written the obvious way, for tests: one mesh, explicit potentials.
+
+    Args:
+        unary: ``(K, L)`` log potentials.
+        pairwise: dict ``{(k, l): (L, L) tensor}`` for k < l, ``P[x_k, x_l]``.
+
+    Returns ``(beliefs (K, L), iterations)``, same schedule as :func:`max_product_lbp`.
+    """
+    K, L = unary.shape
+    pot = {}
+    for (k, l), p in pairwise.items():
+        pot[(k, l)] = p
+        pot[(l, k)] = p.T
+    msg = {(k, l): torch.zeros(L, dtype=unary.dtype) for k in range(K) for l in range(K) if k != l}
+    def compute(k, l, bel):
+        cav = bel[k] - msg[(l, k)]
+        p = pot.get((k, l))
+        m = (cav[:, None] + p).amax(0) if p is not None else cav.amax().expand(L)
+        return m - m.max()
+
+    for it in range(max_iter):
+        change = 0.0
+        if schedule == "synchronous":
+            bel = [unary[k] + sum(msg[(j, k)] for j in range(K) if j != k) for k in range(K)]
+            new = {key: compute(*key, bel) for key in msg}
+            for key in msg:
+                u = damping * msg[key] + (1 - damping) * new[key]
+                change = max(change, float((u - msg[key]).abs().max()))
+                msg[key] = u
+        else:
+            for k in range(K):
+                bel = [unary[i] + sum(msg[(j, i)] for j in range(K) if j != i) for i in range(K)]
+                for l in range(K):
+                    if l == k:
+                        continue
+                    u = damping * msg[(k, l)] + (1 - damping) * compute(k, l, bel)
+                    change = max(change, float((u - msg[(k, l)]).abs().max()))
+                    msg[(k, l)] = u
+        if change < tol:
+            break
+    bel = torch.stack([unary[k] + sum(msg[(j, k)] for j in range(K) if j != k) for k in range(K)])
+    return bel, it + 1
+
+
+def brute_force_map(unary, pairwise):
+    """Exhaustive MAP for tiny graphs: ``unary (K, L)``, ``pairwise {(k, l): (L, L)}``. Returns ``(K,)`` states."""
+    import itertools
+
+    K, L = unary.shape
+    best, best_x = -float("inf"), None
+    for x in itertools.product(range(L), repeat=K):
+        s = sum(float(unary[k, x[k]]) for k in range(K))
+        s += sum(float(p[x[k], x[l]]) for (k, l), p in pairwise.items())
+        if s > best:
+            best, best_x = s, x
+    return torch.tensor(best_x)

@@ -1,0 +1,523 @@
+"""PGSE: the matcher module (Tsoli & Black 2011, section 2).
+
+Glossary (the paper's names, used throughout the package):
+
+* X: the model (template) mesh, ``N_X`` vertices after cleaning/simplification.
+* Z: a data mesh, ``N_Z`` vertices; ``B`` data meshes in a batch.
+* K: markers on each data mesh (geodesic farthest point samples, paper 75-100).
+* L: model candidates per marker: the ``num_model_samples`` round-1 samples (paper 150),
+  then in round 2 the model vertices near each marker's round-1 solution (padded).
+* h: geodesic distance normalized by the mesh's maximum geodesic distance.
+* g: geodesic signature, the mean of h from a vertex to all vertices.
+
+Pipeline: clean and simplify (``mesh.py``), geodesics (``geodesics.py``),
+farthest point sampling (``sampling.py``), potentials (``potentials.py``),
+two rounds of LBP (``lbp.py``), results mapped back to the caller's original
+vertex ids.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from .errors import MeshError, PGSEError, ResourceError
+from .geodesics import BACKENDS, GeodesicSolver
+from .lbp import NEG, max_product_lbp, parse_memory
+from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh
+from .potentials import pairwise_coefficients, unary_log_potential
+from .sampling import farthest_point_sampling
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["PGSEMatcher", "MatchResult", "DataPrep", "match", "as_mesh"]
+
+#: bump when anything that changes cached template tensors changes
+CACHE_VERSION = 1
+
+#: exact all-pairs geodesics above this many template vertices are refused (N^2 float64)
+MAX_TEMPLATE_VERTICES = 12000
+#: exact single-source geodesics on a data mesh above this many vertices are refused
+MAX_EXACT_DATA_VERTICES = 150000
+
+
+def as_mesh(obj, name: str | None = None) -> Mesh:
+    """Accept a :class:`Mesh`, a path, a trimesh object or a ``(vertices, faces)`` pair."""
+    if isinstance(obj, Mesh):
+        return obj
+    if isinstance(obj, (str, os.PathLike)):
+        return load_mesh(obj, name)
+    if hasattr(obj, "vertices") and hasattr(obj, "faces"):
+        return Mesh(np.asarray(obj.vertices), np.asarray(obj.faces), name or getattr(obj, "name", None) or "<mesh>")
+    if isinstance(obj, (tuple, list)) and len(obj) == 2:
+        v, f = obj
+        if isinstance(v, torch.Tensor):
+            v, f = v.detach().cpu().numpy(), f.detach().cpu().numpy()
+        return Mesh(v, f, name or "<mesh>")
+    raise TypeError(f"expected a Mesh, a path, a trimesh or (vertices, faces), got {type(obj).__name__}")
+
+
+@dataclass
+class DataPrep:
+    """A data mesh ready for inference: cleaned, simplified, markers and their geodesics.
+
+    Attributes:
+        prepared: the working mesh and its maps to the original vertices.
+        markers: ``(K,) int64`` working vertex ids of the markers.
+        fields: ``(K, N_Z) float32`` normalized geodesics from each marker (working vertices).
+        dz: ``(K, K) float64`` normalized geodesics between markers.
+        gz: ``(K,) float64`` geodesic signatures of the markers.
+        timings: seconds per stage.
+    """
+
+    prepared: PreparedMesh
+    markers: np.ndarray
+    fields: np.ndarray
+    dz: np.ndarray
+    gz: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.prepared.name
+
+
+@dataclass
+class MatchResult:
+    """Correspondences of one data mesh, on the caller's original vertex ids.
+
+    Attributes:
+        markers: ``(K,) int64`` data vertex of each marker.
+        model_vertices: ``(K,) int64`` model vertex matched to each marker.
+        confidence: ``(K,) float32`` in [0, 1]: the round-1 max-marginal probability of
+            the chosen model sample (low where the solution is ambiguous).
+        round1_model_vertices: ``(K,) int64`` the coarse (round-1) solution.
+        info: iterations, convergence, sizes, repairs, memory.
+        timings: seconds per stage.
+        name: the data mesh's name.
+    """
+
+    markers: np.ndarray
+    model_vertices: np.ndarray
+    confidence: np.ndarray
+    round1_model_vertices: np.ndarray
+    info: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    name: str = "<mesh>"
+    dense: np.ndarray | None = None
+    dense_confidence: np.ndarray | None = None
+
+    def to_npz_dict(self) -> dict:
+        out = {
+            "markers": self.markers.astype(np.int64),
+            "model_vertices": self.model_vertices.astype(np.int64),
+            "confidence": self.confidence.astype(np.float32),
+        }
+        if self.dense is not None:
+            out["dense"] = self.dense.astype(np.int64)
+            out["dense_confidence"] = self.dense_confidence.astype(np.float32)
+        return out
+
+
+_SETTINGS = (
+    "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter",
+    "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor",
+)
+
+
+class PGSEMatcher(nn.Module):
+    """Match data meshes to one template with PGSE.
+
+    Build with :meth:`from_mesh` (computes the template's geodesics) or from the
+    tensors of a previous build (``from_state_dict``, or the constructor).
+
+    Buffers (the expensive state, saved in ``state_dict``):
+        geodesics: ``(N_X, N_X)`` normalized all-pairs model geodesics.
+        samples: ``(L,) int64`` round-1 model samples (working vertex ids).
+        model_index: ``(N_X,) int64`` original model vertex id of each working vertex.
+        model_vertices: ``(N_X, 3)`` working model vertex positions.
+        model_faces: ``(F_X, 3) int64``.
+        model_num_original: ``() int64`` vertex count of the template as given.
+
+    Settings (keyword arguments; saved as the module's extra state):
+        num_markers: K markers on each data mesh (paper 75-100; default 100).
+        target_vertices: simplify data meshes with more vertices to this count
+            (paper 2,000-4,000; default 3000; None: never).
+        sigma_ratio: sigma_kl = sigma_ratio * h(k, l; Z) (paper 0.1).
+        sigma_floor: lower bound of sigma_kl (normalized units).
+        sigma_k: the geodesic-signature term's sigma (default 0.05).
+        damping, tol, max_iter, schedule: LBP schedule (see :mod:`pgse_torch.lbp`;
+            defaults: no damping, tol 1e-3 log units, 100 sweeps, sequential).
+        max_memory: budget of an LBP step's working memory ("512MB").
+        kernel: "auto" (torch.compile where available), "compiled", "eager".
+        geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
+        seed: farthest-point start on data meshes.
+        refine: run round 2 (paper: yes).
+        radius_factor: round-2 radius as a fraction of the mean distance between
+            neighbouring model samples (paper 1/2).
+        max_domain: cap on the round-2 domain size (nearest vertices kept).
+    """
+
+    geodesics: torch.Tensor
+    samples: torch.Tensor
+    model_index: torch.Tensor
+    model_vertices: torch.Tensor
+    model_faces: torch.Tensor
+    model_num_original: torch.Tensor
+    signature: torch.Tensor
+    sample_geodesics: torch.Tensor
+
+    def __init__(
+        self,
+        geodesics: torch.Tensor,
+        samples: torch.Tensor,
+        model_index: torch.Tensor,
+        model_vertices: torch.Tensor,
+        model_faces: torch.Tensor,
+        model_num_original: int | None = None,
+        *,
+        num_markers: int = 100,
+        target_vertices: int | None = 3000,
+        sigma_ratio: float = 0.1,
+        sigma_floor: float = 1e-3,
+        sigma_k: float = 0.05,
+        damping: float = 0.0,
+        tol: float = 1e-3,
+        max_iter: int = 100,
+        max_memory="1GB",
+        kernel: str = "auto",
+        schedule: str = "sequential",
+        geodesic_backend: str = "exact",
+        seed: int = 0,
+        refine: bool = True,
+        max_domain: int = 64,
+        radius_factor: float = 0.5,
+    ):
+        super().__init__()
+        geodesics = torch.as_tensor(geodesics)
+        n = geodesics.shape[0]
+        if geodesics.dim() != 2 or geodesics.shape[1] != n:
+            raise ValueError(f"geodesics must be (N_X, N_X), got {tuple(geodesics.shape)}")
+        samples = torch.as_tensor(samples, dtype=torch.int64)
+        if samples.dim() != 1 or len(samples) < 2 or samples.min() < 0 or samples.max() >= n:
+            raise ValueError(f"samples must be (L,) int64 in [0, {n}) with L >= 2, got shape {tuple(samples.shape)}")
+        if geodesic_backend not in BACKENDS:
+            raise ValueError(f"geodesic_backend must be one of {BACKENDS}, got {geodesic_backend!r}")
+        if num_markers < 2:
+            raise ValueError(f"num_markers must be at least 2, got {num_markers}")
+        parse_memory(max_memory)
+        self.register_buffer("geodesics", geodesics)
+        self.register_buffer("samples", samples)
+        self.register_buffer("model_index", torch.as_tensor(model_index, dtype=torch.int64))
+        self.register_buffer("model_vertices", torch.as_tensor(model_vertices))
+        self.register_buffer("model_faces", torch.as_tensor(model_faces, dtype=torch.int64))
+        if model_num_original is None:
+            model_num_original = int(self.model_index.max()) + 1
+        self.register_buffer("model_num_original", torch.tensor(int(model_num_original), dtype=torch.int64))
+        self.num_markers = int(num_markers)
+        self.target_vertices = target_vertices
+        self.sigma_ratio = float(sigma_ratio)
+        self.sigma_floor = float(sigma_floor)
+        self.sigma_k = float(sigma_k)
+        self.damping = float(damping)
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self.max_memory = max_memory
+        self.kernel = kernel
+        self.schedule = schedule
+        self.geodesic_backend = geodesic_backend
+        self.seed = seed
+        self.refine = bool(refine)
+        self.max_domain = int(max_domain)
+        self.radius_factor = float(radius_factor)
+        self._build_derived()
+
+    # ------------------------------------------------------------------ state
+
+    def _build_derived(self):
+        g = self.geodesics
+        self.register_buffer("signature", g.mean(dim=1), persistent=False)
+        self.register_buffer("sample_geodesics", g[self.samples][:, self.samples].contiguous(), persistent=False)
+
+    @property
+    def num_model_samples(self) -> int:
+        return int(self.samples.shape[0])
+
+    @property
+    def num_model_vertices(self) -> int:
+        return int(self.geodesics.shape[0])
+
+    def settings(self) -> dict:
+        return {k: getattr(self, k) for k in _SETTINGS}
+
+    def get_extra_state(self):
+        return self.settings()
+
+    def set_extra_state(self, state):
+        for k, v in state.items():
+            if k in _SETTINGS:
+                setattr(self, k, v)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+        self._build_derived()
+
+    @classmethod
+    def from_state_dict(cls, state_dict: dict, **overrides) -> "PGSEMatcher":
+        """Rebuild a matcher from ``state_dict()`` without recomputing anything."""
+        settings = dict(state_dict.get("_extra_state", {}))
+        settings.update(overrides)
+        return cls(
+            state_dict["geodesics"], state_dict["samples"], state_dict["model_index"], state_dict["model_vertices"],
+            state_dict["model_faces"], int(state_dict["model_num_original"]), **settings,
+        )
+
+    def save(self, path) -> None:
+        """Write the state dict (tensors and settings) to ``path`` (atomically)."""
+        tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
+        torch.save(self.state_dict(), tmp)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path, **overrides) -> "PGSEMatcher":
+        """Read a matcher written by :meth:`save` (``torch.load(weights_only=True)``)."""
+        state = torch.load(os.fspath(path), map_location="cpu", weights_only=True)
+        return cls.from_state_dict(state, **overrides)
+
+    def __reduce__(self):  # cheap pickling into DataLoader workers: tensors + settings only
+        return (_rebuild_matcher, (self.state_dict(),))
+
+    def extra_repr(self) -> str:
+        s = self.settings()
+        return (f"N_X={self.num_model_vertices}, L={self.num_model_samples}, K={s['num_markers']}, "
+                + ", ".join(f"{k}={s[k]!r}" for k in _SETTINGS if k != "num_markers"))
+
+    # ------------------------------------------------------------------ build
+
+    @classmethod
+    def from_mesh(
+        cls,
+        model,
+        *,
+        num_model_samples: int = 150,
+        model_target_vertices: int | None = 3000,
+        template_backend: str = "exact",
+        template_seed: int = 0,
+        cache_dir=None,
+        progress: bool = False,
+        dtype: torch.dtype = torch.float32,
+        **settings,
+    ) -> "PGSEMatcher":
+        """Precompute the template (model mesh X) and build a matcher.
+
+        Args:
+            model: a :class:`Mesh`, path, trimesh or ``(vertices, faces)``.
+            num_model_samples: L, round-1 model samples (paper 150).
+            model_target_vertices: simplify the template to this many vertices (None: keep).
+            template_backend: geodesic backend for the template's all-pairs distances.
+            template_seed: farthest-point start on the template.
+            cache_dir: if given, reuse/write the template tensors there, keyed by mesh
+                content and these settings.
+            progress: tqdm bar over the template's geodesic sources.
+            dtype: buffer dtype (geodesics are computed in float64).
+            **settings: matcher settings (see the class docstring).
+        """
+        mesh = as_mesh(model)
+        key = None
+        if cache_dir is not None:
+            h = hashlib.sha1(mesh.content_hash().encode())
+            h.update(repr((CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype))).encode())
+            key = os.path.join(os.fspath(cache_dir), f"template-{h.hexdigest()[:20]}.pt")
+            if os.path.exists(key):
+                try:
+                    logger.info("template cache hit: %s", key)
+                    return cls.load(key, **settings)
+                except Exception as exc:  # a corrupt cache file is rebuilt, not fatal
+                    logger.warning("ignoring unreadable template cache %s (%s)", key, exc)
+        t0 = time.perf_counter()
+        prepared = prepare_mesh(mesh, model_target_vertices)
+        n = prepared.num_vertices
+        if n > MAX_TEMPLATE_VERTICES:
+            raise ResourceError(
+                f"{mesh.name}: template has {n} vertices; all-pairs geodesics would need "
+                f"{n * n * 8 / 2**30:.1f} GiB: pass model_target_vertices (e.g. 3000) to simplify it"
+            )
+        if num_model_samples > n:
+            raise MeshError(mesh.name, f"template has {n} vertices, fewer than num_model_samples={num_model_samples}")
+        solver = GeodesicSolver(prepared.vertices, prepared.faces, template_backend, mesh.name)
+        dist = solver.all_pairs(progress=progress)
+        dist /= dist.max()
+        samples, _, _ = farthest_point_sampling(lambda i: dist[i], n, num_model_samples, seed=template_seed)
+        matcher = cls(
+            torch.from_numpy(dist).to(dtype), torch.from_numpy(samples), torch.from_numpy(prepared.index),
+            torch.from_numpy(prepared.vertices).to(dtype), torch.from_numpy(prepared.faces), prepared.num_original,
+            **settings,
+        )
+        matcher.template_time = time.perf_counter() - t0
+        logger.info("template %s: %d vertices, %d samples, %.1fs", mesh.name, n, num_model_samples, matcher.template_time)
+        if key is not None:
+            os.makedirs(os.fspath(cache_dir), exist_ok=True)
+            matcher.save(key)
+        return matcher
+
+    # ------------------------------------------------------------------ data side
+
+    def prepare(self, data, name: str | None = None) -> DataPrep:
+        """Clean/simplify a data mesh, sample K markers and compute their geodesics."""
+        mesh = as_mesh(data, name)
+        t0 = time.perf_counter()
+        prepared = prepare_mesh(mesh, self.target_vertices)
+        n = prepared.num_vertices
+        if self.geodesic_backend == "exact" and n > MAX_EXACT_DATA_VERTICES:
+            raise ResourceError(
+                f"{mesh.name}: {n} vertices is too many for exact geodesics (limit {MAX_EXACT_DATA_VERTICES}); "
+                "set target_vertices (e.g. 3000) to simplify, or geodesic_backend='dijkstra'"
+            )
+        if n < self.num_markers:
+            raise MeshError(mesh.name, f"mesh has {n} usable vertices, fewer than the {self.num_markers} markers requested")
+        t1 = time.perf_counter()
+        solver = GeodesicSolver(prepared.vertices, prepared.faces, self.geodesic_backend, mesh.name)
+        markers, fields, start = farthest_point_sampling(solver.distances, n, self.num_markers, seed=self.seed)
+        norm = max(float(fields.max()), float(start.max()))
+        if not norm > 0:
+            raise MeshError(mesh.name, "all geodesic distances are zero")
+        fields /= norm
+        dz = fields[:, markers]
+        dz = 0.5 * (dz + dz.T)
+        np.fill_diagonal(dz, 0.0)
+        gz = fields.mean(axis=1)
+        t2 = time.perf_counter()
+        return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz,
+                        timings={"prepare": t1 - t0, "geodesics": t2 - t1})
+
+    # ------------------------------------------------------------------ inference
+
+    def forward(self, data, errors: str = "raise"):
+        """Match one data mesh (returns a :class:`MatchResult`) or a list (returns a list).
+
+        Args:
+            data: a mesh (Mesh, path, trimesh, (vertices, faces)), a :class:`DataPrep`, or a list of them.
+            errors: for a list: "raise" re-raises the first bad mesh's error; "return"
+                puts the exception in that mesh's place and matches the others.
+        """
+        single = not isinstance(data, (list, tuple)) or (
+            isinstance(data, tuple) and len(data) == 2 and not isinstance(data[0], (Mesh, DataPrep, str, os.PathLike))
+        )
+        items = [data] if single else list(data)
+        preps: list = []
+        for item in items:
+            try:
+                preps.append(item if isinstance(item, DataPrep) else self.prepare(item))
+            except PGSEError as exc:
+                if errors == "raise" or single:
+                    raise
+                logger.warning("%s", exc)
+                preps.append(exc)
+        good = [p for p in preps if isinstance(p, DataPrep)]
+        results = iter(self.match_prepared(good) if good else [])
+        out = [p if isinstance(p, Exception) else next(results) for p in preps]
+        return out[0] if single else out
+
+    @torch.no_grad()
+    def match_prepared(self, preps: list[DataPrep]) -> list[MatchResult]:
+        """Run the two LBP rounds on a batch of prepared data meshes."""
+        K = self.num_markers
+        for p in preps:
+            if len(p.markers) != K:
+                raise ValueError(f"{p.name}: prepared with {len(p.markers)} markers, matcher expects {K}")
+        B = len(preps)
+        dtype = self.geodesics.dtype
+        G = self.geodesics
+        gX = self.signature
+        S = self.samples
+        L = len(S)
+        dz = torch.from_numpy(np.stack([p.dz for p in preps])).to(dtype)
+        gz = torch.from_numpy(np.stack([p.gz for p in preps])).to(dtype)
+        a, b = pairwise_coefficients(dz, self.sigma_ratio, self.sigma_floor)
+        lbp_kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory, kernel=self.kernel,
+                      schedule=self.schedule)
+
+        # round 1: every marker's domain is the L model samples
+        t0 = time.perf_counter()
+        unary1 = unary_log_potential(gX[S].expand(B, K, L), gz, self.sigma_k)
+        r1 = max_product_lbp(unary1, a, b, self.sample_geodesics, **lbp_kw)
+        best1 = r1.beliefs.argmax(dim=2)  # (B, K)
+        conf = torch.softmax(r1.beliefs, dim=2).gather(2, best1[..., None])[..., 0]
+        v1 = S[best1]  # (B, K) model working vertices
+        t1 = time.perf_counter()
+
+        # round 2: the model vertices within the radius of each round-1 solution
+        if self.refine:
+            dom, mask = self._round2_domains(v1)
+            unary2 = unary_log_potential(gX[dom], gz, self.sigma_k)
+            r2 = max_product_lbp(unary2, a, b, G, domains=dom, state_mask=mask, **lbp_kw)
+            best2 = r2.beliefs.argmax(dim=2)
+            v2 = dom.gather(2, best2[..., None])[..., 0]
+        else:
+            r2, v2, dom = None, v1, None
+        t2 = time.perf_counter()
+
+        out = []
+        model_index = self.model_index.numpy()
+        for i, p in enumerate(preps):
+            info = {
+                "data_vertices": p.prepared.num_original,
+                "data_working_vertices": p.prepared.num_vertices,
+                "model_working_vertices": self.num_model_vertices,
+                "K": K,
+                "L": L,
+                "round1_iterations": int(r1.iterations[i]),
+                "round1_converged": bool(r1.converged[i]),
+                "round2_iterations": int(r2.iterations[i]) if r2 is not None else 0,
+                "round2_converged": bool(r2.converged[i]) if r2 is not None else True,
+                "round2_domain": int(dom.shape[2]) if dom is not None else 0,
+                "lbp_chunk": r1.chunk_size,
+                "lbp_work_bytes": max(r1.work_bytes, r2.work_bytes if r2 is not None else 0),
+                "repairs": list(p.prepared.repairs),
+            }
+            timings = dict(p.timings)
+            timings["lbp_round1"] = (t1 - t0) / B
+            timings["lbp_round2"] = (t2 - t1) / B
+            out.append(MatchResult(
+                markers=p.prepared.index[p.markers].astype(np.int64),
+                model_vertices=model_index[v2[i].numpy()].astype(np.int64),
+                confidence=conf[i].numpy().astype(np.float32),
+                round1_model_vertices=model_index[v1[i].numpy()].astype(np.int64),
+                info=info, timings=timings, name=p.name,
+            ))
+        return out
+
+    def _round2_domains(self, v1: torch.Tensor):
+        """``(B, K, M)`` model vertices within the round-2 radius of each round-1 solution, and a mask."""
+        sg = self.sample_geodesics.clone()
+        sg.fill_diagonal_(float("inf"))
+        radius = self.radius_factor * float(sg.min(dim=1).values.mean())
+        rows = self.geodesics[v1.reshape(-1)]  # (B*K, N_X)
+        inside = rows <= radius
+        counts = inside.sum(1)
+        m = int(min(max(int(counts.max()), 1), self.max_domain))
+        # nearest first (ties by index): sort by distance, outside vertices pushed to the end
+        keyed = torch.where(inside, rows, torch.full_like(rows, float("inf")))
+        order = torch.sort(keyed, dim=1, stable=True).indices[:, :m]
+        mask = torch.gather(inside, 1, order)
+        B, K = v1.shape
+        return order.reshape(B, K, m), mask.reshape(B, K, m)
+
+
+def _rebuild_matcher(state):
+    return PGSEMatcher.from_state_dict(state)
+
+
+def match(model, data, **kwargs) -> MatchResult:
+    """One-off PGSE match of ``data`` (Z) to ``model`` (X); same as building a matcher and calling it.
+
+    Keyword arguments go to :meth:`PGSEMatcher.from_mesh`.
+    """
+    return PGSEMatcher.from_mesh(model, **kwargs)(data)

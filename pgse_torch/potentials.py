@@ -1,0 +1,52 @@
+"""The CRF's potentials, equations (1) and (2) of the paper, in the log domain.
+
+Pairwise (eq. 1): ``log psi(c_k = x, c_l = y) = -(h_X(x, y) - h_Z(k, l))^2 / (2 sigma_kl^2)``
+with ``sigma_kl = sigma_ratio * h_Z(k, l)`` (paper: 0.1), floored at ``sigma_floor``.
+The Gaussian's normalizer depends on (k, l) only and is dropped: it shifts a whole
+message by a constant, which message normalization removes.
+
+Expanded as ``a * D^2 + b * D + const`` with ``a = -1 / (2 sigma^2)``,
+``b = h_Z / sigma^2``: only two scalars vary per marker pair, so the LBP kernel
+reads the model distance matrix once per pair and never materializes potentials.
+
+Unary (eq. 2): ``log phi(c_k = x) = -(g_X(x) - g_Z(k))^2 / (2 sigma_k^2)`` where
+``g`` is the mean normalized geodesic distance to all vertices (the geodesic
+signature). The paper leaves ``sigma_k`` to the user; the default here is 0.05
+(normalized units; signatures span about 0.25-0.6 on human and animal shapes).
+"""
+
+from __future__ import annotations
+
+import torch
+
+__all__ = ["pairwise_coefficients", "unary_log_potential", "pairwise_log_potential"]
+
+
+def pairwise_coefficients(dz: torch.Tensor, sigma_ratio: float = 0.1, sigma_floor: float = 1e-3):
+    """Coefficients of the pairwise log potential.
+
+    Args:
+        dz: ``(B, K, K)`` normalized data geodesics between markers.
+
+    Returns:
+        ``a, b``: ``(B, K, K)`` so that ``log psi_kl(x, y) = a_kl D_xy^2 + b_kl D_xy`` (+ const).
+    """
+    sigma = torch.clamp(sigma_ratio * dz, min=sigma_floor)
+    inv = 1.0 / (sigma * sigma)
+    return -0.5 * inv, dz * inv
+
+
+def pairwise_log_potential(dz_kl: torch.Tensor, dx: torch.Tensor, sigma_ratio: float = 0.1, sigma_floor: float = 1e-3):
+    """The plain form of eq. (1) in the log domain (reference; normalizer dropped)."""
+    sigma = torch.clamp(sigma_ratio * dz_kl, min=sigma_floor)
+    return -((dx - dz_kl) ** 2) / (2 * sigma * sigma)
+
+
+def unary_log_potential(g_model: torch.Tensor, g_data: torch.Tensor, sigma_k: float = 0.05) -> torch.Tensor:
+    """Eq. (2) in the log domain.
+
+    Args:
+        g_model: ``(..., K, L)`` signatures of each marker's candidate model vertices.
+        g_data: ``(..., K)`` signatures of the markers.
+    """
+    return -((g_model - g_data[..., None]) ** 2) / (2 * sigma_k * sigma_k)
