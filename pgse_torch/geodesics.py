@@ -26,6 +26,8 @@ field; the value can only be an underestimate, bounded below by half the diamete
 from __future__ import annotations
 
 import logging
+import os
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from scipy import sparse
@@ -107,9 +109,45 @@ class GeodesicSolver:
             out[i] = self.distances(s)
         return out
 
-    def all_pairs(self, progress: bool = False) -> np.ndarray:
-        """``(N, N) float64`` all-pairs distances, symmetrized (exact MMP is symmetric up to rounding)."""
-        d = self.from_sources(np.arange(self.n), progress=progress, desc="template geodesics")
+    def all_pairs(self, progress: bool = False, workers: int | None = None) -> np.ndarray:
+        """``(N, N) float64`` all-pairs distances, symmetrized (exact MMP is symmetric up to rounding).
+
+        ``workers`` processes share the sources (default: the CPU count; 1: in process).
+        """
+        workers = (os.cpu_count() or 1) if workers is None else int(workers)
+        if self.backend == "exact" and workers > 1 and self.n >= 500:
+            d = self._all_pairs_parallel(workers, progress)
+        else:
+            d = self.from_sources(np.arange(self.n), progress=progress, desc="template geodesics")
         d = 0.5 * (d + d.T)
         np.fill_diagonal(d, 0.0)
         return d
+
+    def _all_pairs_parallel(self, workers: int, progress: bool) -> np.ndarray:
+        blocks = np.array_split(np.arange(self.n), max(workers * 8, 1))
+        out = np.empty((self.n, self.n))
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")  # no fork of a process holding torch threads
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(self.vertices, self.faces, self.name)) as pool:
+            it = pool.map(_worker_rows, blocks)
+            if progress:
+                from tqdm.auto import tqdm
+
+                it = tqdm(it, total=len(blocks), desc="template geodesics", unit="block", leave=False)
+            for block, rows in zip(blocks, it):
+                out[block] = rows
+        return out
+
+
+_WORKER: GeodesicSolver | None = None
+
+
+def _init_worker(vertices, faces, name):
+    global _WORKER
+    _WORKER = GeodesicSolver(vertices, faces, "exact", name)
+
+
+def _worker_rows(block):
+    return _WORKER.from_sources(block)

@@ -17,7 +17,9 @@ beliefs are updated at once, a sweep costs one synchronous iteration and
 converges in several times fewer sweeps) or "synchronous" (flooding). Updates
 are damped in the log domain ``m <- damping * m_old + (1 - damping) * m_new``
 (default no damping), each message normalized to a maximum of 0; a mesh stops when the largest change of its messages falls under
-``tol`` or after ``max_iter`` iterations. Meshes of a batch converge
+``tol``, when its decoded labels have not changed for ``patience`` sweeps, or
+after ``max_iter`` sweeps; the result is the decoding with the best CRF score
+seen (the anytime answer for graphs where LBP oscillates). Meshes of a batch converge
 independently, so a batch gives the same result as one-by-one calls.
 
 Kernels: ``"eager"`` (plain PyTorch, in place), ``"compiled"`` (``torch.compile``
@@ -67,7 +69,13 @@ class LBPResult:
     """Output of :func:`max_product_lbp`.
 
     Attributes:
-        beliefs: ``(B, K, L) float32`` log max-marginals (up to a constant per marker).
+        beliefs: ``(B, K, L) float32`` log max-marginals (up to a constant per marker)
+            of the sweep that gave ``labels``.
+        labels: ``(B, K) int64`` decoded states: of all sweeps' decodings (argmax of the
+            beliefs), the one with the highest CRF score (LBP on these dense loopy graphs
+            can oscillate between nearby solutions instead of converging).
+        score: ``(B,) float64`` that CRF log-score (up to a constant).
+        last_beliefs: ``(B, K, L)`` beliefs after the last sweep.
         iterations: ``(B,) int64`` iterations run per mesh.
         converged: ``(B,) bool``.
         residual: ``(B,) float32`` last largest message change.
@@ -76,6 +84,9 @@ class LBPResult:
     """
 
     beliefs: torch.Tensor
+    last_beliefs: torch.Tensor
+    labels: torch.Tensor
+    score: torch.Tensor
     iterations: torch.Tensor
     converged: torch.Tensor
     residual: torch.Tensor
@@ -153,6 +164,7 @@ def max_product_lbp(
     max_memory="1GB",
     kernel: str = "auto",
     schedule: str = "sequential",
+    patience: int = 5,
 ) -> LBPResult:
     """Max-product LBP on fully connected graphs of ``K`` markers, batched over ``B`` meshes.
 
@@ -170,7 +182,8 @@ def max_product_lbp(
             updated at once; converges in several times fewer sweeps here) or
             "synchronous" (all messages from the previous iteration's beliefs).
         tol: convergence threshold on the largest message change (log units).
-        max_iter: iteration cap.
+        max_iter: iteration (sweep) cap.
+        patience: also stop once the decoded labels have not changed for this many sweeps.
         max_memory: budget for the step's working memory ("512MB", bytes, ...).
         kernel: "auto", "compiled" or "eager".
 
@@ -244,6 +257,23 @@ def max_product_lbp(
             new[s:s + chunk] = torch.where(valid, out, torch.zeros_like(out))
         return new
 
+    def _score(bs, labels):
+        """CRF log-score (up to a constant) of ``labels (len(bs), K)`` for meshes ``bs``."""
+        un = unary[bs].gather(2, labels[..., None])[..., 0].sum(1)
+        if domains is None:
+            d = dist[labels[:, :, None], labels[:, None, :]]
+        else:
+            v = domains[bs].gather(2, labels[..., None])[..., 0]
+            d = flat_dist[v[:, :, None] * n_x + v[:, None, :]]
+        pw = ((a[bs] * d + b[bs]) * d).masked_fill(~offdiag, 0.0).sum((1, 2)) * 0.5
+        return (un.double() + pw.double())
+
+    best_score = torch.full((B,), -float("inf"), dtype=torch.float64)
+    best_labels = torch.zeros(B, K, dtype=torch.int64)
+    best_beliefs = torch.zeros(B, K, L, dtype=dtype)
+    last_labels = torch.full((B, K), -1, dtype=torch.int64)
+    stable = torch.zeros(B, dtype=torch.int64)
+
     if kernel == "auto" and B * K * K * L * L < AUTO_COMPILE_MIN_WORK:
         kernel = "eager"
     beliefs = unary + messages.sum(dim=1)  # (B, K, L): sum over senders
@@ -277,15 +307,26 @@ def max_product_lbp(
                 res.scatter_reduce_(0, pb, (upd - old).abs().amax(dim=1), reduce="amax")
         residual[act] = res[act]
         iterations[act] += 1
-        done = act[res[act] < tol]
+        beliefs_now = beliefs
+        dec = beliefs_now[act].argmax(dim=2)
+        sc = _score(act, dec)
+        better = sc > best_score[act]
+        upd_b = act[better]
+        best_score[upd_b] = sc[better]
+        best_labels[upd_b] = dec[better]
+        best_beliefs[upd_b] = beliefs_now[upd_b]
+        same = (dec == last_labels[act]).all(dim=1)
+        stable[act] = torch.where(same, stable[act] + 1, torch.zeros_like(stable[act]))
+        last_labels[act] = dec
+        done = act[(res[act] < tol) | (stable[act] >= patience)]
         converged[done] = True
         active[done] = False
         logger.debug("LBP iteration %d: residual %s", it + 1, residual.tolist())
 
-    beliefs = unary + messages.sum(dim=1)
-    beliefs = torch.where(state_mask, beliefs, torch.full_like(beliefs, NEG))
-    return LBPResult(beliefs=beliefs, iterations=iterations, converged=converged, residual=residual,
-                     chunk_size=chunk, work_bytes=work_bytes)
+    last = torch.where(state_mask, unary + messages.sum(dim=1), torch.full_like(unary, NEG))
+    beliefs = torch.where(state_mask, best_beliefs, torch.full_like(best_beliefs, NEG))
+    return LBPResult(beliefs=beliefs, last_beliefs=last, labels=best_labels, score=best_score, iterations=iterations,
+                     converged=converged, residual=residual, chunk_size=chunk, work_bytes=work_bytes)
 
 
 # --------------------------------------------------------------------------- references (tests)

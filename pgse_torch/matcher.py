@@ -127,7 +127,7 @@ class MatchResult:
 
 
 _SETTINGS = (
-    "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter",
+    "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
     "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor",
 )
 
@@ -191,6 +191,7 @@ class PGSEMatcher(nn.Module):
         damping: float = 0.0,
         tol: float = 1e-3,
         max_iter: int = 100,
+        patience: int = 5,
         max_memory="1GB",
         kernel: str = "auto",
         schedule: str = "sequential",
@@ -229,6 +230,7 @@ class PGSEMatcher(nn.Module):
         self.damping = float(damping)
         self.tol = float(tol)
         self.max_iter = int(max_iter)
+        self.patience = int(patience)
         self.max_memory = max_memory
         self.kernel = kernel
         self.schedule = schedule
@@ -312,6 +314,7 @@ class PGSEMatcher(nn.Module):
         template_seed: int = 0,
         cache_dir=None,
         progress: bool = False,
+        workers: int | None = None,
         dtype: torch.dtype = torch.float32,
         **settings,
     ) -> "PGSEMatcher":
@@ -326,6 +329,7 @@ class PGSEMatcher(nn.Module):
             cache_dir: if given, reuse/write the template tensors there, keyed by mesh
                 content and these settings.
             progress: tqdm bar over the template's geodesic sources.
+            workers: processes for the template's geodesics (default: CPU count).
             dtype: buffer dtype (geodesics are computed in float64).
             **settings: matcher settings (see the class docstring).
         """
@@ -352,7 +356,7 @@ class PGSEMatcher(nn.Module):
         if num_model_samples > n:
             raise MeshError(mesh.name, f"template has {n} vertices, fewer than num_model_samples={num_model_samples}")
         solver = GeodesicSolver(prepared.vertices, prepared.faces, template_backend, mesh.name)
-        dist = solver.all_pairs(progress=progress)
+        dist = solver.all_pairs(progress=progress, workers=workers)
         dist /= dist.max()
         samples, _, _ = farthest_point_sampling(lambda i: dist[i], n, num_model_samples, seed=template_seed)
         matcher = cls(
@@ -442,13 +446,13 @@ class PGSEMatcher(nn.Module):
         gz = torch.from_numpy(np.stack([p.gz for p in preps])).to(dtype)
         a, b = pairwise_coefficients(dz, self.sigma_ratio, self.sigma_floor)
         lbp_kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory, kernel=self.kernel,
-                      schedule=self.schedule)
+                      schedule=self.schedule, patience=self.patience)
 
         # round 1: every marker's domain is the L model samples
         t0 = time.perf_counter()
         unary1 = unary_log_potential(gX[S].expand(B, K, L), gz, self.sigma_k)
         r1 = max_product_lbp(unary1, a, b, self.sample_geodesics, **lbp_kw)
-        best1 = r1.beliefs.argmax(dim=2)  # (B, K)
+        best1 = r1.labels  # (B, K)
         conf = torch.softmax(r1.beliefs, dim=2).gather(2, best1[..., None])[..., 0]
         v1 = S[best1]  # (B, K) model working vertices
         t1 = time.perf_counter()
@@ -458,7 +462,7 @@ class PGSEMatcher(nn.Module):
             dom, mask = self._round2_domains(v1)
             unary2 = unary_log_potential(gX[dom], gz, self.sigma_k)
             r2 = max_product_lbp(unary2, a, b, G, domains=dom, state_mask=mask, **lbp_kw)
-            best2 = r2.beliefs.argmax(dim=2)
+            best2 = r2.labels
             v2 = dom.gather(2, best2[..., None])[..., 0]
         else:
             r2, v2, dom = None, v1, None

@@ -464,6 +464,13 @@ def _original_to_working(v_norm, index, nw, rep, n0):
     return to_working
 
 
+def _consistent(faces: np.ndarray, n: int) -> bool:
+    """True if every edge between two faces runs in opposite directions in them."""
+    sides = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = sides[:, 0] * n + sides[:, 1]
+    return len(np.unique(key)) == len(key)
+
+
 def orient_faces(vertices: np.ndarray, faces: np.ndarray):
     """Make the winding consistent across each connected surface.
 
@@ -509,9 +516,8 @@ def orient_faces(vertices: np.ndarray, faces: np.ndarray):
         flip[order_bfs] = fl
     out = faces.copy()
     out[flip] = out[flip][:, ::-1]
-    # verify
-    sides2 = out[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    orientable = not np.any(sides2[s1, 0] == sides2[s2, 0])
+    # verify (side indices change when a face is reversed, so recompute them)
+    orientable = _consistent(out, n)
     if not orientable:
         return faces, False, 0
     # outward on closed components
@@ -572,6 +578,40 @@ def _quadrics(v, f, boundary_weight=10.0):
     return q
 
 
+def _collapse_ok(v, f, n, u_all, w_all, min_cos=0.2, min_quality=0.05):
+    """For each half-edge collapse ``u -> w``: no moved face flips, degenerates or becomes a sliver.
+
+    A face that moves may get worse only down to ``min_quality`` (1 for an
+    equilateral triangle), or not at all if it was already below.
+    """
+    corner_v = f.reshape(-1)
+    order = np.argsort(corner_v, kind="stable")
+    ptr = np.searchsorted(corner_v[order], np.arange(n + 1))
+    deg = ptr[u_all + 1] - ptr[u_all]
+    cand = np.repeat(np.arange(len(u_all)), deg)
+    starts = np.repeat(ptr[u_all], deg)
+    offs = np.arange(len(cand)) - np.repeat(np.cumsum(deg) - deg, deg)
+    face = order[starts + offs] // 3
+    fo = f[face]
+    w = w_all[cand]
+    keep = ~(fo == w[:, None]).any(1)  # faces on the edge disappear
+    fo, cand, w = fo[keep], cand[keep], w[keep]
+    fn = np.where(fo == u_all[cand][:, None], w[:, None], fo)
+
+    def geom(tri):
+        p = v[tri]
+        nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        area2 = np.linalg.norm(nrm, axis=1)
+        perim2 = np.sum((p[:, [1, 2, 0]] - p) ** 2, axis=(1, 2))
+        return nrm, area2, np.sqrt(3) * area2 / np.maximum(perim2, 1e-300)
+
+    n_old, a_old, q_old = geom(fo)
+    n_new, a_new, q_new = geom(fn)
+    cosang = np.einsum("ij,ij->i", n_old, n_new) / np.maximum(a_old * a_new, 1e-300)
+    bad = (cosang < min_cos) | (a_new <= 1e-12 * np.maximum(a_old, 1e-300)) | (q_new < np.minimum(min_quality, q_old))
+    return np.bincount(cand[bad], minlength=len(u_all)) == 0
+
+
 def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int, *, name: str = "<mesh>",
                   max_passes: int = 200, candidate_fraction: float = 0.4):
     """Topology-preserving quadric simplification by half-edge collapses.
@@ -598,9 +638,10 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int,
     alive[np.unique(f)] = True
     q = _quadrics(v, f)
     n_alive = int(alive.sum())
-    for _ in range(max_passes):
+    for _pass in range(max_passes):
         if n_alive <= target_vertices:
             break
+        logger.debug('pass %d: %d vertices, fraction %.2f', _pass, n_alive, candidate_fraction)
         edges, face_edge, counts = _edges(f, n)
         ne = len(edges)
         bvert = np.zeros(n, bool)
@@ -625,18 +666,21 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int,
         if not allowed.any():
             break
         u_all, w_all, e_all = u_all[allowed], w_all[allowed], e_all[allowed]
+        ok = _collapse_ok(v, f, n, u_all, w_all)
+        if not ok.any():
+            break
+        u_all, w_all, e_all = u_all[ok], w_all[ok], e_all[ok]
         ph = np.concatenate([v[w_all], np.ones((len(w_all), 1))], 1)
         qs = q[u_all] + q[w_all]
         cost = np.einsum("ij,ijk,ik->i", ph, qs, ph)
         cost = cost + 1e-12 * np.sum((v[u_all] - v[w_all]) ** 2, 1)  # prefer short edges on flat parts
         order = np.argsort(cost, kind="stable")
-        ncand = max(1, int(candidate_fraction * len(order)))
-        order = order[:ncand]
+        order = order[:max(1, int(candidate_fraction * len(order)))]
         need = n_alive - target_vertices
         marked = np.zeros(n, bool)
         indptr, indices = adj.indptr, adj.indices
         sel_u, sel_w = [], []
-        for i in order:
+        for i in order.tolist():
             a, b = u_all[i], w_all[i]
             if marked[a] or marked[b]:
                 continue
@@ -649,36 +693,9 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int,
                 break
         if not sel_u:
             break
+        # the selected collapses touch disjoint sets of faces, so they can be applied at once
         sel_u = np.asarray(sel_u)
         sel_w = np.asarray(sel_w)
-        mapping = np.arange(n)
-        mapping[sel_u] = sel_w
-        nf = mapping[f]
-        affected = np.isin(f, sel_u).any(1)
-        dead = (nf[:, 0] == nf[:, 1]) | (nf[:, 1] == nf[:, 2]) | (nf[:, 0] == nf[:, 2])
-        check = affected & ~dead
-        # flip and sliver test on faces that move
-        fo = f[check]
-        fn_ = nf[check]
-        n_old = np.cross(v[fo[:, 1]] - v[fo[:, 0]], v[fo[:, 2]] - v[fo[:, 0]])
-        n_new = np.cross(v[fn_[:, 1]] - v[fn_[:, 0]], v[fn_[:, 2]] - v[fn_[:, 0]])
-        a_new = np.linalg.norm(n_new, axis=1)
-        a_old = np.linalg.norm(n_old, axis=1)
-        cosang = np.einsum("ij,ij->i", n_old, n_new) / np.maximum(a_old * a_new, 1e-300)
-        el = v[fn_[:, [1, 2, 0]]] - v[fn_]
-        perim2 = np.sum(el**2, axis=(1, 2))
-        quality = 2 * np.sqrt(3) * a_new / np.maximum(perim2, 1e-300)  # 1 for equilateral
-        bad_face = (cosang < 0.2) | (quality < 0.05) | (a_new <= 1e-12 * np.maximum(a_old, 1e-300))
-        # which selected collapse each checked face belongs to (faces of one collapse are disjoint from others)
-        owner_vertex = np.where(np.isin(fo, sel_u), fo, -1).max(1)
-        bad_u = np.unique(owner_vertex[bad_face])
-        good = ~np.isin(sel_u, bad_u)
-        if not good.any():
-            if ncand >= len(cost):
-                break
-            candidate_fraction = min(1.0, candidate_fraction * 2)
-            continue
-        sel_u, sel_w = sel_u[good], sel_w[good]
         mapping = np.arange(n)
         mapping[sel_u] = sel_w
         nf = mapping[f]

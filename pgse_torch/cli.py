@@ -1,0 +1,151 @@
+"""The ``pgse`` command line.
+
+``pgse match MODEL DATA -o result.npz`` and ``pgse demo``. Exit codes: 0 on
+success, 2 on bad input (one line on stderr), 1 on any other failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+
+__all__ = ["main"]
+
+
+def _peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples: int = 150):
+    p.add_argument("--markers", "-k", type=int, default=markers, help="K, markers on the data mesh (default %(default)s)")
+    p.add_argument("--samples", "-l", type=int, default=samples, help="L, round-1 model samples (default %(default)s)")
+    p.add_argument("--max-memory", default="1GB", help="LBP working-memory budget, e.g. 512MB (default %(default)s)")
+    p.add_argument("--target-vertices", type=int, default=3000,
+                   help="simplify meshes with more vertices to this count; 0 keeps them (default %(default)s)")
+    p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
+    p.add_argument("--kernel", choices=["auto", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache-dir", default=None, help="reuse template geodesics from this folder")
+    p.add_argument("-v", "--verbose", action="store_true")
+
+
+def _matcher_kwargs(args) -> dict:
+    target = args.target_vertices or None
+    return dict(
+        num_model_samples=args.samples, model_target_vertices=target, template_backend=args.geodesics,
+        num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
+        geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed,
+    )
+
+
+def _summary(result, template_s: float, total_s: float) -> str:
+    t = result.timings
+    i = result.info
+    lines = [
+        f"data {result.name}: {i['data_vertices']} vertices ({i['data_working_vertices']} used), "
+        f"model {i['model_working_vertices']} vertices used, K={i['K']} markers, L={i['L']} samples",
+        f"time: template {template_s:.2f}s, prepare {t['prepare']:.2f}s, geodesics {t['geodesics']:.2f}s, "
+        f"LBP round 1 {t['lbp_round1']:.2f}s ({i['round1_iterations']} sweeps), "
+        f"round 2 {t['lbp_round2']:.2f}s ({i['round2_iterations']} sweeps), total {total_s:.2f}s",
+        f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
+        f"mean confidence {float(result.confidence.mean()):.3f}",
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_match(args) -> int:
+    import numpy as np
+
+    from .matcher import PGSEMatcher, as_mesh
+
+    t0 = time.perf_counter()
+    kw = _matcher_kwargs(args)
+    matcher = PGSEMatcher.from_mesh(as_mesh(args.model), cache_dir=args.cache_dir, progress=sys.stderr.isatty(), **kw)
+    t1 = time.perf_counter()
+    result = matcher(as_mesh(args.data))
+    t2 = time.perf_counter()
+    out = args.output
+    tmp = out + ".tmp.npz"
+    np.savez(tmp, **result.to_npz_dict())
+    import os
+
+    os.replace(tmp, out)
+    print(_summary(result, t1 - t0, t2 - t0))
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    import numpy as np
+
+    from .matcher import PGSEMatcher
+    from .synthetic import bend, ground_truth, hand
+    from .geodesics import GeodesicSolver
+    from .mesh import face_areas
+
+    model, rest_x = hand(0.1, name="hand-model")
+    data0, rest_z = hand(0.075, jitter=0.3, seed=1, name="hand-data")
+    data = bend(data0, rest_z, name="hand-data-curled")
+    print(f"demo: a flat hand ({model.num_vertices} vertices) as the model, the same hand re-triangulated "
+          f"({data.num_vertices} vertices) with its fingers and thumb curled (an isometry) as the data")
+    t0 = time.perf_counter()
+    matcher = PGSEMatcher.from_mesh(model, num_model_samples=args.samples, num_markers=args.markers, kernel=args.kernel)
+    t1 = time.perf_counter()
+    result = matcher(data)
+    t2 = time.perf_counter()
+    truth = ground_truth(rest_z, rest_x)[result.markers]
+    solver = GeodesicSolver(model.vertices, model.faces)
+    scale = np.sqrt(face_areas(model.vertices, model.faces).sum())
+    err = np.array([solver.distances(t)[p] for t, p in zip(truth, result.model_vertices)]) / scale
+    print(_summary(result, t1 - t0, t2 - t0))
+    print(f"geodesic error at the {len(err)} markers (/ sqrt(area)): mean {err.mean():.4f}, "
+          f"max {err.max():.4f}, {100 * np.mean(err < 0.05):.0f}% under 0.05")
+    if args.output:
+        np.savez(args.output, **result.to_npz_dict(), truth=truth)
+        print(f"wrote {args.output}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of ``pgse``; returns the exit code."""
+    parser = argparse.ArgumentParser(prog="pgse", description="PGSE correspondences between non-rigid meshes")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("match", help="match DATA (Z) to MODEL (X) and write an npz")
+    p.add_argument("model", help="model (template) mesh file")
+    p.add_argument("data", help="data mesh file")
+    p.add_argument("-o", "--output", required=True, help="output .npz (markers, model_vertices, confidence)")
+    _add_matcher_options(p)
+    d = sub.add_parser("demo", help="match a built-in synthetic pair and print its error against the truth")
+    d.add_argument("-o", "--output", default=None, help="optional .npz of the result")
+    d.add_argument("--markers", "-k", type=int, default=60)
+    d.add_argument("--samples", "-l", type=int, default=120)
+    d.add_argument("--kernel", choices=["auto", "compiled", "eager"], default="auto")
+    d.add_argument("-v", "--verbose", action="store_true")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+
+    from .errors import MeshError, PGSEError, ResourceError
+
+    try:
+        return {"match": _cmd_match, "demo": _cmd_demo}[args.command](args)
+    except (MeshError, ResourceError) as exc:
+        print(f"pgse: error: {exc}", file=sys.stderr)
+        return 2
+    except PGSEError as exc:
+        print(f"pgse: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI reports, never tracebacks by default
+        if getattr(args, "verbose", False):
+            raise
+        print(f"pgse: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,48 @@
+import subprocess
+import sys
+
+import numpy as np
+import trimesh
+
+from pgse_torch.cli import main
+from pgse_torch.synthetic import bend, hand
+
+
+def write(mesh, path):
+    trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
+    return str(path)
+
+
+def test_match_writes_npz(tmp_path, capsys):
+    model, rx = hand(0.1)
+    d0, rz = hand(0.09, jitter=0.2, seed=2)
+    mp = write(model, tmp_path / "model.ply")
+    dp = write(bend(d0, rz), tmp_path / "data.obj")
+    out = tmp_path / "r.npz"
+    code = main(["match", mp, dp, "-o", str(out), "-k", "30", "-l", "60", "--max-memory", "256MB"])
+    assert code == 0
+    r = np.load(out)
+    assert r["markers"].dtype == np.int64 and r["model_vertices"].dtype == np.int64
+    assert r["confidence"].dtype == np.float32 and r["markers"].shape == (30,)
+    assert r["model_vertices"].max() < model.num_vertices
+    text = capsys.readouterr().out
+    assert "LBP round 1" in text and "peak RSS" in text
+
+
+def test_bad_input_exit_2(tmp_path, capsys):
+    model, _ = hand(0.1)
+    mp = write(model, tmp_path / "model.ply")
+    bad = tmp_path / "broken.off"
+    bad.write_text("OFF\n3 1 0\n0 0 0\n1 0\n")  # truncated
+    code = main(["match", mp, str(bad), "-o", str(tmp_path / "x.npz"), "-k", "10", "-l", "20"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "broken.off" in err[0]
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_subprocess_demo():
+    out = subprocess.run([sys.executable, "-m", "pgse_torch.cli", "demo", "-k", "30", "-l", "60", "--kernel", "eager"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "geodesic error at the 30 markers" in out.stdout

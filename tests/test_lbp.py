@@ -1,0 +1,170 @@
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from pgse_torch.errors import ResourceError, ShapeError
+from pgse_torch.lbp import brute_force_map, lbp_reference, max_product_lbp, parse_memory
+
+
+def random_problem(K, L, edges, seed=0, B=1):
+    g = torch.Generator().manual_seed(seed)
+    pts = torch.rand(L, 2, generator=g)
+    D = torch.cdist(pts, pts)
+    unary = torch.randn(B, K, L, generator=g)
+    a = torch.zeros(B, K, K)
+    b = torch.zeros(B, K, K)
+    for (k, l) in edges:
+        av = -torch.rand(B, generator=g) * 20 - 1
+        bv = torch.rand(B, generator=g) * 10
+        a[:, k, l] = a[:, l, k] = av
+        b[:, k, l] = b[:, l, k] = bv
+    return unary, a, b, D
+
+
+def explicit(unary, a, b, D, edges, i=0):
+    return unary[i], {(k, l): a[i, k, l] * D * D + b[i, k, l] * D for (k, l) in edges}
+
+
+@pytest.mark.parametrize("edges", [
+    [(0, 1), (1, 2), (2, 3), (3, 4)],  # chain
+    [(0, 1), (0, 2), (1, 3), (1, 4)],  # tree
+])
+@pytest.mark.parametrize("schedule", ["sequential", "synchronous"])
+def test_exact_on_trees(edges, schedule):
+    for seed in range(3):
+        unary, a, b, D = random_problem(5, 4, edges, seed)
+        res = max_product_lbp(unary, a, b, D, kernel="eager", schedule=schedule, tol=1e-6, max_iter=50, patience=50)
+        assert bool(res.converged[0])
+        u, pw = explicit(unary, a, b, D, edges)
+        assert torch.equal(res.labels[0], brute_force_map(u, pw))
+
+
+@pytest.mark.parametrize("schedule", ["sequential", "synchronous"])
+@pytest.mark.parametrize("damping", [0.0, 0.5])
+def test_loopy_matches_reference(schedule, damping):
+    K, L = 6, 5
+    edges = [(k, l) for k in range(K) for l in range(k + 1, K)]
+    unary, a, b, D = random_problem(K, L, edges, seed=3)
+    u, pw = explicit(unary, a, b, D, edges)
+    for n in (1, 2, 5):
+        res = max_product_lbp(unary, a, b, D, kernel="eager", schedule=schedule, damping=damping, tol=0,
+                              max_iter=n, patience=100)
+        bel, it = lbp_reference(u, pw, damping=damping, tol=0, max_iter=n, schedule=schedule)
+        assert it == int(res.iterations[0]) == n
+        got = res.last_beliefs[0] - res.last_beliefs[0].amax(1, keepdim=True)
+        assert torch.allclose(got, bel - bel.amax(1, keepdim=True), atol=1e-3)
+
+        def score(lab):
+            return float(sum(u[k, lab[k]] for k in range(K)) + sum(p[lab[k], lab[l]] for (k, l), p in pw.items()))
+
+        # the returned decoding is the best-scoring of the sweeps, never worse than the last one
+        assert score(res.labels[0]) >= score(bel.argmax(1)) - 1e-3
+        assert abs(score(res.labels[0]) - float(res.score[0])) < 1e-2
+
+
+def test_chunking_is_bit_identical():
+    K, L = 8, 12
+    edges = [(k, l) for k in range(K) for l in range(k + 1, K)]
+    unary, a, b, D = random_problem(K, L, edges, seed=1, B=2)
+    base = max_product_lbp(unary, a, b, D, kernel="eager", max_memory="1GB")
+    fixed = 1 * 2 * K * K * L * 4 + 2 * 2 * K * L * 4 + 3 * 2 * K * K * 8
+    for chunk_pairs in (1, 3, 17):
+        per_pair = 4 * L * 4 + 24 + L * L * 4
+        res = max_product_lbp(unary, a, b, D, kernel="eager", max_memory=fixed + chunk_pairs * per_pair)
+        assert res.chunk_size == chunk_pairs
+        assert torch.equal(res.beliefs, base.beliefs)
+        assert torch.equal(res.labels, base.labels)
+
+
+def test_batch_equals_single():
+    K, L = 7, 9
+    edges = [(k, l) for k in range(K) for l in range(k + 1, K)]
+    unary, a, b, D = random_problem(K, L, edges, seed=2, B=3)
+    batch = max_product_lbp(unary, a, b, D, kernel="eager")
+    for i in range(3):
+        one = max_product_lbp(unary[i:i + 1], a[i:i + 1], b[i:i + 1], D, kernel="eager")
+        assert torch.equal(one.labels[0], batch.labels[i])
+        assert torch.equal(one.beliefs[0], batch.beliefs[i])
+        assert one.iterations[0] == batch.iterations[i]
+
+
+def test_domains_and_masks():
+    # round-2 form: per-marker domains into a bigger distance matrix, padded states masked
+    K, L, N = 5, 4, 20
+    g = torch.Generator().manual_seed(0)
+    pts = torch.rand(N, 2, generator=g)
+    G = torch.cdist(pts, pts)
+    dom = torch.randint(0, N, (1, K, L), generator=g)
+    mask = torch.ones(1, K, L, dtype=torch.bool)
+    mask[0, 1, 3] = False
+    unary = torch.randn(1, K, L, generator=g)
+    a = -torch.rand(1, K, K, generator=g) * 5
+    a = 0.5 * (a + a.transpose(1, 2))
+    b = torch.zeros(1, K, K)
+    res = max_product_lbp(unary, a, b, G, domains=dom, state_mask=mask, kernel="eager")
+    assert res.labels[0, 1] != 3
+    assert res.beliefs[0, 1, 3] < -1e20
+
+
+def test_budget_too_small_is_refused():
+    unary, a, b, D = random_problem(10, 10, [(0, 1)])
+    with pytest.raises(ResourceError, match="over the budget"):
+        max_product_lbp(unary, a, b, D, max_memory="1KB")
+
+
+def test_shapes_checked():
+    unary, a, b, D = random_problem(4, 5, [(0, 1)])
+    with pytest.raises(ShapeError, match=r"\(B, K, K\)"):
+        max_product_lbp(unary, a[:, :3], b, D)
+    with pytest.raises(ShapeError, match="dist"):
+        max_product_lbp(unary, a, b, D[:3])
+
+
+def test_parse_memory():
+    assert parse_memory("512MB") == 512 * 2**20
+    assert parse_memory("2GiB") == 2 * 2**30
+    assert parse_memory(1000) == 1000
+    with pytest.raises(ValueError, match="512MB"):
+        parse_memory("lots")
+
+
+LARGE = r"""
+import resource, torch, sys
+from pgse_torch.lbp import max_product_lbp
+torch.manual_seed(0)
+B, K, L = 1, 100, 200          # full K*K*L*L float32 tensor: 1.6 GB
+unary = torch.randn(B, K, L); a = -torch.rand(B, K, K) * 50; b = torch.rand(B, K, K) * 10
+a = 0.5 * (a + a.transpose(1, 2)); b = 0.5 * (b + b.transpose(1, 2))
+D = torch.rand(L, L); D = 0.5 * (D + D.T)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+res = max_product_lbp(unary, a, b, D, max_memory=sys.argv[1], max_iter=1, kernel="eager")
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print(res.work_bytes, after - before, res.chunk_size)
+"""
+
+
+@pytest.mark.slow
+def test_memory_budget_holds_on_a_large_configuration():
+    budget = 64 * 2**20  # the unchunked potentials would take 1.6 GB, 25 times the budget
+    out = subprocess.run([sys.executable, "-c", LARGE, str(budget)], capture_output=True, text=True, check=True)
+    work, growth, chunk = map(int, out.stdout.split())
+    assert work <= budget
+    assert chunk < 100 * 99  # really chunked
+    assert growth <= budget + 32 * 2**20, f"peak RSS grew by {growth / 2**20:.0f} MiB for a {budget / 2**20:.0f} MiB budget"
+
+
+@pytest.mark.slow
+def test_compiled_kernel_matches_eager():
+    pytest.importorskip("torch._inductor")
+    K, L = 6, 16
+    edges = [(k, l) for k in range(K) for l in range(k + 1, K)]
+    unary, a, b, D = random_problem(K, L, edges, seed=4)
+    eager = max_product_lbp(unary, a, b, D, kernel="eager")
+    try:
+        comp = max_product_lbp(unary, a, b, D, kernel="compiled")
+    except Exception as exc:  # no compiler on this machine: the "auto" path falls back
+        pytest.skip(f"torch.compile unavailable: {exc}")
+    assert torch.equal(comp.labels, eager.labels)
+    assert torch.allclose(comp.beliefs, eager.beliefs, atol=1e-4)

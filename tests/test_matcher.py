@@ -1,0 +1,139 @@
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from pgse_torch import MeshError, PGSEMatcher, match
+from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.mesh import face_areas
+from pgse_torch.synthetic import bend, ground_truth, hand
+
+
+def marker_errors(model, result, truth):
+    """Geodesic error at the markers on the model, divided by sqrt(model area) (the benchmark's unit)."""
+    solver = GeodesicSolver(model.vertices, model.faces)
+    scale = np.sqrt(face_areas(model.vertices, model.faces).sum())
+    t = truth[result.markers]
+    return np.array([solver.distances(a)[b] for a, b in zip(t, result.model_vertices)]) / scale
+
+
+# Bound: the model grid step is 0.1 and sqrt(area) is 2.37, so one model edge is 0.042 in these
+# units. Round 2 searches vertex by vertex, so a correct marker lands within about one edge of
+# the truth; the mean must stay under 0.05 and 90% of the markers under 0.1 (over two edges).
+MEAN_BOUND = 0.05
+P90_BOUND = 0.10
+
+
+def test_bent_hand_different_resolution(hand_pair, hand_matcher):
+    model, data, truth = hand_pair
+    res = hand_matcher(data)
+    err = marker_errors(model, res, truth)
+    assert res.markers.shape == res.model_vertices.shape == res.confidence.shape == (40,)
+    assert res.markers.dtype == np.int64 and res.confidence.dtype == np.float32
+    assert len(np.unique(res.markers)) == 40
+    assert err.mean() < MEAN_BOUND, err
+    assert np.quantile(err, 0.9) < P90_BOUND, err
+    assert np.all((res.confidence >= 0) & (res.confidence <= 1))
+
+
+def test_bent_hand_same_resolution():
+    model, rx = hand(0.1)
+    data = bend(model, rx)
+    m = PGSEMatcher.from_mesh(model, num_model_samples=80, num_markers=40, workers=1)
+    res = m(data)
+    err = marker_errors(model, res, np.arange(model.num_vertices))
+    assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
+
+
+def test_simplified_data_reported_on_original_vertices(hand_matcher):
+    model, rx = hand(0.1)
+    fine, rz = hand(0.04, jitter=0.2, seed=3)
+    data = bend(fine, rz)
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), target_vertices=900)
+    res = m(data)
+    assert res.info["data_working_vertices"] == 900 and res.info["data_vertices"] == fine.num_vertices
+    assert res.markers.max() < fine.num_vertices
+    err = marker_errors(model, res, ground_truth(rz, rx))
+    assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
+
+
+def test_batch_equals_single(hand_pair, hand_matcher):
+    model, data, _ = hand_pair
+    other = bend(*hand(0.09, jitter=0.2, seed=7), finger_radius=1.0)
+    batch = hand_matcher([data, other])
+    for mesh, got in zip([data, other], batch):
+        one = hand_matcher(mesh)
+        assert np.array_equal(one.markers, got.markers)
+        assert np.array_equal(one.model_vertices, got.model_vertices)
+        assert np.array_equal(one.confidence, got.confidence)
+
+
+def test_batch_keeps_good_results_when_one_mesh_is_bad(hand_pair, hand_matcher):
+    _, data, _ = hand_pair
+    tiny = hand(0.5, name="tiny")[0]  # fewer vertices than markers
+    out = hand_matcher([data, tiny, data], errors="return")
+    assert isinstance(out[1], MeshError) and "tiny" in str(out[1])
+    assert np.array_equal(out[0].model_vertices, out[2].model_vertices)
+    with pytest.raises(MeshError, match="tiny: .*fewer than the 40 markers"):
+        hand_matcher([data, tiny])
+
+
+def test_deterministic(hand_pair, hand_matcher):
+    _, data, _ = hand_pair
+    a, b = hand_matcher(data), hand_matcher(data)
+    assert np.array_equal(a.model_vertices, b.model_vertices) and np.array_equal(a.confidence, b.confidence)
+
+
+def test_state_dict_round_trip(tmp_path, hand_pair, hand_matcher):
+    _, data, _ = hand_pair
+    ref = hand_matcher(data)
+    sd = hand_matcher.state_dict()
+    assert {"geodesics", "samples", "model_index", "model_vertices", "model_faces"} <= set(sd)
+    assert "signature" not in sd  # derived, rebuilt
+    rebuilt = PGSEMatcher.from_state_dict(sd)
+    assert rebuilt.settings() == hand_matcher.settings()
+    assert np.array_equal(rebuilt(data).model_vertices, ref.model_vertices)
+    # load_state_dict into a matcher of the same template, other settings: settings come back too
+    other = PGSEMatcher.from_state_dict(sd, num_markers=20)
+    other.load_state_dict(sd)
+    assert other.num_markers == 40
+    assert np.array_equal(other(data).model_vertices, ref.model_vertices)
+    path = tmp_path / "template.pt"
+    hand_matcher.save(path)
+    assert np.array_equal(PGSEMatcher.load(path)(data).model_vertices, ref.model_vertices)
+    clone = pickle.loads(pickle.dumps(hand_matcher))
+    assert torch.equal(clone.geodesics, hand_matcher.geodesics)
+    assert np.array_equal(clone(data).model_vertices, ref.model_vertices)
+
+
+def test_template_buffers(hand_matcher):
+    g = hand_matcher.geodesics
+    assert torch.allclose(g, g.T) and torch.all(g.diagonal() == 0) and float(g.max()) == pytest.approx(1.0)
+    assert len(torch.unique(hand_matcher.samples)) == hand_matcher.num_model_samples
+    assert "L=80" in repr(hand_matcher)
+
+
+def test_one_off_match_agrees(hand_pair, hand_matcher):
+    model, data, _ = hand_pair
+    res = match(model, data, num_model_samples=80, num_markers=40, workers=1)
+    assert np.array_equal(res.model_vertices, hand_matcher(data).model_vertices)
+
+
+def test_template_cache(tmp_path, hand_pair):
+    model, data, _ = hand_pair
+    a = PGSEMatcher.from_mesh(model, num_model_samples=30, num_markers=10, cache_dir=tmp_path, workers=1)
+    files = list(tmp_path.glob("template-*.pt"))
+    assert len(files) == 1
+    b = PGSEMatcher.from_mesh(model, num_model_samples=30, num_markers=12, cache_dir=tmp_path, workers=1)
+    assert b.num_markers == 12 and torch.equal(a.geodesics, b.geodesics)
+    c = PGSEMatcher.from_mesh(model, num_model_samples=31, cache_dir=tmp_path, workers=1)
+    assert len(list(tmp_path.glob("template-*.pt"))) == 2 and c.num_model_samples == 31
+
+
+def test_settings_validated(hand_matcher):
+    sd = hand_matcher.state_dict()
+    with pytest.raises(ValueError, match="geodesic_backend"):
+        PGSEMatcher.from_state_dict(sd, geodesic_backend="magic")
+    with pytest.raises(ValueError, match="max_memory"):
+        PGSEMatcher.from_state_dict(sd, max_memory="lots")

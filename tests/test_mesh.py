@@ -1,0 +1,146 @@
+import numpy as np
+import pytest
+import trimesh
+
+from pgse_torch import Mesh, MeshError, load_mesh, prepare_mesh, simplify_mesh
+from pgse_torch.mesh import check_manifold, face_areas, mesh_topology
+from pgse_torch.synthetic import hand
+
+
+def sphere(sub=3):
+    s = trimesh.creation.icosphere(sub)
+    return Mesh(s.vertices, s.faces, "sphere")
+
+
+def test_clean_mesh_is_untouched():
+    m = sphere(2)
+    p = prepare_mesh(m)
+    assert p.repairs == []
+    assert np.array_equal(p.index, np.arange(m.num_vertices))
+    assert np.array_equal(p.to_working, np.arange(m.num_vertices))
+    assert np.allclose(p.vertices, m.vertices)
+
+
+def test_duplicate_vertices_are_merged_with_map():
+    m = sphere(1)
+    v = np.concatenate([m.vertices, m.vertices[:5]])
+    f = m.faces.copy()
+    # faces now use the duplicates for some corners
+    f[f < 5] += len(m.vertices)
+    p = prepare_mesh(Mesh(v, f, "dups"))
+    assert any("duplicate vertex" in r for r in p.repairs)
+    assert p.num_vertices == m.num_vertices
+    # every original vertex maps to a working vertex at the same place
+    assert np.allclose(p.vertices[p.to_working], v)
+
+
+def test_degenerate_and_duplicate_faces_dropped():
+    m = sphere(1)
+    f = np.concatenate([m.faces, m.faces[:3], [[0, 0, 1]]])
+    p = prepare_mesh(Mesh(m.vertices, f, "faces"))
+    assert len(p.faces) == len(m.faces)
+    assert any("duplicate face" in r for r in p.repairs)
+    assert any("degenerate" in r for r in p.repairs)
+
+
+def test_bowtie_vertex_is_split_keeping_ids():
+    # two tetrahedra sharing one vertex (0): a pinch
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0], [0, -1, 0], [0, 0, -1]], float)
+    t1 = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    t2 = [[0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]]
+    m = Mesh(v, np.array(t1 + t2), "bowtie")
+    assert len(mesh_topology(m.vertices, m.faces).bowtie_vertices) == 1
+    with pytest.raises(MeshError, match="bow-tie"):
+        check_manifold(m.vertices, m.faces, "bowtie")
+    p = prepare_mesh(m, keep_components="largest")
+    assert any("bow-tie" in r for r in p.repairs)
+    assert mesh_topology(p.vertices, p.faces).is_manifold
+
+
+def test_nonmanifold_edge_refused_with_name():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], float)
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    with pytest.raises(MeshError, match=r"fin\.off: .*non-manifold edge"):
+        prepare_mesh(Mesh(v, f, "fin.off"))
+
+
+def test_components_keep_largest():
+    a = sphere(2)
+    b = sphere(1)
+    v = np.concatenate([a.vertices, b.vertices * 0.3 + 5])
+    f = np.concatenate([a.faces, b.faces + len(a.vertices)])
+    p = prepare_mesh(Mesh(v, f, "two"))
+    assert p.num_vertices == a.num_vertices
+    assert any("components" in r for r in p.repairs)
+    assert p.to_working.shape == (len(v),) and p.to_working.min() >= 0
+
+
+def test_orientation_repaired_and_outward():
+    m = sphere(2)
+    f = m.faces.copy()
+    f[::3] = f[::3, ::-1]
+    p = prepare_mesh(Mesh(m.vertices, f, "mixed"))
+    assert any("re-oriented" in r for r in p.repairs)
+    tm = trimesh.Trimesh(p.vertices, p.faces, process=False)
+    assert tm.is_winding_consistent and tm.volume > 0
+
+
+@pytest.mark.parametrize("problem,mesh", [
+    ("NaN", Mesh(np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]]), np.array([[0, 1, 2]]), "nan")),
+    ("no faces", Mesh(np.zeros((3, 3)), np.zeros((0, 3), int), "empty")),
+    ("coincide", Mesh(np.ones((3, 3)), np.array([[0, 1, 2]]), "point")),
+    ("positive area", Mesh(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]]), np.array([[0, 1, 2], [1, 2, 3]]), "line")),
+    ("face indices", Mesh(np.zeros((3, 3)), np.array([[0, 1, 5]]), "range")),
+])
+def test_refused_inputs(problem, mesh):
+    with pytest.raises(MeshError, match=f"{mesh.name}: .*{problem}"):
+        prepare_mesh(mesh)
+
+
+def test_load_mesh_errors(tmp_path):
+    with pytest.raises(MeshError, match="does not exist"):
+        load_mesh(tmp_path / "missing.off")
+    (tmp_path / "empty.off").write_text("")
+    with pytest.raises(MeshError, match="empty.off: file is empty"):
+        load_mesh(tmp_path / "empty.off")
+    (tmp_path / "junk.off").write_text("this is not a mesh\n")
+    with pytest.raises(MeshError, match="junk.off"):
+        load_mesh(tmp_path / "junk.off")
+
+
+def test_load_keeps_vertex_order(tmp_path):
+    m = sphere(1)
+    path = tmp_path / "s.ply"
+    trimesh.Trimesh(m.vertices, m.faces, process=False).export(path)
+    back = load_mesh(path)
+    assert np.allclose(back.vertices, m.vertices) and np.array_equal(back.faces, m.faces)
+
+
+@pytest.mark.parametrize("make", [lambda: sphere(4), lambda: hand(0.05)[0]])
+def test_simplify_keeps_topology(make):
+    m = make()
+    before = mesh_topology(m.vertices, m.faces)
+    v, f, kept, collapse = simplify_mesh(m.vertices, m.faces, 400)
+    after = mesh_topology(v, f)
+    assert len(v) == 400
+    assert after.is_manifold
+    assert after.euler == before.euler
+    assert after.components == before.components
+    assert (after.boundary_edges > 0) == (before.boundary_edges > 0)
+    assert np.allclose(v, m.vertices[kept])  # kept vertices stay where they were
+    assert collapse.min() >= 0 and collapse.max() < len(v)
+    check_manifold(v, f)  # safe for pygeodesic
+    assert np.all(face_areas(v, f) > 0)
+    # surface area roughly preserved
+    assert abs(face_areas(v, f).sum() / face_areas(m.vertices, m.faces).sum() - 1) < 0.05
+
+
+def test_prepare_with_target_maps_every_vertex():
+    m, _ = hand(0.05)
+    p = prepare_mesh(m, target_vertices=300)
+    assert p.num_vertices == 300
+    assert p.to_working.shape == (m.num_vertices,)
+    # each original vertex is represented by a nearby working vertex
+    dist = np.linalg.norm(p.vertices[p.to_working] - m.vertices, axis=1)
+    assert dist.max() < 0.6
+    assert np.array_equal(p.index, np.arange(m.num_vertices)[p.index])
