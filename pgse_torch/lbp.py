@@ -16,7 +16,7 @@ Schedules: "sequential" (default; markers send in turn and the receivers'
 beliefs are updated at once, a sweep costs one synchronous iteration and
 converges in several times fewer sweeps) or "synchronous" (flooding). Updates
 are damped in the log domain ``m <- damping * m_old + (1 - damping) * m_new``
-(default no damping), each message normalized to a maximum of 0; a mesh stops when the largest change of its messages falls under
+(default damping 0.5 in the matcher and here), each message normalized to a maximum of 0; a mesh stops when the largest change of its messages falls under
 ``tol``, when its decoded labels have not changed for ``patience`` sweeps, or
 after ``max_iter`` sweeps; the result is the decoding with the best CRF score
 seen (the anytime answer for graphs where LBP oscillates). Meshes of a batch converge
@@ -24,7 +24,8 @@ independently, so a batch gives the same result as one-by-one calls.
 
 Kernels: ``"eager"`` (plain PyTorch, in place), ``"compiled"`` (``torch.compile``
 of the same expression, fused: no ``(C, L, L)`` temporary), ``"auto"``
-(compiled where it works, else eager with a warning). Max is exact and the
+(eager for small problems and for the first large call of a process, compiled
+afterwards where it works, else eager with a warning). Max is exact and the
 sums are element-wise, so results do not depend on the chunk size.
 """
 
@@ -79,7 +80,7 @@ class LBPResult:
         iterations: ``(B,) int64`` iterations run per mesh.
         converged: ``(B,) bool``.
         residual: ``(B,) float32`` last largest message change.
-        chunk_size: marker pairs per chunk.
+        chunk_size: receiver rows (marker pairs) per kernel call.
         work_bytes: estimated peak working memory of a step.
     """
 
@@ -128,8 +129,14 @@ def _get_kernel(kernel: str):
 
 
 #: "auto" compiles only when one sweep does at least this many elementary updates
-#: (compilation costs seconds once per process; small problems are faster eager)
+#: (small problems are faster eager) ...
 AUTO_COMPILE_MIN_WORK = 1e8
+#: ... and only after this many such calls in the process: compiling costs 4-17 s once
+#: per process, which a one-off match does not win back but a labelling run does.
+#: The two kernels give bit-identical results (tests/test_lbp.py), so the switch
+#: does not change any label.
+AUTO_COMPILE_AFTER = 1
+_LARGE_CALLS = 0
 
 
 def _run_kernel(kernel: str, cav, a, b, dist):
@@ -158,7 +165,7 @@ def max_product_lbp(
     domains: torch.Tensor | None = None,
     state_mask: torch.Tensor | None = None,
     *,
-    damping: float = 0.0,
+    damping: float = 0.5,
     tol: float = 1e-3,
     max_iter: int = 100,
     max_memory="1GB",
@@ -216,20 +223,27 @@ def max_product_lbp(
 
     esize = torch.finfo(dtype).bits // 8
     msg_bytes = B * K * K * L * esize
-    fixed = (4 if schedule == "synchronous" else 1) * msg_bytes + 2 * B * K * L * esize + 3 * B * K * K * 8
-    per_pair = 4 * L * esize + 3 * 8  # cav, out, masks, indices
+    # messages (+ the synchronous schedule's next messages), beliefs, unary, coefficients
+    fixed = (2 if schedule == "synchronous" else 1) * msg_bytes + 3 * B * K * L * esize + 2 * B * K * K * esize
+    per_row = 5 * L * esize  # cavity, new message, old, update, mask (per receiver row of a sender)
+    per_row += L * L * esize  # the eager kernel's (C, L, L) temporary (counted for compiled too: fallback)
+    blocks = None
     if domains is not None:
-        per_pair += L * L * (esize + 8)  # gathered distances and their linear index
-    # the eager kernel's (C, L, L) temporary; counted for the compiled kernel too, so
-    # that a fallback to eager stays within the budget
-    per_pair += L * L * esize
-    if fixed + per_pair > budget:
+        block_bytes = B * K * K * L * L * esize
+        if fixed + block_bytes + K * (per_row + L * L * esize) <= budget:
+            fixed += block_bytes  # round-2 distance blocks, gathered once for all sweeps
+            vb = domains.reshape(B, K * L)
+            blocks = torch.stack([flat_dist[(vb[i][:, None] * n_x + vb[i][None, :])].reshape(K, L, K, L)
+                                  .permute(0, 2, 1, 3).contiguous() for i in range(B)])  # (B, K, K, L, L)
+        else:
+            per_row += L * L * (esize + 8)  # gathered distances and their linear index, per chunk
+    if fixed + per_row > budget:
         raise ResourceError(
-            f"LBP messages for B={B}, K={K}, L={L} need {(fixed + per_pair) / 2**20:.0f} MiB, over the budget of "
+            f"LBP messages for B={B}, K={K}, L={L} need {(fixed + per_row) / 2**20:.0f} MiB, over the budget of "
             f"{budget / 2**20:.0f} MiB: raise max_memory, or use fewer markers, samples or meshes per batch"
         )
-    chunk = int(max(1, min((budget - fixed) // per_pair, B * K * K)))
-    work_bytes = int(fixed + chunk * per_pair)
+    chunk = int(max(1, min((budget - fixed) // per_row, B * K)))
+    work_bytes = int(fixed + chunk * per_row)
 
     messages = torch.zeros(B, K, K, L, dtype=dtype)
     iterations = torch.zeros(B, dtype=torch.int64)
@@ -237,24 +251,39 @@ def max_product_lbp(
     residual = torch.full((B,), float("inf"), dtype=dtype)
     active = torch.ones(B, dtype=torch.bool)
     offdiag = ~torch.eye(K, dtype=torch.bool)
-    kk, ll = torch.nonzero(offdiag, as_tuple=True)  # (K(K-1),) sender, receiver
 
-    def new_messages(beliefs, pb, pk, pl):
-        """Normalized messages pk -> pl of meshes pb, computed chunk by chunk: ``(P, L)``."""
-        new = torch.empty(len(pb), L, dtype=dtype)
-        for s in range(0, len(pb), chunk):
-            cb, ck, cl = pb[s:s + chunk], pk[s:s + chunk], pl[s:s + chunk]
-            cav = beliefs[cb, ck] - messages[cb, cl, ck]
+    def sender_messages(beliefs, act, k):
+        """Normalized messages from marker k to every marker of meshes ``act``: ``(len(act), K, L)``.
+
+        The row l = k is zero (no self-message). Rows are computed in chunks of ``chunk``.
+        """
+        A = len(act)
+        all_active = A == B
+        cav = (beliefs[act, k][:, None, :] - messages[act, :, k]).reshape(A * K, L)
+        ak = (a[:, k] if all_active else a[act, k]).reshape(A * K)
+        bk = (b[:, k] if all_active else b[act, k]).reshape(A * K)
+        valid = (state_mask if all_active else state_mask[act]).reshape(A * K, L)
+        if blocks is not None:
+            dk = (blocks[:, k] if all_active else blocks[act, k]).reshape(A * K, L, L)
+        new = torch.empty(A * K, L, dtype=dtype)
+        for s in range(0, A * K, chunk):
+            e = min(s + chunk, A * K)
             if domains is None:
                 d = dist
+            elif blocks is not None:
+                d = dk[s:e]
             else:
-                lin = domains[cb, ck][:, :, None] * n_x + domains[cb, cl][:, None, :]
+                rows = torch.arange(s, e)
+                cb, cl = act[rows // K], rows % K
+                lin = domains[cb, k][:, :, None] * n_x + domains[cb, cl][:, None, :]
                 d = flat_dist[lin]
-            out = _run_kernel(kernel, cav, a[cb, ck, cl], b[cb, ck, cl], d)
-            valid = state_mask[cb, cl]
-            out = torch.where(valid, out, torch.full_like(out, NEG))
+            out = _run_kernel(kernel, cav[s:e], ak[s:e], bk[s:e], d)
+            v = valid[s:e]
+            out = torch.where(v, out, torch.full_like(out, NEG))
             out = out - out.amax(dim=1, keepdim=True)
-            new[s:s + chunk] = torch.where(valid, out, torch.zeros_like(out))
+            new[s:e] = torch.where(v, out, torch.zeros_like(out))
+        new = new.reshape(A, K, L)
+        new[:, k] = 0.0
         return new
 
     def _score(bs, labels):
@@ -266,7 +295,7 @@ def max_product_lbp(
             v = domains[bs].gather(2, labels[..., None])[..., 0]
             d = flat_dist[v[:, :, None] * n_x + v[:, None, :]]
         pw = ((a[bs] * d + b[bs]) * d).masked_fill(~offdiag, 0.0).sum((1, 2)) * 0.5
-        return (un.double() + pw.double())
+        return un.double() + pw.double()
 
     best_score = torch.full((B,), -float("inf"), dtype=torch.float64)
     best_labels = torch.zeros(B, K, dtype=torch.int64)
@@ -274,54 +303,53 @@ def max_product_lbp(
     last_labels = torch.full((B, K), -1, dtype=torch.int64)
     stable = torch.zeros(B, dtype=torch.int64)
 
-    if kernel == "auto" and B * K * K * L * L < AUTO_COMPILE_MIN_WORK:
-        kernel = "eager"
+    global _LARGE_CALLS
+    if kernel == "auto":
+        if B * K * K * L * L < AUTO_COMPILE_MIN_WORK:
+            kernel = "eager"
+        else:
+            _LARGE_CALLS += 1
+            if _LARGE_CALLS <= AUTO_COMPILE_AFTER:
+                kernel = "eager"
     beliefs = unary + messages.sum(dim=1)  # (B, K, L): sum over senders
     for it in range(max_iter):
         act = torch.nonzero(active).reshape(-1)
         if len(act) == 0:
             break
-        res = torch.zeros(B, dtype=dtype)
+        res = torch.zeros(len(act), dtype=dtype)
         if schedule == "synchronous":
-            pb = act.repeat_interleave(len(kk))
-            pk = kk.repeat(len(act))
-            pl = ll.repeat(len(act))
-            new = new_messages(beliefs, pb, pk, pl)
-            old = messages[pb, pk, pl]
-            upd = damping * old + (1.0 - damping) * new if damping > 0 else new
-            messages[pb, pk, pl] = upd
-            res.scatter_reduce_(0, pb, (upd - old).abs().amax(dim=1), reduce="amax")
+            nxt = torch.stack([sender_messages(beliefs, act, k) for k in range(K)], dim=1)  # (A, K, K, L)
+            old = messages[act]
+            upd = damping * old + (1.0 - damping) * nxt if damping > 0 else nxt
+            res = (upd - old).abs().amax(dim=(1, 2, 3))
+            messages[act] = upd
             beliefs = unary + messages.sum(dim=1)
         else:
-            # sequential: one sender at a time, receivers' beliefs updated at once
-            others = [torch.cat([torch.arange(k), torch.arange(k + 1, K)]) for k in range(K)]
+            # sequential: one sender at a time, its receivers' beliefs updated at once
             for k in range(K):
-                pb = act.repeat_interleave(K - 1)
-                pl = others[k].repeat(len(act))
-                pk = torch.full_like(pl, k)
-                new = new_messages(beliefs, pb, pk, pl)
-                old = messages[pb, pk, pl]
+                new = sender_messages(beliefs, act, k)
+                old = messages[act, k]
                 upd = damping * old + (1.0 - damping) * new if damping > 0 else new
-                messages[pb, pk, pl] = upd
-                beliefs[pb, pl] += upd - old
-                res.scatter_reduce_(0, pb, (upd - old).abs().amax(dim=1), reduce="amax")
-        residual[act] = res[act]
+                delta = upd - old
+                messages[act, k] = upd
+                beliefs[act] += delta
+                res = torch.maximum(res, delta.abs().amax(dim=(1, 2)))
+        residual[act] = res
         iterations[act] += 1
-        beliefs_now = beliefs
-        dec = beliefs_now[act].argmax(dim=2)
+        dec = beliefs[act].argmax(dim=2)
         sc = _score(act, dec)
         better = sc > best_score[act]
         upd_b = act[better]
         best_score[upd_b] = sc[better]
         best_labels[upd_b] = dec[better]
-        best_beliefs[upd_b] = beliefs_now[upd_b]
+        best_beliefs[upd_b] = beliefs[upd_b]
         same = (dec == last_labels[act]).all(dim=1)
         stable[act] = torch.where(same, stable[act] + 1, torch.zeros_like(stable[act]))
         last_labels[act] = dec
-        done = act[(res[act] < tol) | (stable[act] >= patience)]
-        converged[done] = True
+        done = act[(res < tol) | (stable[act] >= patience)]
+        converged[act[res < tol]] = True
         active[done] = False
-        logger.debug("LBP iteration %d: residual %s", it + 1, residual.tolist())
+        logger.debug("LBP sweep %d: residual %s", it + 1, residual.tolist())
 
     last = torch.where(state_mask, unary + messages.sum(dim=1), torch.full_like(unary, NEG))
     beliefs = torch.where(state_mask, best_beliefs, torch.full_like(best_beliefs, NEG))

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .dense import dense_labels
 from .errors import MeshError, PGSEError, ResourceError
 from .geodesics import BACKENDS, GeodesicSolver
 from .lbp import NEG, max_product_lbp, parse_memory
@@ -102,6 +103,8 @@ class MatchResult:
         info: iterations, convergence, sizes, repairs, memory.
         timings: seconds per stage.
         name: the data mesh's name.
+        dense: ``(N_Z,) int64`` model vertex for every original data vertex (``dense=True``).
+        dense_confidence: ``(N_Z,) float32`` in [0, 1] (see :mod:`pgse_torch.dense`).
     """
 
     markers: np.ndarray
@@ -128,7 +131,7 @@ class MatchResult:
 
 _SETTINGS = (
     "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
-    "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor",
+    "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau",
 )
 
 
@@ -154,7 +157,7 @@ class PGSEMatcher(nn.Module):
         sigma_floor: lower bound of sigma_kl (normalized units).
         sigma_k: the geodesic-signature term's sigma (default 0.05).
         damping, tol, max_iter, schedule: LBP schedule (see :mod:`pgse_torch.lbp`;
-            defaults: no damping, tol 1e-3 log units, 100 sweeps, sequential).
+            defaults: damping 0.5, tol 1e-3 log units, 100 sweeps, patience 5, sequential).
         max_memory: budget of an LBP step's working memory ("512MB").
         kernel: "auto" (torch.compile where available), "compiled", "eager".
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -163,6 +166,8 @@ class PGSEMatcher(nn.Module):
         radius_factor: round-2 radius as a fraction of the mean distance between
             neighbouring model samples (paper 1/2).
         max_domain: cap on the round-2 domain size (nearest vertices kept).
+        dense: also label every data vertex (:mod:`pgse_torch.dense`).
+        dense_tau: width of the dense labels' weight toward near markers.
     """
 
     geodesics: torch.Tensor
@@ -188,7 +193,7 @@ class PGSEMatcher(nn.Module):
         sigma_ratio: float = 0.1,
         sigma_floor: float = 1e-3,
         sigma_k: float = 0.05,
-        damping: float = 0.0,
+        damping: float = 0.5,
         tol: float = 1e-3,
         max_iter: int = 100,
         patience: int = 5,
@@ -198,8 +203,10 @@ class PGSEMatcher(nn.Module):
         geodesic_backend: str = "exact",
         seed: int = 0,
         refine: bool = True,
-        max_domain: int = 64,
+        max_domain: int = 32,
         radius_factor: float = 0.5,
+        dense: bool = True,
+        dense_tau: float = 0.15,
     ):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
@@ -239,6 +246,8 @@ class PGSEMatcher(nn.Module):
         self.refine = bool(refine)
         self.max_domain = int(max_domain)
         self.radius_factor = float(radius_factor)
+        self.dense = bool(dense)
+        self.dense_tau = float(dense_tau)
         self._build_derived()
 
     # ------------------------------------------------------------------ state
@@ -470,6 +479,15 @@ class PGSEMatcher(nn.Module):
 
         out = []
         model_index = self.model_index.numpy()
+        dense = []
+        for i, p in enumerate(preps):
+            if self.dense:
+                lab, dconf = dense_labels(torch.from_numpy(p.fields), G[v2[i]], tau=self.dense_tau)
+                to_w = p.prepared.to_working
+                dense.append((model_index[lab.numpy()[to_w]].astype(np.int64), dconf.numpy()[to_w]))
+            else:
+                dense.append((None, None))
+        t3 = time.perf_counter()
         for i, p in enumerate(preps):
             info = {
                 "data_vertices": p.prepared.num_original,
@@ -489,12 +507,13 @@ class PGSEMatcher(nn.Module):
             timings = dict(p.timings)
             timings["lbp_round1"] = (t1 - t0) / B
             timings["lbp_round2"] = (t2 - t1) / B
+            timings["dense"] = (t3 - t2) / B
             out.append(MatchResult(
                 markers=p.prepared.index[p.markers].astype(np.int64),
                 model_vertices=model_index[v2[i].numpy()].astype(np.int64),
                 confidence=conf[i].numpy().astype(np.float32),
                 round1_model_vertices=model_index[v1[i].numpy()].astype(np.int64),
-                info=info, timings=timings, name=p.name,
+                info=info, timings=timings, name=p.name, dense=dense[i][0], dense_confidence=dense[i][1],
             ))
         return out
 

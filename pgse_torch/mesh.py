@@ -599,13 +599,14 @@ def _collapse_ok(v, f, n, u_all, w_all, min_cos=0.2, min_quality=0.05):
     fn = np.where(fo == u_all[cand][:, None], w[:, None], fo)
 
     def geom(tri):
-        p = v[tri]
-        nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-        area2 = np.linalg.norm(nrm, axis=1)
-        perim2 = np.sum((p[:, [1, 2, 0]] - p) ** 2, axis=(1, 2))
+        p0, p1, p2 = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+        e0, e1, e2 = p1 - p0, p2 - p1, p0 - p2
+        nrm = np.cross(e0, -e2)
+        area2 = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
+        perim2 = np.einsum("ij,ij->i", e0, e0) + np.einsum("ij,ij->i", e1, e1) + np.einsum("ij,ij->i", e2, e2)
         return nrm, area2, np.sqrt(3) * area2 / np.maximum(perim2, 1e-300)
 
-    n_old, a_old, q_old = geom(fo)
+    n_old, a_old, q_old = (x[face[keep]] for x in geom(f))
     n_new, a_new, q_new = geom(fn)
     cosang = np.einsum("ij,ij->i", n_old, n_new) / np.maximum(a_old * a_new, 1e-300)
     bad = (cosang < min_cos) | (a_new <= 1e-12 * np.maximum(a_old, 1e-300)) | (q_new < np.minimum(min_quality, q_old))
@@ -666,16 +667,19 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int,
         if not allowed.any():
             break
         u_all, w_all, e_all = u_all[allowed], w_all[allowed], e_all[allowed]
-        ok = _collapse_ok(v, f, n, u_all, w_all)
-        if not ok.any():
-            break
-        u_all, w_all, e_all = u_all[ok], w_all[ok], e_all[ok]
         ph = np.concatenate([v[w_all], np.ones((len(w_all), 1))], 1)
         qs = q[u_all] + q[w_all]
         cost = np.einsum("ij,ijk,ik->i", ph, qs, ph)
         cost = cost + 1e-12 * np.sum((v[u_all] - v[w_all]) ** 2, 1)  # prefer short edges on flat parts
         order = np.argsort(cost, kind="stable")
         order = order[:max(1, int(candidate_fraction * len(order)))]
+        ok = _collapse_ok(v, f, n, u_all[order], w_all[order])
+        if not ok.any():
+            if candidate_fraction >= 1.0:
+                break
+            candidate_fraction = min(1.0, 2 * candidate_fraction)
+            continue
+        order = order[ok]
         need = n_alive - target_vertices
         marked = np.zeros(n, bool)
         indptr, indices = adj.indptr, adj.indices

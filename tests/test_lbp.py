@@ -64,18 +64,31 @@ def test_loopy_matches_reference(schedule, damping):
         assert abs(score(res.labels[0]) - float(res.score[0])) < 1e-2
 
 
-def test_chunking_is_bit_identical():
+@pytest.mark.parametrize("round2", [False, True])
+def test_chunking_is_bit_identical(round2):
     K, L = 8, 12
     edges = [(k, l) for k in range(K) for l in range(k + 1, K)]
     unary, a, b, D = random_problem(K, L, edges, seed=1, B=2)
-    base = max_product_lbp(unary, a, b, D, kernel="eager", max_memory="1GB")
-    fixed = 1 * 2 * K * K * L * 4 + 2 * 2 * K * L * 4 + 3 * 2 * K * K * 8
-    for chunk_pairs in (1, 3, 17):
-        per_pair = 4 * L * 4 + 24 + L * L * 4
-        res = max_product_lbp(unary, a, b, D, kernel="eager", max_memory=fixed + chunk_pairs * per_pair)
-        assert res.chunk_size == chunk_pairs
+    kw = {}
+    if round2:  # per-marker domains into a 30-vertex distance matrix
+        g = torch.Generator().manual_seed(1)
+        pts = torch.rand(30, 2, generator=g)
+        D = torch.cdist(pts, pts)
+        kw = dict(domains=torch.randint(0, 30, (2, K, L), generator=g))
+    base = max_product_lbp(unary, a, b, D, kernel="eager", max_memory="1GB", **kw)
+    assert base.chunk_size == 2 * K  # everything in one chunk
+    budget, seen = base.work_bytes, set()
+    while True:  # shrink the budget until it is refused; every run must give the same bits
+        try:
+            res = max_product_lbp(unary, a, b, D, kernel="eager", max_memory=budget, **kw)
+        except ResourceError:
+            break
+        assert res.work_bytes <= budget
         assert torch.equal(res.beliefs, base.beliefs)
         assert torch.equal(res.labels, base.labels)
+        seen.add(res.chunk_size)
+        budget = int(budget * 0.93)
+    assert 1 in seen and len(seen) >= 4, seen
 
 
 def test_batch_equals_single():
@@ -166,5 +179,6 @@ def test_compiled_kernel_matches_eager():
         comp = max_product_lbp(unary, a, b, D, kernel="compiled")
     except Exception as exc:  # no compiler on this machine: the "auto" path falls back
         pytest.skip(f"torch.compile unavailable: {exc}")
+    # bit-identical: "auto" switches kernels within a process without changing any label
     assert torch.equal(comp.labels, eager.labels)
-    assert torch.allclose(comp.beliefs, eager.beliefs, atol=1e-4)
+    assert torch.equal(comp.beliefs, eager.beliefs)
