@@ -17,7 +17,7 @@ beliefs are updated at once, a sweep costs one synchronous iteration and
 converges in several times fewer sweeps) or "synchronous" (flooding). Updates
 are damped in the log domain ``m <- damping * m_old + (1 - damping) * m_new``
 (default damping 0.5 in the matcher and here), each message normalized to a maximum of 0; a mesh stops when the largest change of its messages falls under
-``tol``, when its decoded labels have not changed for ``patience`` sweeps, or
+``tol``, when its best decoding has not improved for ``patience`` sweeps, or
 after ``max_iter`` sweeps; the result is the decoding with the best CRF score
 seen (the anytime answer for graphs where LBP oscillates). Meshes of a batch converge
 independently, so a batch gives the same result as one-by-one calls.
@@ -190,7 +190,7 @@ def max_product_lbp(
             "synchronous" (all messages from the previous iteration's beliefs).
         tol: convergence threshold on the largest message change (log units).
         max_iter: iteration (sweep) cap.
-        patience: also stop once the decoded labels have not changed for this many sweeps.
+        patience: also stop once the best decoding has not improved for this many sweeps.
         max_memory: budget for the step's working memory ("512MB", bytes, ...).
         kernel: "auto", "compiled" or "eager".
 
@@ -300,7 +300,6 @@ def max_product_lbp(
     best_score = torch.full((B,), -float("inf"), dtype=torch.float64)
     best_labels = torch.zeros(B, K, dtype=torch.int64)
     best_beliefs = torch.zeros(B, K, L, dtype=dtype)
-    last_labels = torch.full((B, K), -1, dtype=torch.int64)
     stable = torch.zeros(B, dtype=torch.int64)
 
     global _LARGE_CALLS
@@ -343,9 +342,8 @@ def max_product_lbp(
         best_score[upd_b] = sc[better]
         best_labels[upd_b] = dec[better]
         best_beliefs[upd_b] = beliefs[upd_b]
-        same = (dec == last_labels[act]).all(dim=1)
-        stable[act] = torch.where(same, stable[act] + 1, torch.zeros_like(stable[act]))
-        last_labels[act] = dec
+        # sweeps since the best decoding last improved (oscillating LBP stops here)
+        stable[act] = torch.where(better, torch.zeros_like(stable[act]), stable[act] + 1)
         done = act[(res < tol) | (stable[act] >= patience)]
         converged[act[res < tol]] = True
         active[done] = False
