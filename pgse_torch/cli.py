@@ -49,10 +49,12 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"data {result.name}: {i['data_vertices']} vertices ({i['data_working_vertices']} used), "
         f"model {i['model_working_vertices']} vertices used, K={i['K']} markers, L={i['L']} samples",
         f"time: template {template_s:.2f}s, prepare {t['prepare']:.2f}s, geodesics {t['geodesics']:.2f}s, "
-        f"LBP round 1 {t['lbp_round1']:.2f}s ({i['round1_iterations']} sweeps), "
-        f"round 2 {t['lbp_round2']:.2f}s ({i['round2_iterations']} sweeps), total {total_s:.2f}s",
+        f"LBP {t['lbp']:.2f}s (round 1 {i['round1_iterations']} sweeps, round 2 {i['round2_iterations']} sweeps), "
+        f"orientation check {t['orientation']:.2f}s{' (mirrored: searched again)' if i['orientation_searched'] else ''}, "
+        f"dense {t['dense']:.2f}s, total {total_s:.2f}s",
         f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
-        f"mean confidence {float(result.confidence.mean()):.3f}",
+        f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "
+        "(1: orientation kept, 0: mirrored)",
     ]
     return "\n".join(lines)
 

@@ -33,6 +33,7 @@ from .errors import MeshError, PGSEError, ResourceError
 from .geodesics import BACKENDS, GeodesicSolver
 from .lbp import NEG, max_product_lbp, parse_memory
 from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh
+from .orientation import orientation_score, vertex_normals
 from .potentials import pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
 
@@ -105,6 +106,8 @@ class MatchResult:
         name: the data mesh's name.
         dense: ``(N_Z,) int64`` model vertex for every original data vertex (``dense=True``).
         dense_confidence: ``(N_Z,) float32`` in [0, 1] (see :mod:`pgse_torch.dense`).
+        orientation: fraction of marker triples whose sense of rotation the map keeps
+            (1: orientation-preserving, 0: mirrored, about 0.5: handedness uncertain).
     """
 
     markers: np.ndarray
@@ -116,6 +119,7 @@ class MatchResult:
     name: str = "<mesh>"
     dense: np.ndarray | None = None
     dense_confidence: np.ndarray | None = None
+    orientation: float = float("nan")
 
     def to_npz_dict(self) -> dict:
         out = {
@@ -131,7 +135,7 @@ class MatchResult:
 
 _SETTINGS = (
     "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
-    "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau",
+    "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau", "orientation",
 )
 
 
@@ -168,6 +172,9 @@ class PGSEMatcher(nn.Module):
         max_domain: cap on the round-2 domain size (nearest vertices kept).
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
+        orientation: "search" (default): a solution whose orientation score is under 0.5
+            (mirrored) is rejected and LBP searches again without the first solution's
+            round-1 samples, keeping whichever is better oriented; "report": only score it.
     """
 
     geodesics: torch.Tensor
@@ -207,6 +214,7 @@ class PGSEMatcher(nn.Module):
         radius_factor: float = 0.5,
         dense: bool = True,
         dense_tau: float = 0.15,
+        orientation: str = "search",
     ):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
@@ -248,6 +256,9 @@ class PGSEMatcher(nn.Module):
         self.radius_factor = float(radius_factor)
         self.dense = bool(dense)
         self.dense_tau = float(dense_tau)
+        if orientation not in ("search", "report"):
+            raise ValueError(f"orientation must be 'search' or 'report', got {orientation!r}")
+        self.orientation = orientation
         self._build_derived()
 
     # ------------------------------------------------------------------ state
@@ -457,24 +468,29 @@ class PGSEMatcher(nn.Module):
         lbp_kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory, kernel=self.kernel,
                       schedule=self.schedule, patience=self.patience)
 
-        # round 1: every marker's domain is the L model samples
         t0 = time.perf_counter()
-        unary1 = unary_log_potential(gX[S].expand(B, K, L), gz, self.sigma_k)
-        r1 = max_product_lbp(unary1, a, b, self.sample_geodesics, **lbp_kw)
-        best1 = r1.labels  # (B, K)
-        conf = torch.softmax(r1.beliefs, dim=2).gather(2, best1[..., None])[..., 0]
-        v1 = S[best1]  # (B, K) model working vertices
+        v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, lbp_kw)
         t1 = time.perf_counter()
-
-        # round 2: the model vertices within the radius of each round-1 solution
-        if self.refine:
-            dom, mask = self._round2_domains(v1)
-            unary2 = unary_log_potential(gX[dom], gz, self.sigma_k)
-            r2 = max_product_lbp(unary2, a, b, G, domains=dom, state_mask=mask, **lbp_kw)
-            best2 = r2.labels
-            v2 = dom.gather(2, best2[..., None])[..., 0]
-        else:
-            r2, v2, dom = None, v1, None
+        # handedness: a mirrored solution is rejected and searched again (orientation.py)
+        scores = np.array([self._orientation(p, v2[i]) for i, p in enumerate(preps)])
+        first_scores = scores.copy()
+        searched = np.zeros(B, bool)
+        if self.orientation == "search":
+            redo = torch.from_numpy(np.nonzero(scores < 0.5)[0])
+            if len(redo):
+                searched[redo.numpy()] = True
+                # exclude each marker's first round-1 sample, widen round 2 so markers on the
+                # symmetry axis can come back next to where they were
+                exclude = torch.ones(len(redo), K, L, dtype=torch.bool)
+                first = torch.nonzero(S[None, None, :] == v1[redo][..., None])  # (n, 3): mesh, marker, state
+                exclude[first[:, 0], first[:, 1], first[:, 2]] = False
+                w1, w2, wconf, q1, q2, wdom = self._solve(a[redo], b[redo], gz[redo], lbp_kw, state_mask1=exclude,
+                                                          radius_scale=2.0)
+                for j, i in enumerate(redo.tolist()):
+                    s2 = self._orientation(preps[i], w2[j])
+                    if s2 > scores[i]:
+                        scores[i] = s2
+                        v1[i], v2[i], conf[i] = w1[j], w2[j], wconf[j]
         t2 = time.perf_counter()
 
         out = []
@@ -503,10 +519,12 @@ class PGSEMatcher(nn.Module):
                 "lbp_chunk": r1.chunk_size,
                 "lbp_work_bytes": max(r1.work_bytes, r2.work_bytes if r2 is not None else 0),
                 "repairs": list(p.prepared.repairs),
+                "orientation_first": float(first_scores[i]),
+                "orientation_searched": bool(searched[i]),
             }
             timings = dict(p.timings)
-            timings["lbp_round1"] = (t1 - t0) / B
-            timings["lbp_round2"] = (t2 - t1) / B
+            timings["lbp"] = (t1 - t0) / B
+            timings["orientation"] = (t2 - t1) / B
             timings["dense"] = (t3 - t2) / B
             out.append(MatchResult(
                 markers=p.prepared.index[p.markers].astype(np.int64),
@@ -514,14 +532,47 @@ class PGSEMatcher(nn.Module):
                 confidence=conf[i].numpy().astype(np.float32),
                 round1_model_vertices=model_index[v1[i].numpy()].astype(np.int64),
                 info=info, timings=timings, name=p.name, dense=dense[i][0], dense_confidence=dense[i][1],
+                orientation=float(scores[i]),
             ))
         return out
 
-    def _round2_domains(self, v1: torch.Tensor):
+    def _solve(self, a, b, gz, lbp_kw, state_mask1=None, radius_scale=1.0):
+        """Both LBP rounds for a batch: returns v1, v2 (B, K) model working vertices, confidence, LBP results, domains."""
+        B, K = gz.shape
+        S = self.samples
+        L = len(S)
+        gX = self.signature
+        unary1 = unary_log_potential(gX[S].expand(B, K, L), gz, self.sigma_k)
+        r1 = max_product_lbp(unary1, a, b, self.sample_geodesics, state_mask=state_mask1, **lbp_kw)
+        best1 = r1.labels  # (B, K)
+        conf = torch.softmax(r1.beliefs, dim=2).gather(2, best1[..., None])[..., 0]
+        v1 = S[best1]
+        if not self.refine:
+            return v1, v1.clone(), conf, r1, None, None
+        dom, mask = self._round2_domains(v1, radius_scale)
+        unary2 = unary_log_potential(gX[dom], gz, self.sigma_k)
+        r2 = max_product_lbp(unary2, a, b, self.geodesics, domains=dom, state_mask=mask, **lbp_kw)
+        v2 = dom.gather(2, r2.labels[..., None])[..., 0]
+        return v1, v2, conf, r1, r2, dom
+
+    def _model_normals(self) -> np.ndarray:
+        if getattr(self, "_normals_cache", None) is None:
+            self._normals_cache = vertex_normals(self.model_vertices.double().numpy(), self.model_faces.numpy())
+        return self._normals_cache
+
+    def _orientation(self, prep: DataPrep, v2: torch.Tensor) -> float:
+        """Orientation score of one solution (1: orientation-preserving, 0: mirrored)."""
+        pm = prep.prepared
+        normals = vertex_normals(pm.vertices, pm.faces)
+        idx = v2.numpy()
+        return orientation_score(pm.vertices[prep.markers], normals[prep.markers],
+                                 self.model_vertices.double().numpy()[idx], self._model_normals()[idx], prep.dz)
+
+    def _round2_domains(self, v1: torch.Tensor, radius_scale: float = 1.0):
         """``(B, K, M)`` model vertices within the round-2 radius of each round-1 solution, and a mask."""
         sg = self.sample_geodesics.clone()
         sg.fill_diagonal_(float("inf"))
-        radius = self.radius_factor * float(sg.min(dim=1).values.mean())
+        radius = radius_scale * self.radius_factor * float(sg.min(dim=1).values.mean())
         rows = self.geodesics[v1.reshape(-1)]  # (B*K, N_X)
         inside = rows <= radius
         counts = inside.sum(1)

@@ -474,8 +474,9 @@ def _consistent(faces: np.ndarray, n: int) -> bool:
 def orient_faces(vertices: np.ndarray, faces: np.ndarray):
     """Make the winding consistent across each connected surface.
 
-    Returns ``(faces, orientable, n_flipped)``. On a closed surface the result
-    is outward (positive signed volume). Non-orientable input is returned as is.
+    Returns ``(faces, orientable, n_flipped)``. On a closed or nearly closed
+    surface (small holes) the result is outward (positive signed volume);
+    an open sheet keeps its given orientation. Non-orientable input is returned as is.
     """
     n = len(vertices)
     nf = len(faces)
@@ -520,15 +521,23 @@ def orient_faces(vertices: np.ndarray, faces: np.ndarray):
     orientable = _consistent(out, n)
     if not orientable:
         return faces, False, 0
-    # outward on closed components
-    if np.all(counts == 2):
-        for c in range(ncomp):
-            sel = comp == c
-            fv = vertices[out[sel]]
-            vol = np.einsum("ij,ij->i", fv[:, 0], np.cross(fv[:, 1], fv[:, 2])).sum()
-            if vol < 0:
-                out[sel] = out[sel][:, ::-1]
-                flip[sel] = ~flip[sel]
+    # outward on closed and nearly closed components (holes small against the surface:
+    # boundary length^2 < 0.05 area); an open sheet keeps the orientation it was given
+    bnd = edges[counts == 1]
+    for c in range(ncomp):
+        sel = comp == c
+        fv = vertices[out[sel]]
+        area = 0.5 * np.linalg.norm(np.cross(fv[:, 1] - fv[:, 0], fv[:, 2] - fv[:, 0]), axis=1).sum()
+        cverts = np.unique(out[sel])
+        cb = bnd[np.isin(bnd[:, 0], cverts)]
+        blen = np.linalg.norm(vertices[cb[:, 0]] - vertices[cb[:, 1]], axis=1).sum()
+        if blen * blen >= 0.05 * area:
+            continue
+        fv = fv - fv.reshape(-1, 3).mean(0)
+        vol = np.einsum("ij,ij->i", fv[:, 0], np.cross(fv[:, 1], fv[:, 2])).sum()
+        if vol < 0:
+            out[sel] = out[sel][:, ::-1]
+            flip[sel] = ~flip[sel]
     return out, True, int(flip.sum())
 
 

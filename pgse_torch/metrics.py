@@ -35,13 +35,15 @@ __all__ = [
 THRESHOLDS = np.linspace(0.0, 0.25, 51)
 
 
-def geodesic_errors(solver: GeodesicSolver, pred: np.ndarray, truth: np.ndarray, area: float | None = None) -> np.ndarray:
+def geodesic_errors(solver: GeodesicSolver, pred: np.ndarray, truth: np.ndarray, area: float | None = None,
+                    fields: dict | None = None) -> np.ndarray:
     """``(P,) float64``: geodesic distance on the target between ``pred`` and ``truth`` vertex ids, / sqrt(area).
 
     Args:
         solver: geodesics on the (full-resolution) target.
         pred, truth: ``(P,) int64`` target vertex ids.
         area: target surface area (computed from the solver's mesh if None).
+        fields: optional cache ``{vertex: (N,) distances}``, filled as sources are computed.
     """
     pred = np.asarray(pred, np.int64).reshape(-1)
     truth = np.asarray(truth, np.int64).reshape(-1)
@@ -51,9 +53,12 @@ def geodesic_errors(solver: GeodesicSolver, pred: np.ndarray, truth: np.ndarray,
         area = float(face_areas(solver.vertices, solver.faces).sum())
     out = np.empty(len(pred))
     uniq, inv = np.unique(truth, return_inverse=True)
+    fields = {} if fields is None else fields
     for i, t in enumerate(uniq):
         sel = inv == i
-        out[sel] = solver.distances(t)[pred[sel]]
+        if int(t) not in fields:
+            fields[int(t)] = solver.distances(t)
+        out[sel] = fields[int(t)][pred[sel]]
     return out / np.sqrt(area)
 
 
@@ -110,8 +115,9 @@ def feature_point_errors(solver: GeodesicSolver, pred: np.ndarray, truth: np.nda
     """
     pred = np.asarray(pred, np.int64)
     truth = np.asarray(truth, np.int64)
-    direct = geodesic_errors(solver, pred, truth, area)
-    swapped = geodesic_errors(solver, pred, truth[np.asarray(sym)], area)
+    cache: dict = {}
+    direct = geodesic_errors(solver, pred, truth, area, cache)
+    swapped = geodesic_errors(solver, pred, truth[np.asarray(sym)], area, cache)
     flipped = bool(swapped.mean() < direct.mean())
     return FeatureErrors(errors=swapped if flipped else direct, direct=direct, swapped=swapped, flipped=flipped)
 

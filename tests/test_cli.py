@@ -26,7 +26,7 @@ def test_match_writes_npz(tmp_path, capsys):
     assert r["confidence"].dtype == np.float32 and r["markers"].shape == (30,)
     assert r["model_vertices"].max() < model.num_vertices
     text = capsys.readouterr().out
-    assert "LBP round 1" in text and "peak RSS" in text
+    assert "LBP" in text and "orientation score" in text and "peak RSS" in text
 
 
 def test_bad_input_exit_2(tmp_path, capsys):

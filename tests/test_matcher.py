@@ -137,3 +137,27 @@ def test_settings_validated(hand_matcher):
         PGSEMatcher.from_state_dict(sd, geodesic_backend="magic")
     with pytest.raises(ValueError, match="max_memory"):
         PGSEMatcher.from_state_dict(sd, max_memory="lots")
+
+
+def test_orientation_kept_on_an_asymmetric_shape(hand_pair, hand_matcher):
+    _, data, _ = hand_pair
+    res = hand_matcher(data)
+    assert res.orientation > 0.9
+    assert not res.info["orientation_searched"]
+
+
+def test_mirrored_solution_is_detected():
+    from pgse_torch.orientation import orientation_score, vertex_normals
+
+    model, rx = hand(0.1)
+    data = bend(model, rx)
+    n = vertex_normals(data.vertices, data.faces)
+    nm = vertex_normals(model.vertices, model.faces)
+    ids = np.arange(0, model.num_vertices, 13)
+    dz = np.linalg.norm(rx[ids][:, None] - rx[ids][None], axis=2)
+    assert orientation_score(data.vertices[ids], n[ids], model.vertices[ids], nm[ids], dz) > 0.95
+    # the same correspondence into the model's mirror image (an oriented surface: reflected
+    # coordinates, reversed winding, so its normals are the reflected normals): every triple reverses
+    mirror = model.vertices * np.array([-1.0, 1.0, 1.0])
+    nmir = vertex_normals(mirror, model.faces[:, ::-1])
+    assert orientation_score(data.vertices[ids], n[ids], mirror[ids], nmir[ids], dz) < 0.05

@@ -144,3 +144,17 @@ def test_prepare_with_target_maps_every_vertex():
     dist = np.linalg.norm(p.vertices[p.to_working] - m.vertices, axis=1)
     assert dist.max() < 0.6
     assert np.array_equal(p.index, np.arange(m.num_vertices)[p.index])
+
+
+def test_inward_closed_mesh_is_turned_outward():
+    m = sphere(2)
+    p = prepare_mesh(Mesh(m.vertices, m.faces[:, ::-1], "inward"))
+    assert any("re-oriented" in r for r in p.repairs)
+    assert trimesh.Trimesh(p.vertices, p.faces, process=False).volume > 0
+
+
+def test_open_sheet_keeps_its_orientation():
+    m, _ = hand(0.2)
+    for faces in (m.faces, m.faces[:, ::-1]):
+        p = prepare_mesh(Mesh(m.vertices, faces, "sheet"))
+        assert np.array_equal(p.faces, faces)
