@@ -1,6 +1,7 @@
 """The ``pgse`` command line.
 
-``pgse match MODEL DATA -o result.npz`` and ``pgse demo``. Exit codes: 0 on
+``pgse match MODEL DATA -o result.npz``, ``pgse label --template T --input DIR --output DIR``
+and ``pgse demo``. Exit codes: 0 on
 success, 2 on bad input (one line on stderr), 1 on any other failure.
 """
 
@@ -112,6 +113,20 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_label(args) -> int:
+    from .labels import label_dataset
+
+    kw = _matcher_kwargs(args)
+    tk = {k: kw.pop(k) for k in ("num_model_samples", "model_target_vertices", "template_backend")}
+    summary = label_dataset(args.template, args.input, args.output, workers=args.workers, vts=args.vts,
+                            progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": args.cache_dir})
+    print(f"done {summary['done']}, skipped {summary['skipped']}, failed {summary['failed']}, "
+          f"{summary['time_s']:.1f}s; manifest {summary['manifest']}")
+    for src, why in summary["failures"]:
+        print(f"failed: {src}: {why}")
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of ``pgse``; returns the exit code."""
     parser = argparse.ArgumentParser(prog="pgse", description="PGSE correspondences between non-rigid meshes")
@@ -127,13 +142,21 @@ def main(argv=None) -> int:
     d.add_argument("--samples", "-l", type=int, default=120)
     d.add_argument("--kernel", choices=["auto", "compiled", "eager"], default="auto")
     d.add_argument("-v", "--verbose", action="store_true")
+    lp = sub.add_parser("label", help="label every mesh of a folder or manifest against a template (resumable)")
+    lp.add_argument("--template", required=True, help="template mesh, or a matcher saved as .pt")
+    lp.add_argument("--input", required=True, help="folder of meshes (recursive) or manifest (one path per line)")
+    lp.add_argument("--output", required=True, help="output folder (npz per mesh, manifest.jsonl)")
+    lp.add_argument("--workers", type=int, default=1, help="worker processes (default %(default)s)")
+    lp.add_argument("--vts", action="store_true", help="also write .vts files (1-based template indices)")
+    lp.add_argument("--no-progress", action="store_true")
+    _add_matcher_options(lp)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
     from .errors import MeshError, PGSEError, ResourceError
 
     try:
-        return {"match": _cmd_match, "demo": _cmd_demo}[args.command](args)
+        return {"match": _cmd_match, "demo": _cmd_demo, "label": _cmd_label}[args.command](args)
     except (MeshError, ResourceError) as exc:
         print(f"pgse: error: {exc}", file=sys.stderr)
         return 2

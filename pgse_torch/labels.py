@@ -1,0 +1,292 @@
+"""Correspondence labels for learning: a per-sample labeller and whole-dataset labelling.
+
+Label format (one ``.npz`` per mesh, what loaders of this field consume):
+
+* ``labels (N,) int64``: template vertex for every vertex of the mesh (dense);
+* ``confidence (N,) float32`` in [0, 1]; the validity mask is ``confidence >= threshold``;
+* ``markers (K,) int64``, ``model_vertices (K,) int64``, ``marker_confidence (K,) float32``: the
+  PGSE markers and their matches; ``orientation ()`` float32: the handedness score.
+
+Optionally the ``.vts`` convention of remeshed correspondence datasets (FAUST_r,
+SCAPE_r): one template vertex index per line, 1-based (:func:`write_vts`).
+
+Every file is written atomically (a temporary file in the same folder, then
+``os.replace``), so an interrupted run never leaves a half-written label, and
+several DataLoader workers may write the same cache entry at once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .errors import PGSEError
+from .matcher import MatchResult, PGSEMatcher, as_mesh
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["CorrespondenceLabeller", "label_dataset", "write_vts", "read_vts", "save_labels", "load_labels",
+           "MESH_SUFFIXES", "template_key"]
+
+MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl", ".glb", ".gltf")
+
+
+def _atomic_write(path: Path, write) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def save_labels(path, result: MatchResult) -> None:
+    """Write a result's labels as ``.npz`` (atomically)."""
+    arrays = {
+        "labels": result.dense.astype(np.int64),
+        "confidence": result.dense_confidence.astype(np.float32),
+        "markers": result.markers.astype(np.int64),
+        "model_vertices": result.model_vertices.astype(np.int64),
+        "marker_confidence": result.confidence.astype(np.float32),
+        "orientation": np.float32(result.orientation),
+    }
+
+    def write(tmp):
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+
+    _atomic_write(Path(path), write)
+
+
+def load_labels(path, threshold: float = 0.5) -> dict:
+    """Read labels written by :func:`save_labels`; adds ``valid = confidence >= threshold``."""
+    with np.load(path) as z:
+        out = {k: z[k] for k in z.files}
+    out["valid"] = out["confidence"] >= threshold
+    return out
+
+
+def write_vts(path, labels: np.ndarray) -> None:
+    """``.vts``: one template vertex index per line, 1-based (FAUST_r / SCAPE_r convention)."""
+    text = "\n".join(str(int(i) + 1) for i in np.asarray(labels).reshape(-1)) + "\n"
+    _atomic_write(Path(path), lambda tmp: Path(tmp).write_text(text))
+
+
+def read_vts(path) -> np.ndarray:
+    """Inverse of :func:`write_vts`: 0-based ``(N,) int64``."""
+    return np.loadtxt(path, dtype=np.int64, ndmin=1) - 1
+
+
+def template_key(matcher: PGSEMatcher) -> str:
+    """Hash of the template tensors and the settings that change labels."""
+    h = hashlib.sha1()
+    for name in ("geodesics", "samples", "model_index", "model_faces"):
+        h.update(getattr(matcher, name).numpy().tobytes())
+    settings = {k: v for k, v in matcher.settings().items() if k not in ("max_memory", "kernel")}
+    h.update(json.dumps(settings, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+class CorrespondenceLabeller:
+    """Dense correspondence labels against one template, for ``Dataset.__getitem__`` or a transform.
+
+    Pickles as the matcher's state dict (no recomputation of the template in
+    ``DataLoader`` workers). With ``cache_dir``, labels are stored per mesh
+    content, template and settings, so a second epoch or run reads them.
+
+    Args:
+        matcher: the template's :class:`PGSEMatcher`.
+        cache_dir: folder of cached labels (None: no cache).
+        threshold: confidence at or above which a label is valid.
+
+    Calling it with a mesh (path, :class:`~pgse_torch.Mesh`, trimesh, ``(vertices, faces)``)
+    returns ``{"labels": (N,) int64, "confidence": (N,) float32, "valid": (N,) bool,
+    "orientation": float}`` as torch tensors.
+    """
+
+    def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5):
+        self.matcher = matcher
+        self.cache_dir = Path(cache_dir) if cache_dir is not None else None
+        self.threshold = float(threshold)
+        self._key = template_key(matcher)
+
+    def __getstate__(self):
+        return {"state": self.matcher.state_dict(), "cache_dir": self.cache_dir, "threshold": self.threshold,
+                "key": self._key}
+
+    def __setstate__(self, s):
+        self.matcher = PGSEMatcher.from_state_dict(s["state"])
+        self.cache_dir, self.threshold, self._key = s["cache_dir"], s["threshold"], s["key"]
+
+    def cache_path(self, mesh) -> Path | None:
+        if self.cache_dir is None:
+            return None
+        h = hashlib.sha1((mesh.content_hash() + self._key).encode()).hexdigest()
+        return self.cache_dir / h[:2] / f"{h}.npz"
+
+    def label(self, data) -> dict:
+        """Labels as numpy arrays (see the class docstring)."""
+        mesh = as_mesh(data)
+        path = self.cache_path(mesh)
+        if path is not None and path.exists():
+            try:
+                return load_labels(path, self.threshold)
+            except Exception as exc:  # unreadable cache entry: recompute
+                logger.warning("ignoring unreadable label cache %s (%s)", path, exc)
+        result = self.matcher(mesh)
+        if path is not None:
+            save_labels(path, result)
+        return {"labels": result.dense, "confidence": result.dense_confidence,
+                "valid": result.dense_confidence >= self.threshold, "markers": result.markers,
+                "model_vertices": result.model_vertices, "marker_confidence": result.confidence,
+                "orientation": np.float32(result.orientation)}
+
+    def __call__(self, data) -> dict:
+        out = self.label(data)
+        return {"labels": torch.from_numpy(np.asarray(out["labels"], np.int64)),
+                "confidence": torch.from_numpy(np.asarray(out["confidence"], np.float32)),
+                "valid": torch.from_numpy(np.asarray(out["valid"], bool)),
+                "orientation": float(out["orientation"])}
+
+
+# --------------------------------------------------------------------------- dataset labelling
+
+
+def _list_inputs(inputs) -> list[Path]:
+    p = Path(inputs)
+    if p.is_dir():
+        return sorted(q for q in p.rglob("*") if q.suffix.lower() in MESH_SUFFIXES and q.is_file())
+    if p.is_file() and p.suffix.lower() not in MESH_SUFFIXES:  # a manifest: one path per line
+        base = p.parent
+        lines = [ln.strip() for ln in p.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+        return [Path(ln) if os.path.isabs(ln) else base / ln for ln in lines]
+    if p.is_file():
+        return [p]
+    raise FileNotFoundError(f"{inputs}: neither a folder of meshes nor a manifest file")
+
+
+def _output_for(src: Path, root: Path | None, out_dir: Path) -> Path:
+    rel = src.relative_to(root) if root is not None and src.is_relative_to(root) else Path(src.name)
+    return out_dir / rel.with_suffix(".npz")
+
+
+_W_MATCHER: PGSEMatcher | None = None
+
+
+def _init_label_worker(template_path: str, threads: int):
+    global _W_MATCHER
+    torch.set_num_threads(threads)
+    _W_MATCHER = PGSEMatcher.load(template_path)
+
+
+def _label_one(src: str, out: str, vts: bool) -> dict:
+    """Label one mesh in a worker; never raises for bad input (returns a failure record)."""
+    t0 = time.perf_counter()
+    try:
+        result = _W_MATCHER(as_mesh(src))
+        save_labels(out, result)
+        if vts:
+            write_vts(Path(out).with_suffix(".vts"), result.dense)
+        return {"input": src, "output": out, "status": "done", "time_s": round(time.perf_counter() - t0, 3),
+                "mean_confidence": float(result.dense_confidence.mean()), "orientation": result.orientation,
+                "vertices": int(result.info["data_vertices"])}
+    except (PGSEError, OSError, ValueError) as exc:
+        return {"input": src, "output": out, "status": "failed", "time_s": round(time.perf_counter() - t0, 3),
+                "error": str(exc)}
+
+
+def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool = False, progress: bool = True,
+                  matcher_kwargs: dict | None = None, manifest_name: str = "manifest.jsonl") -> dict:
+    """Label every mesh of a folder or manifest against one template.
+
+    Resumable: meshes whose output exists are skipped. Every output is written
+    atomically. A bad mesh is recorded as failed (file and reason) and the run
+    goes on. Each run appends one JSON line per mesh to ``output_dir/manifest.jsonl``
+    (status done / skipped / failed, time, mean confidence).
+
+    Args:
+        template: template mesh (path, Mesh, ...) or a saved matcher (``.pt``) or a :class:`PGSEMatcher`.
+        inputs: a folder (searched recursively for mesh files) or a manifest (one path per line).
+        output_dir: where the ``.npz`` labels (and ``.vts`` with ``vts=True``) go, mirroring the input tree.
+        workers: processes on this machine (each loads the template's tensors, no recomputation).
+        matcher_kwargs: for :meth:`PGSEMatcher.from_mesh` when ``template`` is a mesh.
+
+    Returns:
+        Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "time_s", "manifest"}``.
+    """
+    t0 = time.perf_counter()
+    out_dir = Path(output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    template_path = out_dir / "template.pt"
+    if isinstance(template, PGSEMatcher):
+        matcher = template
+    elif isinstance(template, (str, os.PathLike)) and str(template).endswith(".pt"):
+        matcher = PGSEMatcher.load(template)
+    else:
+        matcher = PGSEMatcher.from_mesh(template, progress=progress, **(matcher_kwargs or {}))
+    if not template_path.exists() or template_key(PGSEMatcher.load(template_path)) != template_key(matcher):
+        matcher.save(template_path)
+    srcs = _list_inputs(inputs)
+    root = Path(inputs) if Path(inputs).is_dir() else None
+    manifest = out_dir / manifest_name
+    todo, records = [], []
+    for s in srcs:
+        o = _output_for(s, root, out_dir)
+        if o.exists():
+            records.append({"input": str(s), "output": str(o), "status": "skipped"})
+        else:
+            todo.append((str(s), str(o)))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo), unit="mesh", desc="labelling", smoothing=0.1)
+    with open(manifest, "a") as mf:
+        for r in records:
+            mf.write(json.dumps(r) + "\n")
+        mf.flush()
+
+        def record(r):
+            records.append(r)
+            mf.write(json.dumps(r) + "\n")
+            mf.flush()
+            if r["status"] == "failed":
+                logger.warning("%s: %s", r["input"], r["error"])
+            if bar is not None:
+                bar.update(1)
+
+        if workers <= 1:
+            _init_label_worker(str(template_path), torch.get_num_threads())
+            for s, o in todo:
+                record(_label_one(s, o, vts))
+        else:
+            import multiprocessing as mp
+
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_label_worker,
+                                     initargs=(str(template_path), threads)) as pool:
+                futures = [pool.submit(_label_one, s, o, vts) for s, o in todo]
+                for fut in as_completed(futures):
+                    record(fut.result())
+    if bar is not None:
+        bar.close()
+    summary = {
+        "done": sum(r["status"] == "done" for r in records),
+        "skipped": sum(r["status"] == "skipped" for r in records),
+        "failed": sum(r["status"] == "failed" for r in records),
+        "failures": [(r["input"], r["error"]) for r in records if r["status"] == "failed"],
+        "time_s": time.perf_counter() - t0,
+        "manifest": str(manifest),
+    }
+    return summary

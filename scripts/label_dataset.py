@@ -1,0 +1,14 @@
+"""Label a dataset against a template: the same as ``pgse label`` (see ``--help``).
+
+    python scripts/label_dataset.py --template template.ply --input scans/ --output labels/ --workers 2
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pgse_torch.cli import main  # noqa: E402
+
+if __name__ == "__main__":
+    sys.exit(main(["label", *sys.argv[1:]]))

@@ -1,0 +1,153 @@
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from pgse_torch import PGSEMatcher
+from pgse_torch.labels import CorrespondenceLabeller, label_dataset, load_labels, read_vts, write_vts
+from pgse_torch.synthetic import bend, hand
+
+SMALL = dict(num_model_samples=20, num_markers=10, workers=1)
+
+
+@pytest.fixture(scope="module")
+def small_matcher():
+    return PGSEMatcher.from_mesh(hand(0.2)[0], **SMALL)
+
+
+def make_folder(root: Path, n: int, bad: bool = True, spacing: float = 0.2):
+    root.mkdir(parents=True, exist_ok=True)
+    for i in range(n):
+        m, r = hand(spacing - 0.005 * (i % 4), jitter=0.2, seed=i)
+        b = bend(m, r, finger_radius=0.6 + 0.1 * i)
+        sub = root / ("a" if i % 2 else "b")
+        sub.mkdir(exist_ok=True)
+        trimesh.Trimesh(b.vertices, b.faces, process=False).export(sub / f"m{i:02d}.ply")
+    if bad:
+        (root / "broken.off").write_text("OFF\n3 1 0\n0 0 0\n")
+    return root
+
+
+def test_labeller_dense_and_cache(tmp_path, small_matcher):
+    m, r = hand(0.15, jitter=0.2, seed=5)
+    data = bend(m, r)
+    lab = CorrespondenceLabeller(small_matcher, cache_dir=tmp_path / "cache", threshold=0.3)
+    out = lab(data)
+    assert out["labels"].shape == (m.num_vertices,) and out["labels"].dtype == torch.int64
+    assert out["confidence"].dtype == torch.float32 and out["valid"].dtype == torch.bool
+    assert int(out["labels"].max()) < small_matcher.model_num_original
+    files = list((tmp_path / "cache").rglob("*.npz"))
+    assert len(files) == 1
+    again = lab(data)  # read from the cache
+    assert torch.equal(again["labels"], out["labels"]) and torch.equal(again["valid"], out["valid"])
+    clone = pickle.loads(pickle.dumps(lab))  # what a DataLoader worker gets
+    assert torch.equal(clone(data)["labels"], out["labels"])
+
+
+class MeshDS(torch.utils.data.Dataset):
+    """What a user writes: (vertices, faces, labels, confidence) per mesh."""
+
+    def __init__(self, meshes, labeller):
+        self.meshes, self.labeller = meshes, labeller
+
+    def __len__(self):
+        return len(self.meshes)
+
+    def __getitem__(self, i):
+        m = self.meshes[i]
+        lab = self.labeller(m)
+        return {"vertices": torch.from_numpy(m.vertices), "faces": torch.from_numpy(m.faces),
+                "labels": lab["labels"], "confidence": lab["confidence"], "valid": lab["valid"]}
+
+
+def test_labeller_in_dataloader_workers(tmp_path, small_matcher):
+    meshes = []
+    for i in range(4):
+        m, r = hand(0.2, jitter=0.2, seed=i)
+        meshes.append(bend(m, r))
+    lab = CorrespondenceLabeller(small_matcher)
+    # spawn: the dataset (and the labeller in it) is pickled into each worker
+    dl = torch.utils.data.DataLoader(MeshDS(meshes, lab), batch_size=None, num_workers=2, multiprocessing_context="spawn")
+    got = [b["labels"] for b in dl]
+    want = [lab(m)["labels"] for m in meshes]
+    assert all(torch.equal(g, w) for g, w in zip(got, want))
+
+
+def test_vts_round_trip(tmp_path):
+    labels = np.array([0, 5, 2, 7])
+    write_vts(tmp_path / "x.vts", labels)
+    assert (tmp_path / "x.vts").read_text().split() == ["1", "6", "3", "8"]
+    assert np.array_equal(read_vts(tmp_path / "x.vts"), labels)
+
+
+def test_label_dataset_resumable_with_failures(tmp_path, small_matcher):
+    src = make_folder(tmp_path / "in", 4)
+    out = tmp_path / "out"
+    s1 = label_dataset(small_matcher, src, out, progress=False, vts=True)
+    assert s1["done"] == 4 and s1["failed"] == 1 and s1["skipped"] == 0
+    assert "broken.off" in s1["failures"][0][0]
+    assert (out / "a" / "m01.npz").exists() and (out / "a" / "m01.vts").exists()
+    lab = load_labels(out / "a" / "m01.npz")
+    assert lab["labels"].dtype == np.int64 and lab["valid"].dtype == bool
+    s2 = label_dataset(small_matcher, src, out, progress=False)
+    assert s2["done"] == 0 and s2["skipped"] == 4 and s2["failed"] == 1
+    lines = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
+    assert {x["status"] for x in lines} == {"done", "failed", "skipped"}
+    assert not list(out.rglob(".*tmp*"))
+
+
+def test_two_workers_equal_one(tmp_path, small_matcher):
+    src = make_folder(tmp_path / "in", 4, bad=False)
+    label_dataset(small_matcher, src, tmp_path / "o1", progress=False, workers=1)
+    label_dataset(small_matcher, src, tmp_path / "o2", progress=False, workers=2)
+    for f in sorted((tmp_path / "o1").rglob("m*.npz")):
+        a, b = load_labels(f), load_labels(tmp_path / "o2" / f.relative_to(tmp_path / "o1"))
+        assert np.array_equal(a["labels"], b["labels"]) and np.array_equal(a["confidence"], b["confidence"])
+
+
+KILL_RUN = r"""
+import sys
+from pgse_torch.labels import label_dataset
+label_dataset(sys.argv[1], sys.argv[2], sys.argv[3], progress=False)
+"""
+
+
+@pytest.mark.slow
+def test_sigkill_and_restart_loses_nothing(tmp_path, small_matcher):
+    src = make_folder(tmp_path / "in", 16, bad=False, spacing=0.1)
+    tpl = tmp_path / "template.pt"
+    small_matcher.save(tpl)
+    ref = tmp_path / "ref"
+    label_dataset(str(tpl), src, ref, progress=False)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    rng = np.random.default_rng(0)
+    kills = 0
+    for attempt in range(20):
+        p = subprocess.Popen([sys.executable, "-c", KILL_RUN, str(tpl), str(src), str(out)], env=env)
+        try:
+            p.wait(timeout=float(rng.uniform(3.0, 5.0)))
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGKILL)
+            p.wait()
+            kills += 1
+        if p.returncode == 0:
+            break
+    else:
+        subprocess.run([sys.executable, "-c", KILL_RUN, str(tpl), str(src), str(out)], env=env, check=True)
+    assert kills >= 2, "the run finished before it could be killed: make it longer"
+    want = sorted(f.relative_to(ref) for f in ref.rglob("m*.npz"))
+    got = sorted(f.relative_to(out) for f in out.rglob("m*.npz"))
+    assert got == want
+    for f in want:
+        assert (ref / f).read_bytes() == (out / f).read_bytes()
+    assert not [f for f in out.rglob("*") if "tmp" in f.name]
