@@ -312,6 +312,7 @@ def prepare_mesh(
     *,
     min_vertices: int = 4,
     keep_components: str = "largest",
+    min_component_fraction: float = 0.5,
 ) -> PreparedMesh:
     """Check and clean a mesh, then simplify it to ``target_vertices`` if it has more.
 
@@ -319,7 +320,8 @@ def prepare_mesh(
     duplicate faces dropped, unreferenced vertices dropped, bow-tie vertices
     split (every copy keeps the original id), all components but the largest
     (by area) dropped (their vertices are labelled through the nearest kept
-    vertex), face orientation made consistent (and outward on closed surfaces).
+    vertex; refused if the largest holds less than ``min_component_fraction`` of
+    the area), face orientation made consistent (and outward on closed surfaces).
 
     Refused with :class:`MeshError`: no vertices or faces, non-finite
     coordinates, face indices out of range, all vertices on one point or line
@@ -414,6 +416,9 @@ def prepare_mesh(
         frac = 1.0 - carea[best] / carea.sum()
         if keep_components != "largest":
             raise MeshError(name, f"mesh has {len(ucomp)} connected components")
+        if frac > 1.0 - min_component_fraction:
+            raise MeshError(name, f"mesh is in {len(ucomp)} pieces and the largest has only {100 * (1 - frac):.0f}% "
+                                  f"of the area (at least {100 * min_component_fraction:.0f}% needed)")
         _repair(report, name, f"kept the largest of {len(ucomp)} connected components, dropped {100 * frac:.1f}% of the area")
         f = f[fcomp == best]
 

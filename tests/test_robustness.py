@@ -85,7 +85,10 @@ def case_files():
     cases["on_a_line"] = (off_text(line, [[0, 1, 2], [2, 3, 4], [3, 4, 5]]), "refuse", "positive area")
     # holes take most of the area: keep one face in five
     rng = np.random.default_rng(0)
-    cases["mostly_holes"] = (off_text(v, f[rng.random(len(f)) < 0.2]), "any", "")
+    cases["mostly_holes"] = (off_text(v, f[rng.random(len(f)) < 0.2]), "refuse", "pieces")
+    # one big hole: the lower palm and the thumb cut away (half the area), the rest still connected
+    keep = v[f].mean(1)[:, 1] > 1.0
+    cases["big_hole"] = (off_text(v, f[keep]), "ok", "")
     return cases
 
 
