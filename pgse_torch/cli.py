@@ -85,10 +85,10 @@ def _cmd_match(args) -> int:
 def _cmd_demo(args) -> int:
     import numpy as np
 
-    from .matcher import PGSEMatcher
-    from .synthetic import bend, ground_truth, hand
     from .geodesics import GeodesicSolver
+    from .matcher import PGSEMatcher
     from .mesh import face_areas
+    from .synthetic import bend, ground_truth, hand
 
     model, rest_x = hand(0.1, name="hand-model")
     data0, rest_z = hand(0.075, jitter=0.3, seed=1, name="hand-data")

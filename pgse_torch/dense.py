@@ -15,7 +15,6 @@ small where no model vertex fits (a wrong marker nearby, missing data).
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 __all__ = ["dense_labels"]

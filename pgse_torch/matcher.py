@@ -31,7 +31,7 @@ from torch import nn
 from .dense import dense_labels
 from .errors import MeshError, PGSEError, ResourceError
 from .geodesics import BACKENDS, GeodesicSolver
-from .lbp import NEG, max_product_lbp, parse_memory
+from .lbp import max_product_lbp, parse_memory
 from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh
 from .orientation import orientation_score, vertex_normals
 from .potentials import pairwise_coefficients, unary_log_potential
@@ -459,7 +459,6 @@ class PGSEMatcher(nn.Module):
         B = len(preps)
         dtype = self.geodesics.dtype
         G = self.geodesics
-        gX = self.signature
         S = self.samples
         L = len(S)
         dz = torch.from_numpy(np.stack([p.dz for p in preps])).to(dtype)

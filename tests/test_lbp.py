@@ -182,3 +182,25 @@ def test_compiled_kernel_matches_eager():
     # bit-identical: "auto" switches kernels within a process without changing any label
     assert torch.equal(comp.labels, eager.labels)
     assert torch.equal(comp.beliefs, eager.beliefs)
+
+
+def test_auto_falls_back_to_eager_when_compilation_fails(monkeypatch, caplog):
+    import pgse_torch.lbp as lbp
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no C++ compiler")
+
+    monkeypatch.setattr(lbp, "_COMPILED", broken)
+    monkeypatch.setattr(lbp, "_COMPILE_FAILED", False)
+    monkeypatch.setattr(lbp, "AUTO_COMPILE_MIN_WORK", 0)
+    monkeypatch.setattr(lbp, "AUTO_COMPILE_AFTER", 0)
+    monkeypatch.delenv("PGSE_KERNEL", raising=False)
+    K, L = 5, 6
+    edges = [(k, l) for k in range(K) for l in range(k + 1, K)]
+    unary, a, b, D = random_problem(K, L, edges, seed=9)
+    res = max_product_lbp(unary, a, b, D, kernel="auto")
+    assert "eager LBP kernel" in caplog.text
+    ref = max_product_lbp(unary, a, b, D, kernel="eager")
+    assert torch.equal(res.labels, ref.labels) and torch.equal(res.beliefs, ref.beliefs)
+    with pytest.raises(RuntimeError, match="compiler"):
+        max_product_lbp(unary, a, b, D, kernel="compiled")

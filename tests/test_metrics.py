@@ -3,8 +3,15 @@ import pytest
 
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.mesh import face_areas
-from pgse_torch.metrics import (cumulative_curve, feature_point_errors, geodesic_errors, read_sym_info, summarize,
-                                symmetry_permutation, voronoi_error)
+from pgse_torch.metrics import (
+    cumulative_curve,
+    feature_point_errors,
+    geodesic_errors,
+    read_sym_info,
+    summarize,
+    symmetry_permutation,
+    voronoi_error,
+)
 from pgse_torch.synthetic import hand
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from pgse_torch import MeshError, PGSEError, PGSEMatcher
+from pgse_torch import PGSEError, PGSEMatcher
 from pgse_torch import matcher as matcher_mod
 from pgse_torch.cli import main
 from pgse_torch.synthetic import bend, hand
