@@ -43,9 +43,32 @@ def corrs(dataset: str, name: str):
     return cls, pid, symmetry_permutation(len(pid), pairs)
 
 
+def dense_errors(X, Z, dense, area, n):
+    """Dense no-flip error at ``n`` farthest-point samples of the source (ids correspond within a class).
+
+    The samples are Euclidean farthest points (seeded); distances on the full-resolution target
+    are edge-graph Dijkstra (exact geodesics from 1,000 sources would take ~30 min per pair here;
+    the "dijkstra" backend's overestimate is reported in the README).
+    """
+    from scipy.sparse import csgraph
+
+    v = Z.vertices
+    rng = np.random.default_rng(0)
+    pick = [int(rng.integers(len(v)))]
+    d = np.linalg.norm(v - v[pick[0]], axis=1)
+    for _ in range(n - 1):
+        pick.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(v - v[pick[-1]], axis=1))
+    pick = np.asarray(pick)
+    g = GeodesicSolver(X.vertices, X.faces, "dijkstra")._graph
+    dist = csgraph.dijkstra(g, directed=False, indices=pick)
+    return dist[np.arange(len(pick)), dense[pick]] / np.sqrt(area)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", choices=["tosca", "scape"], default="tosca")
+    ap.add_argument("--dataset", choices=["tosca", "scape", "e4"], default="tosca",
+                    help="e4: SCAPE mesh000 as the model, each TOSCA michael as the data (PROTOCOL E4)")
     ap.add_argument("--limit", type=int, default=0, help="first N pairs (0: all)")
     ap.add_argument("--every", type=int, default=1, help="every n-th pair (spread a subset over the classes)")
     ap.add_argument("--out", default=None)
@@ -53,12 +76,20 @@ def main(argv=None):
     ap.add_argument("--markers", type=int, default=100)
     ap.add_argument("--samples", type=int, default=150)
     ap.add_argument("--target-vertices", type=int, default=3000)
+    ap.add_argument("--dense-samples", type=int, default=1000, help="dense no-flip error at this many source samples (0: skip)")
     args = ap.parse_args(argv)
     if not (SHARED / "data").is_dir():
         sys.exit(f"../shared/data not found at {SHARED / 'data'}: nothing to benchmark")
-    pub = json.loads((SHARED / "benchmarks" / f"published_bim_{args.dataset}.json").read_text())
-    data_dir = SHARED / "data" / args.dataset
-    pairs = [p for p in pub["pairs"] if (data_dir / f"{p['source']}.off").exists() and (data_dir / f"{p['target']}.off").exists()]
+    if args.dataset == "e4":
+        src_dir, tgt_dir = SHARED / "data" / "tosca", SHARED / "data" / "scape"
+        pairs = [{"source": f"michael{i}", "target": "mesh000", "algorithms": {}} for i in range(20)
+                 if (src_dir / f"michael{i}.off").exists()]
+        src_set, tgt_set = "tosca", "scape"
+    else:
+        pub = json.loads((SHARED / "benchmarks" / f"published_bim_{args.dataset}.json").read_text())
+        src_dir = tgt_dir = SHARED / "data" / args.dataset
+        pairs = [p for p in pub["pairs"] if (src_dir / f"{p['source']}.off").exists() and (tgt_dir / f"{p['target']}.off").exists()]
+        src_set = tgt_set = args.dataset
     pairs = pairs[::args.every]
     if args.limit:
         pairs = pairs[:args.limit]
@@ -70,30 +101,36 @@ def main(argv=None):
     for i, p in enumerate(pairs):
         src, tgt = p["source"], p["target"]
         t0 = time.perf_counter()
-        X = load_mesh(data_dir / f"{tgt}.off")
-        Z = load_mesh(data_dir / f"{src}.off")
+        X = load_mesh(tgt_dir / f"{tgt}.off")
+        Z = load_mesh(src_dir / f"{src}.off")
         matcher = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, num_model_samples=args.samples,
                                         model_target_vertices=args.target_vertices, **settings)
         t1 = time.perf_counter()
         res = matcher(Z)
         t2 = time.perf_counter()
-        cls, pid_s, sym = corrs(args.dataset, src)
-        _, pid_t, _ = corrs(args.dataset, tgt)
+        cls, pid_s, sym = corrs(src_set, src)
+        _, pid_t, _ = corrs(tgt_set, tgt)
         solver = GeodesicSolver(X.vertices, X.faces, name=str(tgt))
         area = float(face_areas(X.vertices, X.faces).sum())
         fe = feature_point_errors(solver, res.dense[pid_s], pid_t, sym, area)
         t3 = time.perf_counter()
+        same_ids = src_set == tgt_set  # dense ground truth only within a dataset (vertex ids correspond)
+        dense = dense_errors(X, Z, res.dense, area, args.dense_samples) if args.dense_samples and same_ids else None
+        t4 = time.perf_counter()
         row = {
             "source": src, "target": tgt, "class": cls,
             "feature_flip_allowed": summarize(fe.errors), "feature_no_flip": summarize(fe.direct),
             "flipped": fe.flipped, "errors_flip_allowed": fe.errors.round(5).tolist(),
+            "dense_no_flip": summarize(dense) if dense is not None else None, "time_dense_eval_s": t4 - t3,
             "time_template_or_cache_s": t1 - t0, "time_match_s": t2 - t1, "time_eval_s": t3 - t2,
             "timings": {k: round(float(v), 4) for k, v in res.timings.items()}, "info": {k: v for k, v in res.info.items() if k != "repairs"},
             "repairs": res.info["repairs"], "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "published": {k: v["feature_summary"]["mean"] for k, v in p["algorithms"].items()},
+            "published": {k: v["feature_summary"]["mean"] for k, v in p["algorithms"].items() if "feature_summary" in v},
+            "published_dense": {k: v["fine_1024_no_flip"]["mean"] for k, v in p["algorithms"].items() if "fine_1024_no_flip" in v},
         }
         record["pairs"].append(row)
         print(f"[{i + 1}/{len(pairs)}] {src}->{tgt}: flip-allowed {fe.errors.mean():.4f} no-flip {fe.direct.mean():.4f} "
+              f"dense {row['dense_no_flip']['mean'] if dense is not None else float('nan'):.4f} "
               f"(flipped={fe.flipped}); published GMDS {row['published'].get('BronsteinGMDS', float('nan')):.4f} "
               f"BIM {row['published'].get('BlendedMap', float('nan')):.4f}; match {t2 - t1:.1f}s", flush=True)
         record["total_s"] = time.perf_counter() - t_start

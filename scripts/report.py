@@ -27,7 +27,9 @@ def e2_table(path: Path) -> list[str]:
     ours_nf = np.array([r["feature_no_flip"]["mean"] for r in rows])
     pooled = np.concatenate([r["errors_flip_allowed"] for r in rows])
     m = d["machine"]
-    out = [f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs",
+    title = (f"### E4: SCAPE mesh000 as the template, {len(rows)} TOSCA michael meshes as the data (36 shared human feature points)"
+             if d["dataset"] == "e4" else f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs")
+    out = [title,
            "",
            f"From `{path.as_posix()}` (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; "
            f"run took {d.get('total_s', float('nan')) / 60:.0f} min). Feature points, geodesic error / sqrt(area), mean of per-pair means.",
@@ -42,6 +44,15 @@ def e2_table(path: Path) -> list[str]:
         if np.all(np.isnan(vals)):
             continue
         out.append(f"| {label} (published, same pairs) | {np.nanmean(vals):.4f} | {np.nanmean(vals < 0.1):.0%} | | | |")
+    dense = [r for r in rows if r.get("dense_no_flip")]
+    if dense:
+        dm = np.array([r["dense_no_flip"]["mean"] for r in dense])
+        out.append(f"| PGSE (ours), dense labels at ~1,000 source samples, no flip (Dijkstra distances) | {dm.mean():.4f} | "
+                   f"{np.mean(dm < 0.1):.0%} | | | |")
+        for key, label in ALGS[:1]:
+            pub = [r.get("published_dense", {}).get(key) for r in dense]
+            if all(p is not None for p in pub):
+                out.append(f"| {label} (published, dense 1,024 samples, no flip) | {np.mean(pub):.4f} | | | | |")
     gmds = np.array([r["published"].get("BronsteinGMDS", np.nan) for r in rows])
     ok = ~np.isnan(gmds)
     out.append("")
