@@ -160,11 +160,11 @@ print(res.work_bytes, after - before, res.chunk_size)
 
 @pytest.mark.slow
 def test_memory_budget_holds_on_a_large_configuration():
-    budget = 64 * 2**20  # the unchunked potentials would take 1.6 GB, 25 times the budget
+    budget = 16 * 2**20  # the unchunked potentials would take 1.6 GB, 100 times the budget
     out = subprocess.run([sys.executable, "-c", LARGE, str(budget)], capture_output=True, text=True, check=True)
     work, growth, chunk = map(int, out.stdout.split())
     assert work <= budget
-    assert chunk < 100 * 99  # really chunked
+    assert chunk < 100  # really chunked: a sender's 100 receivers do not fit in one step
     assert growth <= budget + 32 * 2**20, f"peak RSS grew by {growth / 2**20:.0f} MiB for a {budget / 2**20:.0f} MiB budget"
 
 
