@@ -120,7 +120,7 @@ def main(argv=None):
         row = {
             "source": src, "target": tgt, "class": cls,
             "feature_flip_allowed": summarize(fe.errors), "feature_no_flip": summarize(fe.direct),
-            "flipped": fe.flipped, "errors_flip_allowed": fe.errors.round(5).tolist(),
+            "flipped": fe.flipped, "orientation": res.orientation, "errors_flip_allowed": fe.errors.round(5).tolist(),
             "dense_no_flip": summarize(dense) if dense is not None else None, "time_dense_eval_s": t4 - t3,
             "time_template_or_cache_s": t1 - t0, "time_match_s": t2 - t1, "time_eval_s": t3 - t2,
             "timings": {k: round(float(v), 4) for k, v in res.timings.items()}, "info": {k: v for k, v in res.info.items() if k != "repairs"},
