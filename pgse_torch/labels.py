@@ -211,7 +211,8 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
     """Label every mesh of a folder or manifest against one template.
 
     Resumable: meshes whose output exists are skipped. Every output is written
-    atomically. A bad mesh is recorded as failed (file and reason) and the run
+    atomically (temporary file, then rename); temporaries left by a killed run are removed
+    when the next run starts. A bad mesh is recorded as failed (file and reason) and the run
     goes on. Each run appends one JSON line per mesh to ``output_dir/manifest.jsonl``
     (status done / skipped / failed, time, mean confidence).
 
@@ -228,6 +229,10 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
     t0 = time.perf_counter()
     out_dir = Path(output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    # temporaries of a run that was killed mid-write (the outputs themselves are never partial)
+    for stale in out_dir.rglob(".*.tmp*"):
+        if stale.is_file():
+            stale.unlink()
     template_path = out_dir / "template.pt"
     if isinstance(template, PGSEMatcher):
         matcher = template
