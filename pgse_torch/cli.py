@@ -110,6 +110,12 @@ def _cmd_demo(args) -> int:
     if args.output:
         np.savez(args.output, **result.to_npz_dict(), truth=truth)
         print(f"wrote {args.output}")
+    if args.picture:
+        from .viz import render_pair
+
+        render_pair(args.picture, model.vertices, model.faces, data.vertices, data.faces, result.dense,
+                    model_markers=result.model_vertices, data_markers=result.markers, views=(0.0, 60.0))
+        print(f"wrote {args.picture} (top: model, bottom: data; corresponding regions share a colour, dots: markers)")
     return 0
 
 
@@ -138,6 +144,7 @@ def main(argv=None) -> int:
     _add_matcher_options(p)
     d = sub.add_parser("demo", help="match a built-in synthetic pair and print its error against the truth")
     d.add_argument("-o", "--output", default=None, help="optional .npz of the result")
+    d.add_argument("--picture", default="pgse-demo.png", help="PNG of the correspondence ('' for none; default %(default)s)")
     d.add_argument("--markers", "-k", type=int, default=60)
     d.add_argument("--samples", "-l", type=int, default=120)
     d.add_argument("--kernel", choices=["auto", "compiled", "eager"], default="auto")

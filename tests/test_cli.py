@@ -41,8 +41,10 @@ def test_bad_input_exit_2(tmp_path, capsys):
     assert not (tmp_path / "x.npz").exists()
 
 
-def test_subprocess_demo():
-    out = subprocess.run([sys.executable, "-m", "pgse_torch.cli", "demo", "-k", "30", "-l", "60", "--kernel", "eager"],
-                         capture_output=True, text=True, timeout=300)
+def test_subprocess_demo(tmp_path):
+    pic = tmp_path / "demo.png"
+    out = subprocess.run([sys.executable, "-m", "pgse_torch.cli", "demo", "-k", "30", "-l", "60", "--kernel", "eager",
+                          "--picture", str(pic)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "geodesic error at the 30 markers" in out.stdout
+    assert pic.read_bytes()[:4] == b"\x89PNG"
