@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
+from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh  # noqa: E402
 from pgse_torch.geodesics import GeodesicSolver  # noqa: E402
 from pgse_torch.mesh import face_areas  # noqa: E402
 from pgse_torch.metrics import feature_point_errors, read_sym_info, summarize, symmetry_permutation  # noqa: E402
@@ -43,7 +43,7 @@ def corrs(dataset: str, name: str):
     return cls, pid, symmetry_permutation(len(pid), pairs)
 
 
-def dense_errors(X, Z, dense, area, n):
+def dense_errors(Xp, Z, dense, area, n, to_working):
     """Dense no-flip error at ``n`` farthest-point samples of the source (ids correspond within a class).
 
     The samples are Euclidean farthest points (seeded); distances on the full-resolution target
@@ -60,8 +60,8 @@ def dense_errors(X, Z, dense, area, n):
         pick.append(int(np.argmax(d)))
         d = np.minimum(d, np.linalg.norm(v - v[pick[-1]], axis=1))
     pick = np.asarray(pick)
-    g = GeodesicSolver(X.vertices, X.faces, "dijkstra")._graph
-    dist = csgraph.dijkstra(g, directed=False, indices=pick)
+    g = GeodesicSolver(Xp.vertices, Xp.faces, "dijkstra")._graph
+    dist = csgraph.dijkstra(g, directed=False, indices=to_working[pick])
     return dist[np.arange(len(pick)), dense[pick]] / np.sqrt(area)
 
 
@@ -110,12 +110,16 @@ def main(argv=None):
         t2 = time.perf_counter()
         cls, pid_s, sym = corrs(src_set, src)
         _, pid_t, _ = corrs(tgt_set, tgt)
-        solver = GeodesicSolver(X.vertices, X.faces, name=str(tgt))
-        area = float(face_areas(X.vertices, X.faces).sum())
-        fe = feature_point_errors(solver, res.dense[pid_s], pid_t, sym, area)
+        # the full-resolution target, cleaned but not simplified (SCAPE has bow-tie vertices that
+        # pygeodesic cannot take: they are split, every copy keeping its id); ids map through to_working
+        Xp = prepare_mesh(X)
+        solver = GeodesicSolver(Xp.vertices, Xp.faces, name=str(tgt))
+        area = float(face_areas(Xp.vertices, Xp.faces).sum())
+        tw = Xp.to_working
+        fe = feature_point_errors(solver, tw[res.dense[pid_s]], tw[pid_t], sym, area)
         t3 = time.perf_counter()
         same_ids = src_set == tgt_set  # dense ground truth only within a dataset (vertex ids correspond)
-        dense = dense_errors(X, Z, res.dense, area, args.dense_samples) if args.dense_samples and same_ids else None
+        dense = dense_errors(Xp, Z, tw[res.dense], area, args.dense_samples, tw) if args.dense_samples and same_ids else None
         t4 = time.perf_counter()
         row = {
             "source": src, "target": tgt, "class": cls,
