@@ -55,10 +55,17 @@ def _rotation(azimuth_deg: float, elevation_deg: float = 15.0) -> np.ndarray:
     return rx @ ry
 
 
-def _render(vertices, faces, colors, rot, size, points=None):
+def _up_frame(up: int) -> np.ndarray:
+    """A rotation (det +1, so the picture is never mirrored) taking coordinate axis ``up`` to vertical."""
+    return {0: np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], float), 1: np.eye(3),
+            2: np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], float)}[int(up)]
+
+
+def _render(vertices, faces, colors, rot, size, points=None, up: int = 1):
     """Rasterize one mesh (orthographic, Lambert shading, z-buffer) into a ``(size, size, 3)`` image."""
-    v = (np.asarray(vertices, float) - np.mean(vertices, axis=0)) @ rot.T
-    scale = 0.9 * size / max(np.ptp(v[:, 0]), np.ptp(v[:, 1]), 1e-12)
+    v = (np.asarray(vertices, float) - np.mean(vertices, axis=0)) @ (rot @ _up_frame(up)).T
+    v -= 0.5 * (v.min(0) + v.max(0))
+    scale = 0.92 * size / max(np.ptp(v[:, 0]), np.ptp(v[:, 1]), 1e-12)
     xy = v[:, :2] * scale
     xy[:, 0] += size / 2
     xy[:, 1] = size / 2 - xy[:, 1]
@@ -104,6 +111,8 @@ def render_pair(path, model_vertices, model_faces, data_vertices, data_faces, de
                 data_markers=None, views=(0.0, 90.0, 180.0), size: int = 320) -> np.ndarray:
     """Model (top row) and data (bottom row) from several azimuths, regions coloured alike; writes a PNG.
 
+    Both are drawn with the model's longest coordinate axis vertical.
+
     Args:
         dense: ``(N_Z,) int64`` model vertex of every data vertex (``MatchResult.dense``).
         model_markers, data_markers: ``(K,)`` vertex ids drawn as dots (optional).
@@ -112,9 +121,10 @@ def render_pair(path, model_vertices, model_faces, data_vertices, data_faces, de
     """
     mc = model_colors(model_vertices).astype(float)
     dc = data_colors(mc, dense)
+    up = int(np.argmax(np.ptp(np.asarray(model_vertices, float), axis=0)))  # the model's longest axis, for both
     rows = []
     for verts, faces, col, pts in ((model_vertices, model_faces, mc, model_markers), (data_vertices, data_faces, dc, data_markers)):
-        rows.append(np.concatenate([_render(verts, faces, col, _rotation(a), size, pts) for a in views], axis=1))
+        rows.append(np.concatenate([_render(verts, faces, col, _rotation(a), size, pts, up) for a in views], axis=1))
     img = np.concatenate(rows, axis=0)
     write_png(path, img)
     return img
