@@ -136,6 +136,7 @@ class MatchResult:
 _SETTINGS = (
     "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
     "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau", "orientation",
+    "orientation_margin",
 )
 
 
@@ -174,7 +175,9 @@ class PGSEMatcher(nn.Module):
         dense_tau: width of the dense labels' weight toward near markers.
         orientation: "search" (default): a solution whose orientation score is under 0.5
             (mirrored) is rejected and LBP searches again without the first solution's
-            round-1 samples, keeping whichever is better oriented; "report": only score it.
+            round-1 samples; the new solution is kept if it scores at least 0.5, better than the
+            first, and its CRF log-score is within ``orientation_margin`` (relative) of the first's;
+            "report": only score it.
     """
 
     geodesics: torch.Tensor
@@ -215,6 +218,7 @@ class PGSEMatcher(nn.Module):
         dense: bool = True,
         dense_tau: float = 0.15,
         orientation: str = "search",
+        orientation_margin: float = 0.02,
     ):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
@@ -259,6 +263,7 @@ class PGSEMatcher(nn.Module):
         if orientation not in ("search", "report"):
             raise ValueError(f"orientation must be 'search' or 'report', got {orientation!r}")
         self.orientation = orientation
+        self.orientation_margin = float(orientation_margin)
         self._build_derived()
 
     # ------------------------------------------------------------------ state
@@ -487,7 +492,11 @@ class PGSEMatcher(nn.Module):
                                                           radius_scale=2.0)
                 for j, i in enumerate(redo.tolist()):
                     s2 = self._orientation(preps[i], w2[j])
-                    if s2 > scores[i]:
+                    # keep the new solution only if it is orientation-preserving and nearly as probable
+                    # (a mirror image scores about the same; a wrong solution scores clearly lower)
+                    c1 = self._crf_score(v2[i], a[i], b[i], gz[i])
+                    c2 = self._crf_score(w2[j], a[i], b[i], gz[i])
+                    if s2 >= 0.5 and s2 > scores[i] and c2 >= c1 - self.orientation_margin * abs(c1):
                         scores[i] = s2
                         v1[i], v2[i], conf[i] = w1[j], w2[j], wconf[j]
         t2 = time.perf_counter()
@@ -553,6 +562,12 @@ class PGSEMatcher(nn.Module):
         r2 = max_product_lbp(unary2, a, b, self.geodesics, domains=dom, state_mask=mask, **lbp_kw)
         v2 = dom.gather(2, r2.labels[..., None])[..., 0]
         return v1, v2, conf, r1, r2, dom
+
+    def _crf_score(self, v: torch.Tensor, a: torch.Tensor, b: torch.Tensor, gz: torch.Tensor) -> float:
+        """The CRF's log-score (up to a constant) of model vertices ``v (K,)`` for one mesh."""
+        un = unary_log_potential(self.signature[v], gz, self.sigma_k).sum()
+        d = self.geodesics[v][:, v]
+        return float(un.double() + 0.5 * ((a * d + b) * d).double().sum())
 
     def _model_normals(self) -> np.ndarray:
         if getattr(self, "_normals_cache", None) is None:
