@@ -367,7 +367,9 @@ class PGSEMatcher(nn.Module):
             if os.path.exists(key):
                 try:
                     logger.info("template cache hit: %s", key)
-                    return cls.load(key, **settings)
+                    state = torch.load(key, map_location="cpu", weights_only=True)
+                    state.pop("_extra_state", None)  # the cache holds tensors; settings are the caller's
+                    return cls.from_state_dict(state, **settings)
                 except Exception as exc:  # a corrupt cache file is rebuilt, not fatal
                     logger.warning("ignoring unreadable template cache %s (%s)", key, exc)
         t0 = time.perf_counter()

@@ -131,7 +131,7 @@ def main(argv=None):
     # 4. template precomputation against vertex count (2 processes)
     if not args.quick:
         tpl = []
-        for n in (1000, 2000):
+        for n in (1000, 2000, 3000):
             t = time.perf_counter()
             PGSEMatcher.from_mesh(model, model_target_vertices=n)
             tpl.append({"template_vertices": n, "template_s": time.perf_counter() - t})

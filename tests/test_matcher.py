@@ -127,6 +127,8 @@ def test_template_cache(tmp_path, hand_pair):
     assert len(files) == 1
     b = PGSEMatcher.from_mesh(model, num_model_samples=30, num_markers=12, cache_dir=tmp_path, workers=1)
     assert b.num_markers == 12 and torch.equal(a.geodesics, b.geodesics)
+    d = PGSEMatcher.from_mesh(model, num_model_samples=30, cache_dir=tmp_path, workers=1)
+    assert d.num_markers == 100  # settings are the caller's (defaults), not those of whoever wrote the cache
     c = PGSEMatcher.from_mesh(model, num_model_samples=31, cache_dir=tmp_path, workers=1)
     assert len(list(tmp_path.glob("template-*.pt"))) == 2 and c.num_model_samples == 31
 
