@@ -4,6 +4,7 @@ import pickle
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +116,7 @@ def test_two_workers_equal_one(tmp_path, small_matcher):
 
 KILL_RUN = r"""
 import sys
+import time
 from pgse_torch.labels import label_dataset
 label_dataset(sys.argv[1], sys.argv[2], sys.argv[3], progress=False)
 """
@@ -122,19 +124,22 @@ label_dataset(sys.argv[1], sys.argv[2], sys.argv[3], progress=False)
 
 @pytest.mark.slow
 def test_sigkill_and_restart_loses_nothing(tmp_path, small_matcher):
-    src = make_folder(tmp_path / "in", 16, bad=False, spacing=0.1)
+    src = make_folder(tmp_path / "in", 30, bad=False, spacing=0.08)
     tpl = tmp_path / "template.pt"
     small_matcher.save(tpl)
-    ref = tmp_path / "ref"
-    label_dataset(str(tpl), src, ref, progress=False)
-    out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    cmd = [sys.executable, "-c", KILL_RUN, str(tpl), str(src)]
+    ref = tmp_path / "ref"
+    t0 = time.perf_counter()
+    subprocess.run(cmd + [str(ref)], env=env, check=True)
+    duration = time.perf_counter() - t0  # an uninterrupted run, start-up included
+    out = tmp_path / "out"
     rng = np.random.default_rng(0)
     kills = 0
-    for attempt in range(20):
-        p = subprocess.Popen([sys.executable, "-c", KILL_RUN, str(tpl), str(src), str(out)], env=env)
+    for attempt in range(40):
+        p = subprocess.Popen(cmd + [str(out)], env=env)
         try:
-            p.wait(timeout=float(rng.uniform(3.0, 5.0)))
+            p.wait(timeout=float(rng.uniform(0.4, 0.8)) * duration)
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGKILL)
             p.wait()
@@ -142,8 +147,8 @@ def test_sigkill_and_restart_loses_nothing(tmp_path, small_matcher):
         if p.returncode == 0:
             break
     else:
-        subprocess.run([sys.executable, "-c", KILL_RUN, str(tpl), str(src), str(out)], env=env, check=True)
-    assert kills >= 2, "the run finished before it could be killed: make it longer"
+        subprocess.run(cmd + [str(out)], env=env, check=True)
+    assert kills >= 2, f"only {kills} kill(s) in {attempt + 1} runs of {duration:.1f}s"
     want = sorted(f.relative_to(ref) for f in ref.rglob("m*.npz"))
     got = sorted(f.relative_to(out) for f in out.rglob("m*.npz"))
     assert got == want
