@@ -87,7 +87,7 @@ def _cmd_demo(args) -> int:
 
     from .geodesics import GeodesicSolver
     from .matcher import PGSEMatcher
-    from .mesh import face_areas
+    from .metrics import geodesic_errors
     from .synthetic import bend, ground_truth, hand
 
     model, rest_x = hand(0.1, name="hand-model")
@@ -101,9 +101,7 @@ def _cmd_demo(args) -> int:
     result = matcher(data)
     t2 = time.perf_counter()
     truth = ground_truth(rest_z, rest_x)[result.markers]
-    solver = GeodesicSolver(model.vertices, model.faces)
-    scale = np.sqrt(face_areas(model.vertices, model.faces).sum())
-    err = np.array([solver.distances(t)[p] for t, p in zip(truth, result.model_vertices)]) / scale
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), result.model_vertices, truth)
     print(_summary(result, t1 - t0, t2 - t0))
     print(f"geodesic error at the {len(err)} markers (/ sqrt(area)): mean {err.mean():.4f}, "
           f"max {err.max():.4f}, {100 * np.mean(err < 0.05):.0f}% under 0.05")

@@ -487,10 +487,10 @@ class PGSEMatcher(nn.Module):
                 searched[redo.numpy()] = True
                 # exclude each marker's first round-1 sample, widen round 2 so markers on the
                 # symmetry axis can come back next to where they were
-                exclude = torch.ones(len(redo), K, L, dtype=torch.bool)
+                allowed = torch.ones(len(redo), K, L, dtype=torch.bool)
                 first = torch.nonzero(S[None, None, :] == v1[redo][..., None])  # (n, 3): mesh, marker, state
-                exclude[first[:, 0], first[:, 1], first[:, 2]] = False
-                w1, w2, wconf, q1, q2, wdom = self._solve(a[redo], b[redo], gz[redo], lbp_kw, state_mask1=exclude,
+                allowed[first[:, 0], first[:, 1], first[:, 2]] = False
+                w1, w2, wconf, q1, q2, wdom = self._solve(a[redo], b[redo], gz[redo], lbp_kw, state_mask1=allowed,
                                                           radius_scale=2.0)
                 for j, i in enumerate(redo.tolist()):
                     s2 = self._orientation(preps[i], w2[j])

@@ -6,16 +6,13 @@ import torch
 
 from pgse_torch import MeshError, PGSEMatcher, match
 from pgse_torch.geodesics import GeodesicSolver
-from pgse_torch.mesh import face_areas
+from pgse_torch.metrics import geodesic_errors
 from pgse_torch.synthetic import bend, ground_truth, hand
 
 
 def marker_errors(model, result, truth):
     """Geodesic error at the markers on the model, divided by sqrt(model area) (the benchmark's unit)."""
-    solver = GeodesicSolver(model.vertices, model.faces)
-    scale = np.sqrt(face_areas(model.vertices, model.faces).sum())
-    t = truth[result.markers]
-    return np.array([solver.distances(a)[b] for a, b in zip(t, result.model_vertices)]) / scale
+    return geodesic_errors(GeodesicSolver(model.vertices, model.faces), result.model_vertices, truth[result.markers])
 
 
 # Bound: the model grid step is 0.1 and sqrt(area) is 2.37, so one model edge is 0.042 in these
