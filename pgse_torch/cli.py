@@ -123,7 +123,8 @@ def _cmd_label(args) -> int:
     kw = _matcher_kwargs(args)
     tk = {k: kw.pop(k) for k in ("num_model_samples", "model_target_vertices", "template_backend")}
     summary = label_dataset(args.template, args.input, args.output, workers=args.workers, vts=args.vts,
-                            progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": args.cache_dir})
+                            progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": args.cache_dir},
+                            backend=args.backend, ray_address=args.ray_address)
     print(f"done {summary['done']}, skipped {summary['skipped']}, failed {summary['failed']}, "
           f"{summary['time_s']:.1f}s; manifest {summary['manifest']}")
     for src, why in summary["failures"]:
@@ -151,7 +152,11 @@ def main(argv=None) -> int:
     lp.add_argument("--template", required=True, help="template mesh, or a matcher saved as .pt")
     lp.add_argument("--input", required=True, help="folder of meshes (recursive) or manifest (one path per line)")
     lp.add_argument("--output", required=True, help="output folder (npz per mesh, manifest.jsonl)")
-    lp.add_argument("--workers", type=int, default=1, help="worker processes (default %(default)s)")
+    lp.add_argument("--workers", type=int, default=1, help="worker processes, or Ray actors with --backend ray (default %(default)s)")
+    lp.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local processes, or Ray (pip install 'pgse_torch[ray]'; default %(default)s)")
+    lp.add_argument("--ray-address", default=None,
+                    help="Ray cluster to connect to ('auto', 'ray://HOST:10001'); default: start a local Ray for the run")
     lp.add_argument("--vts", action="store_true", help="also write .vts files (1-based template indices)")
     lp.add_argument("--no-progress", action="store_true")
     _add_matcher_options(lp)

@@ -30,6 +30,7 @@ import torch
 
 from .errors import PGSEError
 from .matcher import MatchResult, PGSEMatcher, as_mesh
+from .mesh import Mesh, load_mesh
 
 logger = logging.getLogger(__name__)
 
@@ -194,20 +195,86 @@ def _label_one(src: str, out: str, vts: bool) -> dict:
     """Label one mesh in a worker; never raises for bad input (returns a failure record)."""
     t0 = time.perf_counter()
     try:
-        result = _W_MATCHER(as_mesh(src))
-        save_labels(out, result)
-        if vts:
-            write_vts(Path(out).with_suffix(".vts"), result.dense)
-        return {"input": src, "output": out, "status": "done", "time_s": round(time.perf_counter() - t0, 3),
-                "mean_confidence": float(result.dense_confidence.mean()), "orientation": result.orientation,
-                "vertices": int(result.info["data_vertices"])}
+        return _write_outputs(src, out, vts, _W_MATCHER(as_mesh(src)), t0)
     except (PGSEError, OSError, ValueError) as exc:
-        return {"input": src, "output": out, "status": "failed", "time_s": round(time.perf_counter() - t0, 3),
-                "error": str(exc)}
+        return _failure(src, out, t0, exc)
+
+
+def _write_outputs(src: str, out: str, vts: bool, result, t0: float) -> dict:
+    save_labels(out, result)
+    if vts:
+        write_vts(Path(out).with_suffix(".vts"), result.dense)
+    return {"input": src, "output": out, "status": "done", "time_s": round(time.perf_counter() - t0, 3),
+            "mean_confidence": float(result.dense_confidence.mean()), "orientation": result.orientation,
+            "vertices": int(result.info["data_vertices"])}
+
+
+def _failure(src: str, out: str, t0: float, exc: Exception) -> dict:
+    return {"input": src, "output": out, "status": "failed", "time_s": round(time.perf_counter() - t0, 3), "error": str(exc)}
+
+
+class _RayLabeller:
+    """Ray actor body: holds one matcher (rebuilt from the template's tensors in the object store)."""
+
+    def __init__(self, state, threads: int):
+        torch.set_num_threads(threads)
+        self.matcher = PGSEMatcher.from_state_dict(state)
+
+    def match(self, vertices, faces, name):
+        try:
+            return self.matcher(Mesh(vertices, faces, name))
+        except PGSEError as exc:
+            return exc
+
+
+def _run_ray(todo, vts, template_path: Path, workers: int, address, record):
+    """Label ``todo`` on Ray: the driver reads each mesh and writes each output (atomically, the
+    same files as the local backend); ``workers`` actors, one CPU each, match. Workers need no
+    shared file system: meshes go to them as arrays, results come back as ``MatchResult``s."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError("the ray backend needs Ray: pip install 'pgse_torch[ray]'") from exc
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
+                 **({} if address else {"num_cpus": max(workers, 1)}))
+    try:
+        state = ray.put(torch.load(template_path, map_location="cpu", weights_only=True))
+        actor_cls = ray.remote(num_cpus=1)(_RayLabeller)
+        actors = [actor_cls.remote(state, 1) for _ in range(max(workers, 1))]
+        pending, idle, queue = {}, list(actors), list(todo)
+        while queue or pending:
+            while queue and idle:
+                src, out = queue.pop(0)
+                t0 = time.perf_counter()
+                try:
+                    mesh = load_mesh(src)
+                except (PGSEError, OSError, ValueError) as exc:
+                    record(_failure(src, out, t0, exc))
+                    continue
+                actor = idle.pop()
+                pending[actor.match.remote(mesh.vertices, mesh.faces, mesh.name)] = (actor, src, out, t0)
+            if not pending:
+                continue
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            actor, src, out, t0 = pending.pop(ready[0])
+            idle.append(actor)
+            try:
+                result = ray.get(ready[0])
+                if isinstance(result, Exception):
+                    raise result
+                record(_write_outputs(src, out, vts, result, t0))
+            except (PGSEError, OSError, ValueError) as exc:
+                record(_failure(src, out, t0, exc))
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool = False, progress: bool = True,
-                  matcher_kwargs: dict | None = None, manifest_name: str = "manifest.jsonl") -> dict:
+                  matcher_kwargs: dict | None = None, manifest_name: str = "manifest.jsonl", backend: str = "local",
+                  ray_address: str | None = None) -> dict:
     """Label every mesh of a folder or manifest against one template.
 
     Resumable: meshes whose output exists are skipped. Every output is written
@@ -220,12 +287,19 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
         template: template mesh (path, Mesh, ...) or a saved matcher (``.pt``) or a :class:`PGSEMatcher`.
         inputs: a folder (searched recursively for mesh files) or a manifest (one path per line).
         output_dir: where the ``.npz`` labels (and ``.vts`` with ``vts=True``) go, mirroring the input tree.
-        workers: processes on this machine (each loads the template's tensors, no recomputation).
+        workers: processes on this machine (each loads the template's tensors, no recomputation);
+            with ``backend="ray"``, the number of Ray actors (one CPU each).
         matcher_kwargs: for :meth:`PGSEMatcher.from_mesh` when ``template`` is a mesh.
+        backend: "local" (processes on this machine) or "ray" (``pip install 'pgse_torch[ray]'``):
+            same outputs, manifest and summary.
+        ray_address: Ray cluster to connect to ("auto", "ray://host:10001", ...); None starts a
+            local Ray instance (with ``workers`` CPUs) for this run. An already initialized Ray is used as is.
 
     Returns:
         Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "time_s", "manifest"}``.
     """
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     t0 = time.perf_counter()
     out_dir = Path(output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -267,11 +341,13 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
             mf.write(json.dumps(r) + "\n")
             mf.flush()
             if r["status"] == "failed":
-                logger.warning("%s: %s", r["input"], r["error"])
+                logger.warning("%s", r["error"] if r["input"] in r["error"] else f"{r['input']}: {r['error']}")
             if bar is not None:
                 bar.update(1)
 
-        if workers <= 1:
+        if backend == "ray":
+            _run_ray(todo, vts, template_path, workers, ray_address, record)
+        elif workers <= 1:
             _init_label_worker(str(template_path), torch.get_num_threads())
             for s, o in todo:
                 record(_label_one(s, o, vts))

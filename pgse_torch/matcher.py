@@ -153,6 +153,8 @@ class PGSEMatcher(nn.Module):
         model_vertices: ``(N_X, 3)`` working model vertex positions.
         model_faces: ``(F_X, 3) int64``.
         model_num_original: ``() int64`` vertex count of the template as given.
+        symmetry: ``(N_X,) int64`` the template's left/right self-map (empty if it has none);
+            computed by :meth:`find_symmetry` when not given.
 
     Settings (keyword arguments; saved as the module's extra state):
         num_markers: K markers on each data mesh (paper 75-100; default 100).
@@ -174,10 +176,12 @@ class PGSEMatcher(nn.Module):
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
         orientation: "search" (default): a solution whose orientation score is under 0.5
-            (mirrored) is rejected and LBP searches again without the first solution's
-            round-1 samples; the new solution is kept if it scores at least 0.5, better than the
-            first, and its CRF log-score is within ``orientation_margin`` (relative) of the first's;
-            "report": only score it.
+            (mirrored) is replaced by its mirror image through the template's own left/right
+            symmetry (``symmetry`` buffer, :meth:`find_symmetry`), refined by round 2, or where
+            that is not better (or the template has no symmetry), by a new LBP search without the
+            first solution's round-1 samples; a replacement is kept if it scores at least 0.5,
+            better than the first, and its CRF log-score is within ``orientation_margin``
+            (relative) of the first's. "report": only score it.
     """
 
     geodesics: torch.Tensor
@@ -197,6 +201,7 @@ class PGSEMatcher(nn.Module):
         model_vertices: torch.Tensor,
         model_faces: torch.Tensor,
         model_num_original: int | None = None,
+        symmetry: torch.Tensor | None = None,
         *,
         num_markers: int = 100,
         target_vertices: int | None = 3000,
@@ -265,6 +270,12 @@ class PGSEMatcher(nn.Module):
         self.orientation = orientation
         self.orientation_margin = float(orientation_margin)
         self._build_derived()
+        if symmetry is None:
+            symmetry = self.find_symmetry()
+        symmetry = torch.as_tensor(symmetry, dtype=torch.int64)
+        if symmetry.numel() not in (0, n) or symmetry.dim() != 1:
+            raise ValueError(f"symmetry must be (N_X,) or empty, got shape {tuple(symmetry.shape)}")
+        self.register_buffer("symmetry", symmetry)
 
     # ------------------------------------------------------------------ state
 
@@ -292,9 +303,15 @@ class PGSEMatcher(nn.Module):
             if k in _SETTINGS:
                 setattr(self, k, v)
 
-    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
-        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs):
+        key = prefix + "symmetry"
+        if key in state_dict and state_dict[key].shape != self.symmetry.shape:  # "none found" is empty
+            self.symmetry = torch.empty_like(state_dict[key])
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs)
         self._build_derived()
+        if key in missing_keys:  # a state dict from before the symmetry buffer: recompute it
+            missing_keys.remove(key)
+            self.symmetry = self.find_symmetry()
 
     @classmethod
     def from_state_dict(cls, state_dict: dict, **overrides) -> "PGSEMatcher":
@@ -303,7 +320,7 @@ class PGSEMatcher(nn.Module):
         settings.update(overrides)
         return cls(
             state_dict["geodesics"], state_dict["samples"], state_dict["model_index"], state_dict["model_vertices"],
-            state_dict["model_faces"], int(state_dict["model_num_original"]), **settings,
+            state_dict["model_faces"], int(state_dict["model_num_original"]), state_dict.get("symmetry"), **settings,
         )
 
     def save(self, path) -> None:
@@ -369,7 +386,10 @@ class PGSEMatcher(nn.Module):
                     logger.info("template cache hit: %s", key)
                     state = torch.load(key, map_location="cpu", weights_only=True)
                     state.pop("_extra_state", None)  # the cache holds tensors; settings are the caller's
-                    return cls.from_state_dict(state, **settings)
+                    matcher = cls.from_state_dict(state, **settings)
+                    if "symmetry" not in state:  # written before the symmetry buffer existed: add it
+                        matcher.save(key)
+                    return matcher
                 except Exception as exc:  # a corrupt cache file is rebuilt, not fatal
                     logger.warning("ignoring unreadable template cache %s (%s)", key, exc)
         t0 = time.perf_counter()
@@ -477,28 +497,44 @@ class PGSEMatcher(nn.Module):
         t0 = time.perf_counter()
         v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, lbp_kw)
         t1 = time.perf_counter()
-        # handedness: a mirrored solution is rejected and searched again (orientation.py)
+        # handedness (orientation.py): a mirrored solution (score under 0.5) is replaced by its
+        # mirror image through the template's own symmetry (refined by round 2) or, where that is
+        # not better, by a new LBP search; a replacement must be orientation-preserving, better
+        # oriented than the first and nearly as probable (the CRF cannot tell a mirror image apart;
+        # a wrong solution scores clearly lower)
         scores = np.array([self._orientation(p, v2[i]) for i, p in enumerate(preps)])
         first_scores = scores.copy()
         searched = np.zeros(B, bool)
+        flipped = np.zeros(B, bool)
         if self.orientation == "search":
-            redo = torch.from_numpy(np.nonzero(scores < 0.5)[0])
-            if len(redo):
-                searched[redo.numpy()] = True
+            def accept(i, s_new, v_new):
+                c1 = self._crf_score(v2[i], a[i], b[i], gz[i])
+                c2 = self._crf_score(v_new, a[i], b[i], gz[i])
+                return s_new >= 0.5 and s_new > scores[i] and c2 >= c1 - self.orientation_margin * abs(c1)
+
+            redo = [i for i in range(B) if scores[i] < 0.5]
+            if redo and self.symmetry.numel():
+                ri = torch.tensor(redo)
+                f1 = self.symmetry[v1[ri]]
+                f2, _, _ = self._refine(f1, a[ri], b[ri], gz[ri], lbp_kw, radius_scale=1.5)
+                for j, i in enumerate(redo):
+                    s2 = self._orientation(preps[i], f2[j])
+                    if accept(i, s2, f2[j]):
+                        scores[i], flipped[i] = s2, True
+                        v1[i], v2[i] = f1[j], f2[j]
+            redo = [i for i in range(B) if scores[i] < 0.5]
+            if redo:
+                ri = torch.tensor(redo)
+                searched[redo] = True
                 # exclude each marker's first round-1 sample, widen round 2 so markers on the
                 # symmetry axis can come back next to where they were
                 allowed = torch.ones(len(redo), K, L, dtype=torch.bool)
-                first = torch.nonzero(S[None, None, :] == v1[redo][..., None])  # (n, 3): mesh, marker, state
+                first = torch.nonzero(S[None, None, :] == v1[ri][..., None])  # (n, 3): mesh, marker, state
                 allowed[first[:, 0], first[:, 1], first[:, 2]] = False
-                w1, w2, wconf, q1, q2, wdom = self._solve(a[redo], b[redo], gz[redo], lbp_kw, state_mask1=allowed,
-                                                          radius_scale=2.0)
-                for j, i in enumerate(redo.tolist()):
+                w1, w2, wconf, _, _, _ = self._solve(a[ri], b[ri], gz[ri], lbp_kw, state_mask1=allowed, radius_scale=2.0)
+                for j, i in enumerate(redo):
                     s2 = self._orientation(preps[i], w2[j])
-                    # keep the new solution only if it is orientation-preserving and nearly as probable
-                    # (a mirror image scores about the same; a wrong solution scores clearly lower)
-                    c1 = self._crf_score(v2[i], a[i], b[i], gz[i])
-                    c2 = self._crf_score(w2[j], a[i], b[i], gz[i])
-                    if s2 >= 0.5 and s2 > scores[i] and c2 >= c1 - self.orientation_margin * abs(c1):
+                    if accept(i, s2, w2[j]):
                         scores[i] = s2
                         v1[i], v2[i], conf[i] = w1[j], w2[j], wconf[j]
         t2 = time.perf_counter()
@@ -531,6 +567,8 @@ class PGSEMatcher(nn.Module):
                 "repairs": list(p.prepared.repairs),
                 "orientation_first": float(first_scores[i]),
                 "orientation_searched": bool(searched[i]),
+                "orientation_flipped": bool(flipped[i]),
+                "template_symmetry": bool(self.symmetry.numel()),
             }
             timings = dict(p.timings)
             timings["lbp"] = (t1 - t0) / B
@@ -559,11 +597,82 @@ class PGSEMatcher(nn.Module):
         v1 = S[best1]
         if not self.refine:
             return v1, v1.clone(), conf, r1, None, None
+        v2, r2, dom = self._refine(v1, a, b, gz, lbp_kw, radius_scale)
+        return v1, v2, conf, r1, r2, dom
+
+    def _refine(self, v1, a, b, gz, lbp_kw, radius_scale=1.0):
+        """Round 2: each marker searches the model vertices near its round-1 vertex ``v1 (B, K)``."""
+        if not self.refine:
+            return v1.clone(), None, None
         dom, mask = self._round2_domains(v1, radius_scale)
-        unary2 = unary_log_potential(gX[dom], gz, self.sigma_k)
+        unary2 = unary_log_potential(self.signature[dom], gz, self.sigma_k)
         r2 = max_product_lbp(unary2, a, b, self.geodesics, domains=dom, state_mask=mask, **lbp_kw)
         v2 = dom.gather(2, r2.labels[..., None])[..., 0]
-        return v1, v2, conf, r1, r2, dom
+        return v2, r2, dom
+
+    @torch.no_grad()
+    def find_symmetry(self, num_markers: int = 60, anchors: int = 4, partners: int = 2, min_separation: float = 0.15,
+                      max_distortion: float = 0.025, max_involution: float = 0.05) -> torch.Tensor:
+        """The template's intrinsic left/right symmetry, as a map of its working vertices.
+
+        Geodesics cannot tell a shape from its mirror image, so on a bilaterally symmetric
+        template the CRF has a mirrored solution next to the true one. Knowing the template's
+        own orientation-reversing self-map ``s`` turns that mirrored solution into the true
+        one: ``s[v]``. It is found with PGSE itself: the template's first ``num_markers``
+        samples are matched to the template with one anchor sample held at a candidate mirror
+        partner (a sample at least ``min_separation`` away whose sorted distances to all
+        samples look most like the anchor's; ``partners`` tried for each of ``anchors``
+        anchors), so LBP returns the best near-isometry that moves the anchor there. The first
+        solution that is orientation-reversing (score < 0.3) and nearly isometric (mean
+        distortion under ``max_distortion``) gives ``s`` at the samples, extended to every
+        vertex by geodesic trilateration (:mod:`pgse_torch.dense`), and is kept only if
+        ``s(s(x))`` comes back within ``max_involution`` of x on average.
+
+        Returns:
+            ``(N_X,) int64`` (empty if the template has no such symmetry).
+        """
+        G = self.geodesics
+        S = self.samples
+        L = len(S)
+        k_s = min(num_markers, L // 2)
+        if k_s < 8:
+            return torch.empty(0, dtype=torch.int64)
+        A = S[:k_s]
+        dz = G[A][:, A].to(torch.float32)
+        gz = self.signature[A][None].to(G.dtype)
+        a, b = pairwise_coefficients(dz[None], self.sigma_ratio, self.sigma_floor)
+        a, b = a.to(G.dtype), b.to(G.dtype)
+        kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory,
+                  kernel="eager", schedule=self.schedule, patience=self.patience)
+        verts = self.model_vertices.double().numpy()
+        normals = self._model_normals()
+        a_np = A.numpy()
+        sg = self.sample_geodesics
+        profile = torch.sort(sg, dim=1).values  # isometry-invariant: a mirror partner has the same
+        tried = 0
+        for anchor in range(min(anchors, k_s)):
+            diff = (profile - profile[anchor]).abs().mean(1)
+            diff[sg[anchor] < min_separation] = float("inf")
+            for partner in torch.argsort(diff)[:partners].tolist():
+                if not torch.isfinite(diff[partner]):
+                    break
+                tried += 1
+                mask = torch.ones(1, k_s, L, dtype=torch.bool)
+                mask[0, anchor] = False
+                mask[0, anchor, partner] = True
+                _, v2, _, _, _, _ = self._solve(a, b, gz, kw, state_mask1=mask)
+                v = v2[0]
+                score = orientation_score(verts[a_np], normals[a_np], verts[v.numpy()], normals[v.numpy()], dz.numpy())
+                distortion = float((G[v][:, v] - G[A][:, A]).abs().mean())
+                if score < 0.3 and distortion < max_distortion:
+                    sym, _ = dense_labels(G[A], G[v])
+                    involution = float(G[sym[sym], torch.arange(len(sym))].mean())
+                    logger.info("template symmetry: anchor %d -> %d, orientation %.2f, distortion %.4f, involution %.4f",
+                                anchor, partner, score, distortion, involution)
+                    if involution < max_involution:
+                        return sym
+        logger.info("template has no left/right symmetry (%d anchor/partner pairs tried)", tried)
+        return torch.empty(0, dtype=torch.int64)
 
     def _crf_score(self, v: torch.Tensor, a: torch.Tensor, b: torch.Tensor, gz: torch.Tensor) -> float:
         """The CRF's log-score (up to a constant) of model vertices ``v (K,)`` for one mesh."""

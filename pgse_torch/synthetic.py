@@ -14,7 +14,7 @@ import numpy as np
 
 from .mesh import Mesh
 
-__all__ = ["hand", "bend", "ground_truth", "HAND_RECTS"]
+__all__ = ["hand", "bend", "ground_truth", "mirror", "HAND_RECTS", "SYMMETRIC_HAND_RECTS"]
 
 #: the hand as a union of axis-aligned rectangles (x0, x1, y0, y1) in the flat rest pose
 HAND_RECTS = (
@@ -25,8 +25,18 @@ HAND_RECTS = (
     (2.0, 3.0, 0.2, 0.6),  # thumb
 )
 
+#: a left/right symmetric "hand" (about x = 1.5): the case where geodesics alone cannot tell
+#: the true correspondence from its mirror image (bend it with ``thumb_radius=None``)
+SYMMETRIC_HAND_RECTS = (
+    (0.0, 3.0, 0.0, 1.4),  # palm
+    (0.0, 0.4, 1.4, 2.6),  # outer finger
+    (1.3, 1.7, 1.4, 3.4),  # middle finger (longest)
+    (2.6, 3.0, 1.4, 2.6),  # outer finger
+)
 
-def hand(spacing: float = 0.1, jitter: float = 0.0, seed: int = 0, name: str | None = None) -> tuple[Mesh, np.ndarray]:
+
+def hand(spacing: float = 0.1, jitter: float = 0.0, seed: int = 0, name: str | None = None,
+         rects=HAND_RECTS) -> tuple[Mesh, np.ndarray]:
     """The flat hand triangulated on a grid of ``spacing``.
 
     Args:
@@ -34,14 +44,16 @@ def hand(spacing: float = 0.1, jitter: float = 0.0, seed: int = 0, name: str | N
         jitter: random in-plane displacement of interior vertices, as a fraction of ``spacing``
             (gives an irregular triangulation that differs from any other).
         seed: jitter seed.
+        rects: the outline as rectangles (x0, x1, y0, y1); :data:`SYMMETRIC_HAND_RECTS` gives a
+            mirror-symmetric shape (its grid triangulation is symmetric too).
 
     Returns:
         ``mesh`` (z = 0 everywhere) and ``rest (N, 2) float64`` its flat coordinates.
     """
-    x0 = min(r[0] for r in HAND_RECTS)
-    x1 = max(r[1] for r in HAND_RECTS)
-    y0 = min(r[2] for r in HAND_RECTS)
-    y1 = max(r[3] for r in HAND_RECTS)
+    x0 = min(r[0] for r in rects)
+    x1 = max(r[1] for r in rects)
+    y0 = min(r[2] for r in rects)
+    y1 = max(r[3] for r in rects)
     nx = int(round((x1 - x0) / spacing))
     ny = int(round((y1 - y0) / spacing))
     xs = np.linspace(x0, x1, nx + 1)
@@ -53,7 +65,7 @@ def hand(spacing: float = 0.1, jitter: float = 0.0, seed: int = 0, name: str | N
     for i in range(nx):
         for j in range(ny):
             cx, cy = 0.5 * (xs[i] + xs[i + 1]), 0.5 * (ys[j] + ys[j + 1])
-            if not any(r[0] <= cx <= r[1] and r[2] <= cy <= r[3] for r in HAND_RECTS):
+            if not any(r[0] <= cx <= r[1] and r[2] <= cy <= r[3] for r in rects):
                 continue
             a, b, c, d = vid[i, j], vid[i + 1, j], vid[i + 1, j + 1], vid[i, j + 1]
             if (i + j) % 2 == 0:
@@ -89,20 +101,31 @@ def _roll(t, start, radius):
     return along, up
 
 
-def bend(mesh: Mesh, rest: np.ndarray, finger_radius: float = 0.7, thumb_radius: float = 0.5, name: str | None = None) -> Mesh:
+def bend(mesh: Mesh, rest: np.ndarray, finger_radius: float = 0.7, thumb_radius: float | None = 0.5,
+         name: str | None = None) -> Mesh:
     """Curl the fingers (y > 1.4) and the thumb (x > 2.0) of a hand: an exact isometry.
 
     The fingers roll up around an axis parallel to x, the thumb around an
     axis parallel to y; the two regions are disjoint, so the map is isometric.
+    ``thumb_radius=None`` rolls the fingers only (for the symmetric hand).
     """
     x, y = rest[:, 0], rest[:, 1]
     v = np.zeros((len(rest), 3))
     yy, zf = _roll(y, 1.4, finger_radius)
-    xx, zt = _roll(x, 2.0, thumb_radius)
+    if thumb_radius is None:
+        xx, zt = x.copy(), np.zeros_like(x)
+    else:
+        xx, zt = _roll(x, 2.0, thumb_radius)
     v[:, 0] = xx
     v[:, 1] = yy
     v[:, 2] = zf - zt
     return Mesh(v, mesh.faces.copy(), name or f"{mesh.name}-bent")
+
+
+def mirror(mesh: Mesh, name: str | None = None) -> Mesh:
+    """The mirror image of an oriented surface: x negated and the winding reversed (so the
+    normals are the mirrored normals). Same intrinsic geometry, opposite handedness."""
+    return Mesh(mesh.vertices * np.array([-1.0, 1.0, 1.0]), mesh.faces[:, ::-1].copy(), name or f"{mesh.name}-mirrored")
 
 
 def ground_truth(rest_data: np.ndarray, rest_model: np.ndarray) -> np.ndarray:

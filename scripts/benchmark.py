@@ -71,6 +71,7 @@ def main(argv=None):
                     help="e4: SCAPE mesh000 as the model, each TOSCA michael as the data (PROTOCOL E4)")
     ap.add_argument("--limit", type=int, default=0, help="first N pairs (0: all)")
     ap.add_argument("--every", type=int, default=1, help="every n-th pair (spread a subset over the classes)")
+    ap.add_argument("--pairs", default="", help="only these pairs, e.g. mesh012:mesh060,cat0:cat6")
     ap.add_argument("--out", default=None)
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
@@ -90,6 +91,9 @@ def main(argv=None):
         src_dir = tgt_dir = SHARED / "data" / args.dataset
         pairs = [p for p in pub["pairs"] if (src_dir / f"{p['source']}.off").exists() and (tgt_dir / f"{p['target']}.off").exists()]
         src_set = tgt_set = args.dataset
+    if args.pairs:
+        want = [tuple(x.split(":")) for x in args.pairs.split(",")]
+        pairs = [p for p in pairs if (p["source"], p["target"]) in want]
     pairs = pairs[::args.every]
     if args.limit:
         pairs = pairs[:args.limit]

@@ -114,6 +114,25 @@ def test_two_workers_equal_one(tmp_path, small_matcher):
         assert np.array_equal(a["labels"], b["labels"]) and np.array_equal(a["confidence"], b["confidence"])
 
 
+def test_ray_backend_same_outputs_as_local(tmp_path, small_matcher):
+    """The Ray backend against a local Ray instance: same labels, same bytes, same failures."""
+    ray = pytest.importorskip("ray", reason="Ray not installed (pip install 'pgse_torch[ray]')")
+    src = make_folder(tmp_path / "in", 4)
+    local = label_dataset(small_matcher, src, tmp_path / "local", progress=False, vts=True)
+    remote = label_dataset(small_matcher, src, tmp_path / "ray", progress=False, vts=True, backend="ray", workers=2)
+    assert not ray.is_initialized()  # the local instance it started is shut down
+    assert (remote["done"], remote["failed"], remote["skipped"]) == (local["done"], local["failed"], local["skipped"]) == (4, 1, 0)
+    assert "broken.off" in remote["failures"][0][0]
+    outs = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("m*.*") if p.suffix in (".npz", ".vts"))
+    assert len(outs) == 8  # npz + vts per good mesh
+    for rel in outs:
+        assert (tmp_path / "local" / rel).read_bytes() == (tmp_path / "ray" / rel).read_bytes(), rel
+    again = label_dataset(small_matcher, src, tmp_path / "ray", progress=False, backend="ray", workers=2)
+    assert again["skipped"] == 4 and again["done"] == 0
+    with pytest.raises(ValueError, match="backend"):
+        label_dataset(small_matcher, src, tmp_path / "x", progress=False, backend="spark")
+
+
 KILL_RUN = r"""
 import sys
 import time

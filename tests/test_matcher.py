@@ -7,7 +7,7 @@ import torch
 from pgse_torch import MeshError, PGSEMatcher, match
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.metrics import geodesic_errors
-from pgse_torch.synthetic import bend, ground_truth, hand
+from pgse_torch.synthetic import SYMMETRIC_HAND_RECTS, bend, ground_truth, hand, mirror
 
 
 def marker_errors(model, result, truth):
@@ -160,3 +160,50 @@ def test_mirrored_solution_is_detected():
     mirror = model.vertices * np.array([-1.0, 1.0, 1.0])
     nmir = vertex_normals(mirror, model.faces[:, ::-1])
     assert orientation_score(data.vertices[ids], n[ids], mirror[ids], nmir[ids], dz) < 0.05
+
+
+@pytest.fixture(scope="module")
+def symmetric_matcher():
+    model, rx = hand(0.1, rects=SYMMETRIC_HAND_RECTS)
+    return model, rx, PGSEMatcher.from_mesh(model, num_model_samples=80, num_markers=40, workers=1)
+
+
+def test_template_symmetry_found_on_a_symmetric_shape(symmetric_matcher, hand_matcher):
+    model, rx, m = symmetric_matcher
+    assert m.symmetry.shape == (model.num_vertices,)
+    mi = m.model_index.numpy()
+    truth = ground_truth(np.c_[3.0 - rx[:, 0], rx[:, 1]], rx)  # the mirror partner of each vertex
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), mi[m.symmetry.numpy()], truth[mi])
+    assert err.mean() < 0.03 and np.quantile(err, 0.9) < 0.05, err
+    assert hand_matcher.symmetry.numel() == 0  # the asymmetric hand has none
+
+
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored):
+    """On a mirror-symmetric shape the CRF cannot choose; the orientation must.
+
+    The data is a bent, remeshed copy, or its mirror image: there the right answer is the
+    mirror partner, and the identity (which LBP alone finds) is the mirrored solution.
+    """
+    model, rx, m = symmetric_matcher
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    data = bend(fine, rz, thumb_radius=None)
+    truth = ground_truth(rz, rx)
+    if mirrored:
+        data = mirror(data)
+        truth = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)
+    res = m(data)
+    err = marker_errors(model, res, truth)
+    assert res.orientation > 0.8
+    assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
+
+
+def test_old_state_dict_without_symmetry_recomputes_it(symmetric_matcher):
+    _, _, m = symmetric_matcher
+    sd = m.state_dict()
+    old = {k: v for k, v in sd.items() if k != "symmetry"}
+    assert torch.equal(PGSEMatcher.from_state_dict(old).symmetry, m.symmetry)
+    empty = PGSEMatcher.from_state_dict({**sd, "symmetry": torch.empty(0, dtype=torch.int64)})
+    assert empty.symmetry.numel() == 0
+    empty.load_state_dict(sd)  # shapes differ ("none" is empty): loads all the same
+    assert torch.equal(empty.symmetry, m.symmetry)
