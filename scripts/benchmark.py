@@ -26,9 +26,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh  # noqa: E402
+from pgse_torch.baselines import GMDSMatcher  # noqa: E402
 from pgse_torch.geodesics import GeodesicSolver  # noqa: E402
 from pgse_torch.mesh import face_areas  # noqa: E402
-from pgse_torch.metrics import feature_point_errors, read_sym_info, summarize, symmetry_permutation  # noqa: E402
+from pgse_torch.metrics import feature_point_errors, read_sym_info, summarize, symmetry_permutation, voronoi_error  # noqa: E402
 
 SHARED = ROOT.parent / "shared"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -65,10 +66,54 @@ def dense_errors(Xp, Z, dense, area, n, to_working):
     return dist[np.arange(len(pick)), dense[pick]] / np.sqrt(area)
 
 
+def cut_holes(Z, fraction: float, holes: int = 3, seed: int = 0):
+    """E5: ``Z`` with ``holes`` geodesic (edge-graph) disks removed, totalling ``fraction`` of its area.
+
+    Returns the cut mesh (all vertices kept, so ids still correspond; vertices left without a
+    face are dropped by cleaning) and ``(N,) bool``: the vertices that still lie on a face.
+    """
+    from scipy.sparse import csgraph
+
+    from pgse_torch.mesh import Mesh, vertex_areas
+
+    v, f = Z.vertices, Z.faces
+    va = vertex_areas(v, f)
+    pm = prepare_mesh(Z)  # cleaned (bow-ties split), so the edge graph is manifold
+    g = GeodesicSolver(pm.vertices, pm.faces, "dijkstra")._graph
+    area_w = np.bincount(pm.to_working, weights=va, minlength=len(pm.vertices))
+    rng = np.random.default_rng(seed)
+    removed = np.zeros(len(v), bool)
+    for _ in range(holes):
+        d = csgraph.dijkstra(g, directed=False, indices=pm.to_working[int(rng.integers(len(v)))])
+        order = np.argsort(d)
+        take = order[: int(np.searchsorted(np.cumsum(area_w[order]), fraction / holes * va.sum())) + 1]
+        removed |= np.isin(pm.to_working, take)
+    keep_faces = ~removed[f].any(1)
+    kept = np.zeros(len(v), bool)
+    kept[f[keep_faces].reshape(-1)] = True
+    return Mesh(v, f[keep_faces], f"{Z.name}-holes{fraction:g}"), kept
+
+
+def e1_pairs():
+    """E1: within each TOSCA class, every mesh to the class's lowest-numbered mesh."""
+    d = SHARED / "data" / "tosca"
+    by = {}
+    for f in d.glob("*.off"):
+        cls = "".join(c for c in f.stem if c.isalpha())
+        by.setdefault(cls, []).append(int(f.stem[len(cls):]))
+    return [{"source": f"{c}{i}", "target": f"{c}{min(ids)}", "algorithms": {}}
+            for c, ids in sorted(by.items()) for i in sorted(ids) if i != min(ids)]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", choices=["tosca", "scape", "e4"], default="tosca",
-                    help="e4: SCAPE mesh000 as the model, each TOSCA michael as the data (PROTOCOL E4)")
+    ap.add_argument("--dataset", choices=["tosca", "scape", "e1", "e3", "e4", "e5"], default="tosca",
+                    help="tosca / scape: E2 pairs; e1: TOSCA class meshes to the class's mesh 0 with T_e (PROTOCOL E1); "
+                         "e3: SCAPE E2 pairs with the data at --resolutions vertices; "
+                         "e4: SCAPE mesh000 as the model, each TOSCA michael as the data (PROTOCOL E4); "
+                         "e5: SCAPE E2 pairs with --holes of the data's area cut out")
+    ap.add_argument("--resolutions", default="4000,2000,1000", help="e3: data-mesh vertex counts")
+    ap.add_argument("--holes", default="0,0.01,0.03,0.05", help="e5: fractions of the data's area removed (3 holes)")
     ap.add_argument("--limit", type=int, default=0, help="first N pairs (0: all)")
     ap.add_argument("--every", type=int, default=1, help="every n-th pair (spread a subset over the classes)")
     ap.add_argument("--pairs", default="", help="only these pairs, e.g. mesh012:mesh060,cat0:cat6")
@@ -78,6 +123,9 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=150)
     ap.add_argument("--target-vertices", type=int, default=3000)
     ap.add_argument("--dense-samples", type=int, default=1000, help="dense no-flip error at this many source samples (0: skip)")
+    ap.add_argument("--gmds", action="store_true", help="also run the GMDS baseline (pgse_torch.baselines) on the same markers")
+    ap.add_argument("--pyfm", action="store_true", help="also run pyFM (pip install pyfmaps) on the same pairs")
+    ap.add_argument("--voronoi", action="store_true", help="also compute T_e (default for e1)")
     args = ap.parse_args(argv)
     if not (SHARED / "data").is_dir():
         sys.exit(f"../shared/data not found at {SHARED / 'data'}: nothing to benchmark")
@@ -86,31 +134,53 @@ def main(argv=None):
         pairs = [{"source": f"michael{i}", "target": "mesh000", "algorithms": {}} for i in range(20)
                  if (src_dir / f"michael{i}.off").exists()]
         src_set, tgt_set = "tosca", "scape"
+    elif args.dataset == "e1":
+        src_dir = tgt_dir = SHARED / "data" / "tosca"
+        pairs = e1_pairs()
+        src_set = tgt_set = "tosca"
+        args.voronoi = True
     else:
-        pub = json.loads((SHARED / "benchmarks" / f"published_bim_{args.dataset}.json").read_text())
-        src_dir = tgt_dir = SHARED / "data" / args.dataset
+        ds = "scape" if args.dataset in ("e3", "e5") else args.dataset
+        pub = json.loads((SHARED / "benchmarks" / f"published_bim_{ds}.json").read_text())
+        src_dir = tgt_dir = SHARED / "data" / ds
         pairs = [p for p in pub["pairs"] if (src_dir / f"{p['source']}.off").exists() and (tgt_dir / f"{p['target']}.off").exists()]
-        src_set = tgt_set = args.dataset
+        src_set = tgt_set = ds
     if args.pairs:
         want = [tuple(x.split(":")) for x in args.pairs.split(",")]
         pairs = [p for p in pairs if (p["source"], p["target"]) in want]
     pairs = pairs[::args.every]
     if args.limit:
         pairs = pairs[:args.limit]
-    out_path = Path(args.out or ROOT / "results" / f"e2_{args.dataset}.json")
+    experiment = {"e1": "E1", "e3": "E3", "e4": "E4", "e5": "E5"}.get(args.dataset, "E2")
+    if args.dataset == "e3":
+        variants = [("data_vertices", int(x)) for x in args.resolutions.split(",")]
+    elif args.dataset == "e5":
+        variants = [("holes", float(x)) for x in args.holes.split(",")]
+    else:
+        variants = [(None, None)]
+    jobs = [(p, v) for p in pairs for v in variants]
+    out_path = Path(args.out or ROOT / "results" / (f"{args.dataset}.json" if experiment != "E2" else f"e2_{args.dataset}.json"))
     settings = dict(num_markers=args.markers, target_vertices=args.target_vertices)
-    record = {"experiment": "E2", "dataset": args.dataset, "machine": machine(), "settings": {**settings, "num_model_samples": args.samples},
-              "when": time.strftime("%Y-%m-%d %H:%M:%S"), "pairs": []}
+    record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
+              "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
+              "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}
     t_start = time.perf_counter()
-    for i, p in enumerate(pairs):
+    for i, (p, (vkind, vval)) in enumerate(jobs):
         src, tgt = p["source"], p["target"]
         t0 = time.perf_counter()
         X = load_mesh(tgt_dir / f"{tgt}.off")
         Z = load_mesh(src_dir / f"{src}.off")
+        kept = None
+        if vkind == "holes" and vval > 0:
+            full_area = float(face_areas(Z.vertices, Z.faces).sum())
+            Z, kept = cut_holes(Z, vval, seed=i)
+            removed_area = 1 - float(face_areas(Z.vertices, Z.faces).sum()) / full_area
+        over = {"target_vertices": vval} if vkind == "data_vertices" else {}
         matcher = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, num_model_samples=args.samples,
-                                        model_target_vertices=args.target_vertices, **settings)
+                                        model_target_vertices=args.target_vertices, **{**settings, **over})
         t1 = time.perf_counter()
-        res = matcher(Z)
+        prep = matcher.prepare(Z)
+        res = matcher(prep)
         t2 = time.perf_counter()
         cls, pid_s, sym = corrs(src_set, src)
         _, pid_t, _ = corrs(tgt_set, tgt)
@@ -120,27 +190,66 @@ def main(argv=None):
         solver = GeodesicSolver(Xp.vertices, Xp.faces, name=str(tgt))
         area = float(face_areas(Xp.vertices, Xp.faces).sum())
         tw = Xp.to_working
-        fe = feature_point_errors(solver, tw[res.dense[pid_s]], tw[pid_t], sym, area)
-        t3 = time.perf_counter()
         same_ids = src_set == tgt_set  # dense ground truth only within a dataset (vertex ids correspond)
-        dense = dense_errors(Xp, Z, tw[res.dense], area, args.dense_samples, tw) if args.dense_samples and same_ids else None
-        t4 = time.perf_counter()
+        model_working = {int(o): w for w, o in enumerate(matcher.model_index.tolist())}
+        vor = {}
+        if args.voronoi:
+            vor["data"] = GeodesicSolver(prep.prepared.vertices, prep.prepared.faces, name=src)
+            vor["model"] = GeodesicSolver(matcher.model_vertices.double().numpy(), matcher.model_faces.numpy(), name=tgt)
+
+        def evaluate(result, dense_map):
+            """Errors of one method's map (dense_map: target original id per source original vertex)."""
+            te = time.perf_counter()
+            fe = feature_point_errors(solver, tw[dense_map[pid_s]], tw[pid_t], sym, area)
+            if kept is not None:  # E5: only the feature points that remain on the cut mesh
+                keep = kept[pid_s]
+                fe.errors, fe.direct = fe.errors[keep], fe.direct[keep]
+            dense = dense_errors(Xp, Z, tw[dense_map], area, args.dense_samples, tw) if args.dense_samples and same_ids else None
+            out = {"feature_flip_allowed": summarize(fe.errors), "feature_no_flip": summarize(fe.direct), "flipped": fe.flipped,
+                   "errors_flip_allowed": fe.errors.round(5).tolist(), "dense_no_flip": summarize(dense) if dense is not None else None}
+            if vor and result is not None:
+                dm = prep.prepared.to_working[result.markers]
+                mm = np.array([model_working[int(v)] for v in result.model_vertices])
+                v = voronoi_error(vor["data"], dm, vor["model"], mm)
+                out["T_e"] = v["T_e"]
+                out["T_e_collapsed"] = v["collapsed"]
+            out["time_eval_s"] = time.perf_counter() - te
+            return out
+
+        ev = evaluate(res, res.dense)
         row = {
-            "source": src, "target": tgt, "class": cls,
-            "feature_flip_allowed": summarize(fe.errors), "feature_no_flip": summarize(fe.direct),
-            "flipped": fe.flipped, "orientation": res.orientation, "errors_flip_allowed": fe.errors.round(5).tolist(),
-            "dense_no_flip": summarize(dense) if dense is not None else None, "time_dense_eval_s": t4 - t3,
-            "time_template_or_cache_s": t1 - t0, "time_match_s": t2 - t1, "time_eval_s": t3 - t2,
+            "source": src, "target": tgt, "class": cls, **({vkind: vval} if vkind else {}),
+            **({"removed_area": removed_area} if kept is not None else {}), **ev, "orientation": res.orientation,
+            "time_template_or_cache_s": t1 - t0, "time_match_s": t2 - t1,
             "timings": {k: round(float(v), 4) for k, v in res.timings.items()}, "info": {k: v for k, v in res.info.items() if k != "repairs"},
-            "repairs": res.info["repairs"], "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "repairs": res.info["repairs"],
             "published": {k: v["feature_summary"]["mean"] for k, v in p["algorithms"].items() if "feature_summary" in v},
             "published_dense": {k: v["fine_1024_no_flip"]["mean"] for k, v in p["algorithms"].items() if "fine_1024_no_flip" in v},
         }
+        line = (f"[{i + 1}/{len(jobs)}] {src}->{tgt}" + (f" {vkind}={vval}" if vkind else "") + ": flip-allowed {ev['feature_flip_allowed']['mean']:.4f} "
+                f"no-flip {ev['feature_no_flip']['mean']:.4f} (flipped={ev['flipped']})"
+                + (f" T_e {ev['T_e']:.3f}" if "T_e" in ev else "") + f"; match {t2 - t1:.1f}s")
+        if args.gmds:
+            tg = time.perf_counter()
+            gres = GMDSMatcher(matcher)(prep)
+            g_time = time.perf_counter() - tg + prep.timings["prepare"] + prep.timings["geodesics"]
+            row["gmds"] = {**evaluate(gres, gres.dense), "time_match_s": g_time, "orientation": gres.orientation,
+                           "stress": gres.info["gmds"]["stress"], "collapsed_markers": gres.info["gmds"]["collapsed_markers"]}
+            line += f" | GMDS {row['gmds']['feature_flip_allowed']['mean']:.4f}" + (
+                f" T_e {row['gmds']['T_e']:.3f}" if "T_e" in row["gmds"] else "") + f" {g_time:.1f}s"
+        if args.pyfm:
+            from peer_pyfm import pyfm_dense_map
+
+            pd, p_time = pyfm_dense_map(X, Z)
+            row["pyfm"] = {**evaluate(None, pd), "time_match_s": p_time}
+            row["time_ratio_ours_pyfm"] = (t2 - t1) / p_time
+            line += f" | pyFM {row['pyfm']['feature_flip_allowed']['mean']:.4f} {p_time:.1f}s"
+        pub = row["published"]
+        if pub:
+            line += f"; published GMDS {pub.get('BronsteinGMDS', float('nan')):.4f} BIM {pub.get('BlendedMap', float('nan')):.4f}"
+        row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         record["pairs"].append(row)
-        print(f"[{i + 1}/{len(pairs)}] {src}->{tgt}: flip-allowed {fe.errors.mean():.4f} no-flip {fe.direct.mean():.4f} "
-              f"dense {row['dense_no_flip']['mean'] if dense is not None else float('nan'):.4f} "
-              f"(flipped={fe.flipped}); published GMDS {row['published'].get('BronsteinGMDS', float('nan')):.4f} "
-              f"BIM {row['published'].get('BlendedMap', float('nan')):.4f}; match {t2 - t1:.1f}s", flush=True)
+        print(line, flush=True)
         record["total_s"] = time.perf_counter() - t_start
         out_path.parent.mkdir(parents=True, exist_ok=True)
         tmp = out_path.with_suffix(".tmp")
@@ -154,6 +263,9 @@ def main(argv=None):
             print(f"  published {alg} on the same pairs: mean of pair means {np.mean([r['published'][alg] for r in rows]):.4f}")
         print(f"  ours: mean of pair means {np.mean([r['feature_flip_allowed']['mean'] for r in rows]):.4f}, "
               f"no flip {np.mean([r['feature_no_flip']['mean'] for r in rows]):.4f}, mirrored pairs {sum(r['flipped'] for r in rows)}")
+        if args.voronoi:
+            print(f"  T_e ours {np.mean([r['T_e'] for r in rows]):.4f}"
+                  + (f", GMDS {np.mean([r['gmds']['T_e'] for r in rows]):.4f}" if args.gmds else ""))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,89 @@
+"""Labelling throughput (issue 4): meshes per hour against a cached template, 1 and 2 workers.
+
+    python scripts/bench_labelling.py --meshes 12 --out results/bench_labelling.json
+
+Input: SCAPE meshes from ../shared simplified to ~3,000 vertices and written to a temporary
+folder (never into the repository), or synthetic hands of ~2,900 vertices where ../shared is
+absent. The template (SCAPE mesh000 or a hand, 3,000 vertices) is built and cached first, so
+the timed runs are what a labelling job costs once its template exists. Each worker count
+labels the same meshes into a fresh output folder with ``label_dataset`` (the code behind
+``pgse label``). Run on a quiet machine: it records wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_matcher import machine  # noqa: E402
+
+from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
+from pgse_torch.labels import label_dataset  # noqa: E402
+from pgse_torch.mesh import prepare_mesh  # noqa: E402
+from pgse_torch.synthetic import bend, hand  # noqa: E402
+
+SHARED = ROOT.parent / "shared"
+
+
+def write_off(path: Path, v, f):
+    with open(path, "w") as fh:
+        fh.write(f"OFF\n{len(v)} {len(f)} 0\n")
+        fh.writelines(f"{a:.6f} {b:.6f} {c:.6f}\n" for a, b, c in v)
+        fh.writelines(f"3 {a} {b} {c}\n" for a, b, c in f)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--meshes", type=int, default=12)
+    ap.add_argument("--vertices", type=int, default=3000)
+    ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
+    ap.add_argument("--out", default=str(ROOT / "results" / "bench_labelling.json"))
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="pgse-bench-labelling-"))
+    inputs = tmp / "in"
+    inputs.mkdir()
+    scape = SHARED / "data" / "scape"
+    if scape.is_dir():
+        source = "SCAPE meshes simplified to ~%d vertices" % args.vertices
+        template = load_mesh(scape / "mesh000.off")
+        files = sorted(scape.glob("mesh*.off"))[1:args.meshes + 1]
+        for f in files:
+            p = prepare_mesh(load_mesh(f), args.vertices)
+            write_off(inputs / f.name, p.vertices, p.faces)
+    else:
+        source = "synthetic bent hands (~2,900 vertices)"
+        template = hand(0.045)[0]
+        for i in range(args.meshes):
+            m, r = hand(0.045, jitter=0.2, seed=i)
+            b = bend(m, r, finger_radius=0.6 + 0.05 * i)
+            write_off(inputs / f"hand{i:03d}.off", b.vertices, b.faces)
+    t0 = time.perf_counter()
+    matcher = PGSEMatcher.from_mesh(template, cache_dir=args.cache_dir, model_target_vertices=args.vertices)
+    t_template = time.perf_counter() - t0
+    record = {"machine": machine(), "input": source, "meshes": args.meshes, "template_vertices": matcher.num_model_vertices,
+              "template_build_or_cache_s": t_template, "runs": []}
+    for w in [int(x) for x in args.workers.split(",")]:
+        out = tmp / f"out{w}"
+        t0 = time.perf_counter()
+        s = label_dataset(matcher, inputs, out, workers=w, progress=False)
+        wall = time.perf_counter() - t0
+        per = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
+        run = {"workers": w, "done": s["done"], "failed": s["failed"], "wall_s": wall,
+               "meshes_per_hour": 3600 * s["done"] / wall, "mean_time_per_mesh_s": sum(r.get("time_s", 0) for r in per) / max(len(per), 1)}
+        record["runs"].append(run)
+        print(f"{w} worker(s): {s['done']} meshes in {wall:.1f}s -> {run['meshes_per_hour']:.0f} meshes/hour "
+              f"(mean {run['mean_time_per_mesh_s']:.1f}s per mesh in a worker)", flush=True)
+    Path(args.out).write_text(json.dumps(record, indent=1))
+
+
+if __name__ == "__main__":
+    main()
