@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+
 ALGS = [("BlendedMap", "Blended Intrinsic Maps"), ("LipmanGMDS", "Moebius voting"), ("BronsteinGMDS", "GMDS"),
         ("Ovsjanikov1", "Heat kernel maps (1 pt)")]
 
@@ -39,6 +41,15 @@ def e2_table(path: Path) -> list[str]:
            f"| **PGSE (ours)** | **{ours.mean():.4f}** | {np.mean(ours < 0.1):.0%} | {np.mean(pooled < 0.05):.1%} | "
            f"{np.mean(pooled < 0.10):.1%} | {np.mean(pooled < 0.25):.1%} |",
            f"| PGSE (ours), no flip allowed | {ours_nf.mean():.4f} | {np.mean(ours_nf < 0.1):.0%} | | | |"]
+    for key, label in (("gmds", "GMDS (ours, `pgse_torch.baselines`, same markers)"), ("pyfm", "pyFM (run here, same pairs)")):
+        sub = [r[key] for r in rows if key in r]
+        if sub:
+            fa = np.array([x["feature_flip_allowed"]["mean"] for x in sub])
+            nf = np.array([x["feature_no_flip"]["mean"] for x in sub])
+            pts = np.concatenate([x["errors_flip_allowed"] for x in sub])
+            out.append(f"| {label} | {fa.mean():.4f} | {np.mean(fa < 0.1):.0%} | {np.mean(pts < 0.05):.1%} | {np.mean(pts < 0.10):.1%} | "
+                       f"{np.mean(pts < 0.25):.1%} |")
+            out.append(f"| {label.split(' (')[0]}, no flip allowed | {nf.mean():.4f} | {np.mean(nf < 0.1):.0%} | | | |")
     for key, label in ALGS:
         vals = np.array([r["published"].get(key, np.nan) for r in rows])
         if np.all(np.isnan(vals)):
@@ -63,10 +74,27 @@ def e2_table(path: Path) -> list[str]:
         wins = int(np.sum(ours[ok] < gmds[ok]))
         out.append(f"Wilcoxon signed-rank test, ours vs published GMDS over {ok.sum()} per-pair means: "
                    f"p = {stat.pvalue:.2g}; ours lower on {wins} of {ok.sum()} pairs.")
+    if all("gmds" in r for r in rows) and len(rows) >= 5:
+        from scipy.stats import wilcoxon
+
+        g = np.array([r["gmds"]["feature_flip_allowed"]["mean"] for r in rows])
+        out.append(f"Wilcoxon signed-rank test, ours vs our GMDS over {len(rows)} per-pair means: p = {wilcoxon(ours, g).pvalue:.2g}; "
+                   f"ours lower on {int(np.sum(ours < g))} of {len(rows)}. GMDS markers collapsed onto a shared model vertex: "
+                   f"{sum(r['gmds']['collapsed_markers'] for r in rows)} in total, on {sum(r['gmds']['collapsed_markers'] > 0 for r in rows)} "
+                   f"of {len(rows)} pairs; "
+                   f"GMDS mirrored on {sum(r['gmds']['flipped'] for r in rows)} pairs; GMDS median time per pair "
+                   f"{np.median([r['gmds']['time_match_s'] for r in rows]):.1f} s.")
+    if any("pyfm" in r for r in rows):
+        pr = [r for r in rows if "pyfm" in r]
+        t_pyfm = np.median([r["pyfm"]["time_match_s"] for r in pr])
+        out.append(f"pyFM: mirrored on {sum(r['pyfm']['flipped'] for r in pr)} of {len(pr)} pairs; median time {t_pyfm:.1f} s "
+                   f"per pair; time ratio ours / pyFM, median {np.median([r['time_ratio_ours_pyfm'] for r in pr]):.2f}.")
     mirrored = sum(r["flipped"] for r in rows)
     searched = sum(r["info"].get("orientation_searched", False) for r in rows)
-    out.append(f"Mirrored (left/right swapped) results: {mirrored} of {len(rows)} pairs; the orientation test "
-               f"rejected the first solution and searched again on {searched} pairs.")
+    flips = sum(r["info"].get("orientation_flipped", False) for r in rows)
+    first_bad = sum(r["info"].get("orientation_first", 1.0) < 0.5 for r in rows)
+    out.append(f"Mirrored (left/right swapped) results: {mirrored} of {len(rows)} pairs. The orientation test found the first "
+               f"solution mirrored on {first_bad} pairs; the template's symmetry turned it around on {flips}, a new search ran on {searched}.")
     # per class
     by = defaultdict(list)
     for r in rows:
@@ -83,16 +111,175 @@ def e2_table(path: Path) -> list[str]:
     return out
 
 
+def _mean_sd(x):
+    x = np.asarray(x, float)
+    return f"{x.mean():.4f} ± {x.std():.4f}"
+
+
+def e1_table(path: Path) -> list[str]:
+    d = json.loads(path.read_text())
+    rows = d["pairs"]
+    m = d["machine"]
+    out = [f"### E1: the paper's TOSCA table, T_e ({len(rows)} pairs: each class's meshes to its mesh 0)", "",
+           f"From `{path.as_posix()}` (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; run took "
+           f"{d.get('total_s', float('nan')) / 60:.0f} min). T_e on the working meshes (data simplified to the settings' vertex count, "
+           "template as matched), exact geodesic Voronoi regions; collapsed markers count as error 1.", "",
+           "| class | pairs | PGSE (ours) T_e | GMDS (ours) T_e | PGSE feature error (flip allowed) | GMDS feature error |",
+           "| --- | --- | --- | --- | --- | --- |"]
+    by = defaultdict(list)
+    for r in rows:
+        by[r["class"]].append(r)
+    has_g = all("gmds" in r for r in rows)
+    for c, rs in sorted(by.items()) + [("**pooled**", rows)]:
+        g = _mean_sd([r["gmds"]["T_e"] for r in rs]) if has_g else "-"
+        gf = f"{np.mean([r['gmds']['feature_flip_allowed']['mean'] for r in rs]):.4f}" if has_g else "-"
+        out.append(f"| {c} | {len(rs)} | {_mean_sd([r['T_e'] for r in rs])} | {g} | "
+                   f"{np.mean([r['feature_flip_allowed']['mean'] for r in rs]):.4f} | {gf} |")
+    out.append("| the paper (its own TOSCA set) | | 0.1410 ± 0.1059 | 0.2799 ± 0.1564 | | |")
+    out.append("")
+    if has_g and len(rows) >= 5:
+        from scipy.stats import wilcoxon
+
+        a = np.array([r["T_e"] for r in rows])
+        b = np.array([r["gmds"]["T_e"] for r in rows])
+        out.append(f"Wilcoxon signed-rank test on T_e, PGSE vs GMDS (the paper's Table 4(e)): p = {wilcoxon(a, b).pvalue:.2g}; "
+                   f"PGSE lower on {int(np.sum(a < b))} of {len(rows)} pairs. Collapsed markers: PGSE {sum(r['T_e_collapsed'] for r in rows)} "
+                   f"(on {sum(r['T_e_collapsed'] > 0 for r in rows)} pairs), GMDS {sum(r['gmds']['T_e_collapsed'] for r in rows)} "
+                   f"(on {sum(r['gmds']['T_e_collapsed'] > 0 for r in rows)} pairs).")
+    out.append("")
+    return out
+
+
+def variant_table(path: Path, key: str, title: str, label: str) -> list[str]:
+    d = json.loads(path.read_text())
+    rows = d["pairs"]
+    m = d["machine"]
+    out = [title, "", f"From `{path.as_posix()}` (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; "
+           f"{len({(r['source'], r['target']) for r in rows})} SCAPE pairs; run took {d.get('total_s', float('nan')) / 60:.0f} min). "
+           "Feature points, mean of per-pair means.", "",
+           f"| {label} | pairs | flip allowed | no flip | mirrored | dense no flip |", "| --- | --- | --- | --- | --- | --- |"]
+    by = defaultdict(list)
+    for r in rows:
+        by[r[key]].append(r)
+    for v, rs in sorted(by.items(), reverse=key == "data_vertices"):
+        extra = f" (measured {np.mean([r['removed_area'] for r in rs]):.1%})" if key == "holes" and v else ""
+        dn = [r["dense_no_flip"]["mean"] for r in rs if r.get("dense_no_flip")]
+        out.append(f"| {v:g}{extra} | {len(rs)} | {np.mean([r['feature_flip_allowed']['mean'] for r in rs]):.4f} | "
+                   f"{np.mean([r['feature_no_flip']['mean'] for r in rs]):.4f} | {sum(r['flipped'] for r in rs)} | "
+                   f"{np.mean(dn) if dn else float('nan'):.4f} |")
+    out.append("")
+    return out
+
+
+def plots(results: list[Path], outdir: Path) -> list[str]:
+    """PNG plots beside BENCHMARKS.md; returns Markdown image lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    lines = []
+    thr = np.linspace(0, 0.25, 101)
+    for path in results:
+        d = json.loads(path.read_text())
+        rows = d["pairs"]
+        exp, ds = d["experiment"], d["dataset"]
+        if exp == "E2" or exp == "E4":
+            pub = {}
+            if exp == "E2":
+                pj = json.loads((ROOT.parent / "shared" / "benchmarks" / f"published_bim_{ds}.json").read_text())
+                pub = {(p["source"], p["target"]): p["algorithms"] for p in pj["pairs"]}
+            fig, ax = plt.subplots(figsize=(5, 3.4), dpi=90)
+            curves = [("PGSE (ours)", np.concatenate([r["errors_flip_allowed"] for r in rows]), "k", 2.2)]
+            for key, lab, col in (("gmds", "GMDS (ours)", "tab:red"), ("pyfm", "pyFM (run here)", "tab:green")):
+                if all(key in r for r in rows):
+                    curves.append((lab, np.concatenate([r[key]["errors_flip_allowed"] for r in rows]), col, 1.5))
+            for key, lab in ALGS:
+                errs = [pub.get((r["source"], r["target"]), {}).get(key, {}).get("feature_errors_flip_allowed") for r in rows]
+                if errs and all(e is not None for e in errs):
+                    curves.append((lab + " (published)", np.concatenate(errs), None, 1.0))
+            for lab, e, col, lw in curves:
+                ax.plot(thr, [(e <= t).mean() for t in thr], label=lab, color=col, lw=lw, ls="-" if col else "--")
+            ax.set_xlabel("geodesic error / sqrt(area)")
+            ax.set_ylabel("fraction of feature points")
+            ax.set_title(f"{exp} {ds.upper()}: {len(rows)} pairs, flip allowed", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="lower right")
+            fig.tight_layout()
+            name = f"curve_{exp.lower()}_{ds}.png"
+            fig.savefig(outdir / name)
+            plt.close(fig)
+            lines.append(f"![{exp} {ds} cumulative error]({outdir.name}/{name})")
+        elif exp == "E1":
+            by = defaultdict(list)
+            for r in rows:
+                by[r["class"]].append(r)
+            cls = sorted(by)
+            fig, ax = plt.subplots(figsize=(5, 3.2), dpi=90)
+            x = np.arange(len(cls))
+            ax.bar(x - 0.2, [np.mean([r["T_e"] for r in by[c]]) for c in cls], 0.4, label="PGSE (ours)", color="k")
+            if all("gmds" in r for r in rows):
+                ax.bar(x + 0.2, [np.mean([r["gmds"]["T_e"] for r in by[c]]) for c in cls], 0.4, label="GMDS (ours)", color="tab:red")
+            ax.axhline(0.1410, color="k", ls=":", lw=1, label="paper PGSE 0.141")
+            ax.axhline(0.2799, color="tab:red", ls=":", lw=1, label="paper GMDS 0.280")
+            ax.set_xticks(x, cls, fontsize=8)
+            ax.set_ylabel("T_e")
+            ax.set_title(f"E1 TOSCA: T_e per class ({len(rows)} pairs)", fontsize=10)
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            fig.savefig(outdir / "te_e1_tosca.png")
+            plt.close(fig)
+            lines.append(f"![E1 T_e per class]({outdir.name}/te_e1_tosca.png)")
+        elif exp in ("E3", "E5"):
+            key = "data_vertices" if exp == "E3" else "holes"
+            by = defaultdict(list)
+            for r in rows:
+                by[r[key]].append(r)
+            xs = sorted(by)
+            fig, ax = plt.subplots(figsize=(4.5, 3.2), dpi=90)
+            ax.plot(xs, [np.mean([r["feature_flip_allowed"]["mean"] for r in by[v]]) for v in xs], "o-k", label="flip allowed")
+            ax.plot(xs, [np.mean([r["feature_no_flip"]["mean"] for r in by[v]]) for v in xs], "s--", color="tab:blue", label="no flip")
+            ax.set_xlabel("data mesh vertices" if exp == "E3" else "fraction of the data's area removed")
+            ax.set_ylabel("mean feature error")
+            ax.set_ylim(bottom=0)
+            ax.set_title(f"{exp} SCAPE: error against {'resolution' if exp == 'E3' else 'missing area'}", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+            fig.tight_layout()
+            name = f"{exp.lower()}_scape.png"
+            fig.savefig(outdir / name)
+            plt.close(fig)
+            lines.append(f"![{exp}]({outdir.name}/{name})")
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+")
     ap.add_argument("--out", default="BENCHMARKS.md")
+    ap.add_argument("--keep-from", default="## Cost", help="keep the existing file's sections from this heading on")
     args = ap.parse_args(argv)
+    out = Path(args.out)
+    tail = ""
+    if out.exists() and args.keep_from in out.read_text():
+        text = out.read_text()
+        tail = text[text.index(args.keep_from):]
     lines = ["# Benchmarks", "", "Generated by `scripts/report.py` from the results JSON named above each table; "
              "protocol: `../shared/benchmarks/PROTOCOL.md`.", ""]
-    for p in args.results:
-        lines += e2_table(Path(p))
-    Path(args.out).write_text("\n".join(lines) + "\n")
+    paths = [Path(p) for p in args.results]
+    for p in paths:
+        exp = json.loads(p.read_text())["experiment"]
+        if exp == "E1":
+            lines += e1_table(p)
+        elif exp == "E3":
+            lines += variant_table(p, "data_vertices", "### E3: resolution of the data mesh (model at its working resolution)", "data vertices")
+        elif exp == "E5":
+            lines += variant_table(p, "holes", "### E5: missing data (3 holes cut into the data mesh)", "area removed")
+        else:
+            lines += e2_table(p)
+    lines += ["## Plots", "", *plots(paths, out.parent / "docs" / "plots"), ""]
+    out.write_text("\n".join(lines) + "\n" + (("\n" + tail) if tail else ""))
     print(f"wrote {args.out}")
 
 
