@@ -176,12 +176,12 @@ class PGSEMatcher(nn.Module):
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
         orientation: "search" (default): a solution whose orientation score is under 0.5
-            (mirrored) is replaced by its mirror image through the template's own left/right
-            symmetry (``symmetry`` buffer, :meth:`find_symmetry`), refined by round 2, or where
-            that is not better (or the template has no symmetry), by a new LBP search without the
-            first solution's round-1 samples; a replacement is kept if it scores at least 0.5,
-            better than the first, and its CRF log-score is within ``orientation_margin``
-            (relative) of the first's. "report": only score it.
+            (mirrored) gets two alternatives: its mirror image through the template's own
+            left/right symmetry (``symmetry`` buffer, :meth:`find_symmetry`; none if the template
+            has none), refined by round 2, and a new LBP search without the first solution's
+            round-1 samples. An alternative is acceptable if it scores at least 0.5, better than
+            the first, and its CRF log-score is within ``orientation_margin`` (relative) of the
+            first's; the most probable acceptable one is kept. "report": only score it.
     """
 
     geodesics: torch.Tensor
@@ -497,46 +497,41 @@ class PGSEMatcher(nn.Module):
         t0 = time.perf_counter()
         v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, lbp_kw)
         t1 = time.perf_counter()
-        # handedness (orientation.py): a mirrored solution (score under 0.5) is replaced by its
-        # mirror image through the template's own symmetry (refined by round 2) or, where that is
-        # not better, by a new LBP search; a replacement must be orientation-preserving, better
-        # oriented than the first and nearly as probable (the CRF cannot tell a mirror image apart;
-        # a wrong solution scores clearly lower)
+        # handedness (orientation.py): a mirrored solution (score under 0.5) gets two alternatives,
+        # its mirror image through the template's own symmetry (refined by round 2) and a new LBP
+        # search; an alternative is acceptable if orientation-preserving, better oriented than the
+        # first and nearly as probable (the CRF cannot tell a mirror image apart; a wrong solution
+        # scores clearly lower); the most probable acceptable one replaces the first
         scores = np.array([self._orientation(p, v2[i]) for i, p in enumerate(preps)])
         first_scores = scores.copy()
         searched = np.zeros(B, bool)
         flipped = np.zeros(B, bool)
-        if self.orientation == "search":
-            def accept(i, s_new, v_new):
-                c1 = self._crf_score(v2[i], a[i], b[i], gz[i])
-                c2 = self._crf_score(v_new, a[i], b[i], gz[i])
-                return s_new >= 0.5 and s_new > scores[i] and c2 >= c1 - self.orientation_margin * abs(c1)
-
-            redo = [i for i in range(B) if scores[i] < 0.5]
-            if redo and self.symmetry.numel():
-                ri = torch.tensor(redo)
+        redo = [i for i in range(B) if scores[i] < 0.5]
+        if self.orientation == "search" and redo:
+            ri = torch.tensor(redo)
+            searched[redo] = True
+            alternatives = []  # (v1, v2, conf, is_flip) per redo mesh, per kind
+            if self.symmetry.numel():
                 f1 = self.symmetry[v1[ri]]
                 f2, _, _ = self._refine(f1, a[ri], b[ri], gz[ri], lbp_kw, radius_scale=1.5)
-                for j, i in enumerate(redo):
-                    s2 = self._orientation(preps[i], f2[j])
-                    if accept(i, s2, f2[j]):
-                        scores[i], flipped[i] = s2, True
-                        v1[i], v2[i] = f1[j], f2[j]
-            redo = [i for i in range(B) if scores[i] < 0.5]
-            if redo:
-                ri = torch.tensor(redo)
-                searched[redo] = True
-                # exclude each marker's first round-1 sample, widen round 2 so markers on the
-                # symmetry axis can come back next to where they were
-                allowed = torch.ones(len(redo), K, L, dtype=torch.bool)
-                first = torch.nonzero(S[None, None, :] == v1[ri][..., None])  # (n, 3): mesh, marker, state
-                allowed[first[:, 0], first[:, 1], first[:, 2]] = False
-                w1, w2, wconf, _, _, _ = self._solve(a[ri], b[ri], gz[ri], lbp_kw, state_mask1=allowed, radius_scale=2.0)
-                for j, i in enumerate(redo):
-                    s2 = self._orientation(preps[i], w2[j])
-                    if accept(i, s2, w2[j]):
-                        scores[i] = s2
-                        v1[i], v2[i], conf[i] = w1[j], w2[j], wconf[j]
+                alternatives.append((f1, f2, conf[ri], True))
+            # exclude each marker's first round-1 sample, widen round 2 so markers on the
+            # symmetry axis can come back next to where they were
+            allowed = torch.ones(len(redo), K, L, dtype=torch.bool)
+            first = torch.nonzero(S[None, None, :] == v1[ri][..., None])  # (n, 3): mesh, marker, state
+            allowed[first[:, 0], first[:, 1], first[:, 2]] = False
+            w1, w2, wconf, _, _, _ = self._solve(a[ri], b[ri], gz[ri], lbp_kw, state_mask1=allowed, radius_scale=2.0)
+            alternatives.append((w1, w2, wconf, False))
+            for j, i in enumerate(redo):
+                c1 = self._crf_score(v2[i], a[i], b[i], gz[i])
+                best = None
+                for x1, x2, xc, is_flip in alternatives:
+                    s2 = self._orientation(preps[i], x2[j])
+                    c2 = self._crf_score(x2[j], a[i], b[i], gz[i])
+                    if s2 >= 0.5 and s2 > scores[i] and c2 >= c1 - self.orientation_margin * abs(c1) and (best is None or c2 > best[0]):
+                        best = (c2, s2, x1[j], x2[j], xc[j], is_flip)
+                if best is not None:
+                    _, scores[i], v1[i], v2[i], conf[i], flipped[i] = best
         t2 = time.perf_counter()
 
         out = []
