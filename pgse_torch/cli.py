@@ -11,6 +11,7 @@ import argparse
 import logging
 import sys
 import time
+from pathlib import Path
 
 __all__ = ["main"]
 
@@ -132,6 +133,31 @@ def _cmd_label(args) -> int:
     return 0
 
 
+def _cmd_render(args) -> int:
+    import numpy as np
+
+    from .errors import PGSEError
+    from .matcher import as_mesh
+    from .viz import export_colored, render_pair
+
+    model, data = as_mesh(args.model), as_mesh(args.data)
+    try:
+        res = np.load(args.result)
+        dense, markers, images = res["dense"], res["markers"], res["model_vertices"]
+    except (OSError, KeyError, ValueError) as exc:
+        raise PGSEError(f"{args.result}: not a match result with dense labels ({exc}); write one with pgse match") from exc
+    if len(dense) != data.num_vertices or dense.max() >= model.num_vertices:
+        raise PGSEError(f"{args.result}: labels do not fit {args.data} ({len(dense)} labels, {data.num_vertices} vertices) "
+                        f"and {args.model} ({model.num_vertices} vertices)")
+    render_pair(args.output, model.vertices, model.faces, data.vertices, data.faces, dense, model_markers=images,
+                data_markers=markers, size=args.size)
+    print(f"wrote {args.output}")
+    if args.ply:
+        for p in export_colored(args.ply, Path(args.data).stem, model.vertices, model.faces, data.vertices, data.faces, dense):
+            print(f"wrote {p}")
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of ``pgse``; returns the exit code."""
     parser = argparse.ArgumentParser(prog="pgse", description="PGSE correspondences between non-rigid meshes")
@@ -160,13 +186,21 @@ def main(argv=None) -> int:
     lp.add_argument("--vts", action="store_true", help="also write .vts files (1-based template indices)")
     lp.add_argument("--no-progress", action="store_true")
     _add_matcher_options(lp)
+    rp = sub.add_parser("render", help="picture of a match result: model and data side by side, regions coloured alike")
+    rp.add_argument("model", help="model (template) mesh file")
+    rp.add_argument("data", help="data mesh file")
+    rp.add_argument("result", help="npz written by pgse match")
+    rp.add_argument("-o", "--output", default="pgse-render.png", help="PNG (default %(default)s)")
+    rp.add_argument("--ply", default=None, help="also write the coloured meshes as PLY into this folder")
+    rp.add_argument("--size", type=int, default=320, help="pixels per view (default %(default)s)")
+    rp.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
     from .errors import MeshError, PGSEError, ResourceError
 
     try:
-        return {"match": _cmd_match, "demo": _cmd_demo, "label": _cmd_label}[args.command](args)
+        return {"match": _cmd_match, "demo": _cmd_demo, "label": _cmd_label, "render": _cmd_render}[args.command](args)
     except (MeshError, ResourceError) as exc:
         print(f"pgse: error: {exc}", file=sys.stderr)
         return 2

@@ -11,14 +11,19 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
-from pgse_torch.viz import render_pair  # noqa: E402
+from pgse_torch.baselines import GMDSMatcher  # noqa: E402
+from pgse_torch.viz import render_pair, write_png  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
 PAIRS = [("tosca", "cat2", "cat6"), ("scape", "mesh000", "mesh037")]
+#: the paper's Figure 1: the same pair matched by PGSE (left) and GMDS (right)
+SIDE_BY_SIDE = ("tosca", "michael1", "michael0")
 
 
 def main(argv=None):
@@ -39,6 +44,21 @@ def main(argv=None):
         render_pair(path, X.vertices, X.faces, Z.vertices, Z.faces, r.dense, model_markers=r.model_vertices,
                     data_markers=r.markers, views=(0.0, 90.0, 180.0), size=260)
         print(f"wrote {path} (orientation score {r.orientation:.2f})")
+    ds, src, tgt = SIDE_BY_SIDE
+    X, Z = load_mesh(SHARED / ds / f"{tgt}.off"), load_mesh(SHARED / ds / f"{src}.off")
+    m = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, model_target_vertices=args.target_vertices,
+                              target_vertices=args.target_vertices)
+    prep = m.prepare(Z)
+    imgs = []
+    for label, r in (("PGSE", m(prep)), ("GMDS", GMDSMatcher(m)(prep))):
+        imgs.append(render_pair(Path(args.out) / f".{label}.png", X.vertices, X.faces, Z.vertices, Z.faces, r.dense,
+                                model_markers=r.model_vertices, data_markers=r.markers, views=(0.0, 180.0), size=220))
+        (Path(args.out) / f".{label}.png").unlink()
+        print(f"{label}: orientation score {r.orientation:.2f}")
+    gap = 255 * np.ones((imgs[0].shape[0], 12, 3), np.uint8)
+    path = Path(args.out) / f"{ds}_{src}_to_{tgt}_pgse_vs_gmds.png"
+    write_png(path, np.concatenate([imgs[0], gap, imgs[1]], axis=1))
+    print(f"wrote {path} (left PGSE, right GMDS)")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,15 @@ def test_match_writes_npz(tmp_path, capsys):
     assert r["model_vertices"].max() < model.num_vertices
     text = capsys.readouterr().out
     assert "LBP" in text and "orientation score" in text and "peak RSS" in text
+    # the picture of that result, and the coloured meshes
+    png = tmp_path / "r.png"
+    assert main(["render", mp, dp, str(out), "-o", str(png), "--ply", str(tmp_path / "ply"), "--size", "64"]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(list((tmp_path / "ply").glob("*.ply"))) == 2
+    # a result that belongs to other meshes is refused with a clear message
+    capsys.readouterr()
+    assert main(["render", dp, mp, str(out), "-o", str(png)]) == 2
+    assert "do not fit" in capsys.readouterr().err
 
 
 def test_bad_input_exit_2(tmp_path, capsys):
