@@ -226,7 +226,7 @@ def main(argv=None):
             "published": {k: v["feature_summary"]["mean"] for k, v in p["algorithms"].items() if "feature_summary" in v},
             "published_dense": {k: v["fine_1024_no_flip"]["mean"] for k, v in p["algorithms"].items() if "fine_1024_no_flip" in v},
         }
-        line = (f"[{i + 1}/{len(jobs)}] {src}->{tgt}" + (f" {vkind}={vval}" if vkind else "") + ": flip-allowed {ev['feature_flip_allowed']['mean']:.4f} "
+        line = (f"[{i + 1}/{len(jobs)}] {src}->{tgt}" + (f" {vkind}={vval}" if vkind else "") + f": flip-allowed {ev['feature_flip_allowed']['mean']:.4f} "
                 f"no-flip {ev['feature_no_flip']['mean']:.4f} (flipped={ev['flipped']})"
                 + (f" T_e {ev['T_e']:.3f}" if "T_e" in ev else "") + f"; match {t2 - t1:.1f}s")
         if args.gmds:
