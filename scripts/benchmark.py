@@ -126,6 +126,8 @@ def main(argv=None):
     ap.add_argument("--gmds", action="store_true", help="also run the GMDS baseline (pgse_torch.baselines) on the same markers")
     ap.add_argument("--pyfm", action="store_true", help="also run pyFM (pip install pyfmaps) on the same pairs")
     ap.add_argument("--voronoi", action="store_true", help="also compute T_e (default for e1)")
+    ap.add_argument("--no-features", action="store_true",
+                    help="skip the feature-point errors (exact geodesics on the full-resolution target; E1 needs only T_e)")
     args = ap.parse_args(argv)
     if not (SHARED / "data").is_dir():
         sys.exit(f"../shared/data not found at {SHARED / 'data'}: nothing to benchmark")
@@ -200,13 +202,16 @@ def main(argv=None):
         def evaluate(result, dense_map):
             """Errors of one method's map (dense_map: target original id per source original vertex)."""
             te = time.perf_counter()
-            fe = feature_point_errors(solver, tw[dense_map[pid_s]], tw[pid_t], sym, area)
-            if kept is not None:  # E5: only the feature points that remain on the cut mesh
-                keep = kept[pid_s]
-                fe.errors, fe.direct = fe.errors[keep], fe.direct[keep]
+            out = {}
+            if not args.no_features:
+                fe = feature_point_errors(solver, tw[dense_map[pid_s]], tw[pid_t], sym, area)
+                if kept is not None:  # E5: only the feature points that remain on the cut mesh
+                    keep = kept[pid_s]
+                    fe.errors, fe.direct = fe.errors[keep], fe.direct[keep]
+                out = {"feature_flip_allowed": summarize(fe.errors), "feature_no_flip": summarize(fe.direct), "flipped": fe.flipped,
+                       "errors_flip_allowed": fe.errors.round(5).tolist()}
             dense = dense_errors(Xp, Z, tw[dense_map], area, args.dense_samples, tw) if args.dense_samples and same_ids else None
-            out = {"feature_flip_allowed": summarize(fe.errors), "feature_no_flip": summarize(fe.direct), "flipped": fe.flipped,
-                   "errors_flip_allowed": fe.errors.round(5).tolist(), "dense_no_flip": summarize(dense) if dense is not None else None}
+            out["dense_no_flip"] = summarize(dense) if dense is not None else None
             if vor and result is not None:
                 dm = prep.prepared.to_working[result.markers]
                 mm = np.array([model_working[int(v)] for v in result.model_vertices])
@@ -226,8 +231,9 @@ def main(argv=None):
             "published": {k: v["feature_summary"]["mean"] for k, v in p["algorithms"].items() if "feature_summary" in v},
             "published_dense": {k: v["fine_1024_no_flip"]["mean"] for k, v in p["algorithms"].items() if "fine_1024_no_flip" in v},
         }
-        line = (f"[{i + 1}/{len(jobs)}] {src}->{tgt}" + (f" {vkind}={vval}" if vkind else "") + f": flip-allowed {ev['feature_flip_allowed']['mean']:.4f} "
-                f"no-flip {ev['feature_no_flip']['mean']:.4f} (flipped={ev['flipped']})"
+        line = (f"[{i + 1}/{len(jobs)}] {src}->{tgt}" + (f" {vkind}={vval}" if vkind else "") + ":"
+                + (f" flip-allowed {ev['feature_flip_allowed']['mean']:.4f} no-flip {ev['feature_no_flip']['mean']:.4f} "
+                   f"(flipped={ev['flipped']})" if "flipped" in ev else "")
                 + (f" T_e {ev['T_e']:.3f}" if "T_e" in ev else "") + f"; match {t2 - t1:.1f}s")
         if args.gmds:
             tg = time.perf_counter()
@@ -235,7 +241,7 @@ def main(argv=None):
             g_time = time.perf_counter() - tg + prep.timings["prepare"] + prep.timings["geodesics"]
             row["gmds"] = {**evaluate(gres, gres.dense), "time_match_s": g_time, "orientation": gres.orientation,
                            "stress": gres.info["gmds"]["stress"], "collapsed_markers": gres.info["gmds"]["collapsed_markers"]}
-            line += f" | GMDS {row['gmds']['feature_flip_allowed']['mean']:.4f}" + (
+            line += " | GMDS" + (f" {row['gmds']['feature_flip_allowed']['mean']:.4f}" if "flipped" in row["gmds"] else "") + (
                 f" T_e {row['gmds']['T_e']:.3f}" if "T_e" in row["gmds"] else "") + f" {g_time:.1f}s"
         if args.pyfm:
             from peer_pyfm import pyfm_dense_map
@@ -256,16 +262,16 @@ def main(argv=None):
         tmp.write_text(json.dumps(record, indent=1))
         os.replace(tmp, out_path)
     rows = record["pairs"]
-    if rows:
+    if rows and args.voronoi:
+        print(f"  T_e ours {np.mean([r['T_e'] for r in rows]):.4f}"
+              + (f", GMDS {np.mean([r['gmds']['T_e'] for r in rows]):.4f}" if args.gmds else ""))
+    if rows and not args.no_features:
         ours = np.concatenate([r["errors_flip_allowed"] for r in rows])
         print("pooled (feature points, flip allowed):", summarize(ours))
         for alg in rows[0]["published"]:
             print(f"  published {alg} on the same pairs: mean of pair means {np.mean([r['published'][alg] for r in rows]):.4f}")
         print(f"  ours: mean of pair means {np.mean([r['feature_flip_allowed']['mean'] for r in rows]):.4f}, "
               f"no flip {np.mean([r['feature_no_flip']['mean'] for r in rows]):.4f}, mirrored pairs {sum(r['flipped'] for r in rows)}")
-        if args.voronoi:
-            print(f"  T_e ours {np.mean([r['T_e'] for r in rows]):.4f}"
-                  + (f", GMDS {np.mean([r['gmds']['T_e'] for r in rows]):.4f}" if args.gmds else ""))
 
 
 if __name__ == "__main__":

@@ -132,9 +132,10 @@ def e1_table(path: Path) -> list[str]:
     has_g = all("gmds" in r for r in rows)
     for c, rs in sorted(by.items()) + [("**pooled**", rows)]:
         g = _mean_sd([r["gmds"]["T_e"] for r in rs]) if has_g else "-"
-        gf = f"{np.mean([r['gmds']['feature_flip_allowed']['mean'] for r in rs]):.4f}" if has_g else "-"
-        out.append(f"| {c} | {len(rs)} | {_mean_sd([r['T_e'] for r in rs])} | {g} | "
-                   f"{np.mean([r['feature_flip_allowed']['mean'] for r in rs]):.4f} | {gf} |")
+        feat = all("feature_flip_allowed" in r for r in rs)
+        gf = f"{np.mean([r['gmds']['feature_flip_allowed']['mean'] for r in rs]):.4f}" if has_g and feat else "-"
+        pf = f"{np.mean([r['feature_flip_allowed']['mean'] for r in rs]):.4f}" if feat else "-"
+        out.append(f"| {c} | {len(rs)} | {_mean_sd([r['T_e'] for r in rs])} | {g} | {pf} | {gf} |")
     out.append("| the paper (its own TOSCA set) | | 0.1410 ± 0.1059 | 0.2799 ± 0.1564 | | |")
     out.append("")
     if has_g and len(rows) >= 5:
