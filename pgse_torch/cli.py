@@ -30,6 +30,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                    help="simplify meshes with more vertices to this count; 0 keeps them (default %(default)s)")
     p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
     p.add_argument("--kernel", choices=["auto", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
+    p.add_argument("--orientation", choices=["search", "symmetry", "report"], default="search",
+                   help="handedness: search again when mirrored; also try the template's mirror symmetry; or only report "
+                        "(default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache-dir", default=None, help="reuse template geodesics from this folder")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -40,7 +43,7 @@ def _matcher_kwargs(args) -> dict:
     return dict(
         num_model_samples=args.samples, model_target_vertices=target, template_backend=args.geodesics,
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
-        geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed,
+        geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
     )
 
 

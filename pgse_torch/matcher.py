@@ -176,12 +176,13 @@ class PGSEMatcher(nn.Module):
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
         orientation: "search" (default): a solution whose orientation score is under 0.5
-            (mirrored) gets two alternatives: its mirror image through the template's own
-            left/right symmetry (``symmetry`` buffer, :meth:`find_symmetry`; none if the template
-            has none), refined by round 2, and a new LBP search without the first solution's
-            round-1 samples. An alternative is acceptable if it scores at least 0.5, better than
-            the first, and its CRF log-score is within ``orientation_margin`` (relative) of the
-            first's; the most probable acceptable one is kept. "report": only score it.
+            (mirrored) gets a new LBP search without the first solution's round-1 samples; it is
+            kept if it scores at least 0.5, better than the first, and its CRF log-score is within
+            ``orientation_margin`` (relative) of the first's. "symmetry": also try the first
+            solution's mirror image through the template's own left/right symmetry (``symmetry``
+            buffer, :meth:`find_symmetry`), refined by round 2; the most probable acceptable
+            alternative wins (exact on symmetric shapes; on the human benchmark pairs it made
+            one more pair mirrored than "search", see BENCHMARKS.md). "report": only score it.
     """
 
     geodesics: torch.Tensor
@@ -265,8 +266,8 @@ class PGSEMatcher(nn.Module):
         self.radius_factor = float(radius_factor)
         self.dense = bool(dense)
         self.dense_tau = float(dense_tau)
-        if orientation not in ("search", "report"):
-            raise ValueError(f"orientation must be 'search' or 'report', got {orientation!r}")
+        if orientation not in ("search", "symmetry", "report"):
+            raise ValueError(f"orientation must be 'search', 'symmetry' or 'report', got {orientation!r}")
         self.orientation = orientation
         self.orientation_margin = float(orientation_margin)
         self._build_derived()
@@ -497,21 +498,21 @@ class PGSEMatcher(nn.Module):
         t0 = time.perf_counter()
         v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, lbp_kw)
         t1 = time.perf_counter()
-        # handedness (orientation.py): a mirrored solution (score under 0.5) gets two alternatives,
-        # its mirror image through the template's own symmetry (refined by round 2) and a new LBP
-        # search; an alternative is acceptable if orientation-preserving, better oriented than the
-        # first and nearly as probable (the CRF cannot tell a mirror image apart; a wrong solution
-        # scores clearly lower); the most probable acceptable one replaces the first
+        # handedness (orientation.py): a mirrored solution (score under 0.5) gets a new LBP search
+        # and, with orientation="symmetry", its mirror image through the template's own symmetry
+        # (refined by round 2); an alternative is acceptable if orientation-preserving, better
+        # oriented than the first and nearly as probable (the CRF cannot tell a mirror image apart;
+        # a wrong solution scores clearly lower); the most probable acceptable one replaces the first
         scores = np.array([self._orientation(p, v2[i]) for i, p in enumerate(preps)])
         first_scores = scores.copy()
         searched = np.zeros(B, bool)
         flipped = np.zeros(B, bool)
         redo = [i for i in range(B) if scores[i] < 0.5]
-        if self.orientation == "search" and redo:
+        if self.orientation in ("search", "symmetry") and redo:
             ri = torch.tensor(redo)
             searched[redo] = True
             alternatives = []  # (v1, v2, conf, is_flip) per redo mesh, per kind
-            if self.symmetry.numel():
+            if self.orientation == "symmetry" and self.symmetry.numel():
                 f1 = self.symmetry[v1[ri]]
                 f2, _, _ = self._refine(f1, a[ri], b[ri], gz[ri], lbp_kw, radius_scale=1.5)
                 alternatives.append((f1, f2, conf[ri], True))

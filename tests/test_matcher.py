@@ -186,6 +186,7 @@ def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored):
     mirror partner, and the identity (which LBP alone finds) is the mirrored solution.
     """
     model, rx, m = symmetric_matcher
+    m = PGSEMatcher.from_state_dict(m.state_dict(), orientation="symmetry")
     fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
     data = bend(fine, rz, thumb_radius=None)
     truth = ground_truth(rz, rx)
