@@ -31,11 +31,12 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "docs"))
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--target-vertices", type=int, default=2000)
+    ap.add_argument("--side-by-side-only", action="store_true", help="only the PGSE vs GMDS picture")
     args = ap.parse_args(argv)
     if not SHARED.is_dir():
         sys.exit(f"../shared/data not found at {SHARED}")
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    for ds, src, tgt in PAIRS:
+    for ds, src, tgt in [] if args.side_by_side_only else PAIRS:
         X, Z = load_mesh(SHARED / ds / f"{tgt}.off"), load_mesh(SHARED / ds / f"{src}.off")
         m = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, model_target_vertices=args.target_vertices,
                                   target_vertices=args.target_vertices)
@@ -52,7 +53,7 @@ def main(argv=None):
     imgs = []
     for label, r in (("PGSE", m(prep)), ("GMDS", GMDSMatcher(m)(prep))):
         imgs.append(render_pair(Path(args.out) / f".{label}.png", X.vertices, X.faces, Z.vertices, Z.faces, r.dense,
-                                model_markers=r.model_vertices, data_markers=r.markers, views=(0.0, 180.0), size=220))
+                                model_markers=r.model_vertices, data_markers=r.markers, views=(90.0, 270.0), size=220))
         (Path(args.out) / f".{label}.png").unlink()
         print(f"{label}: orientation score {r.orientation:.2f}")
     gap = 255 * np.ones((imgs[0].shape[0], 12, 3), np.uint8)
