@@ -172,8 +172,8 @@ def variant_table(path: Path, key: str, title: str, label: str) -> list[str]:
     return out
 
 
-def plots(results: list[Path], outdir: Path) -> list[str]:
-    """PNG plots beside BENCHMARKS.md; returns Markdown image lines."""
+def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[str]:
+    """PNG plots beside BENCHMARKS.md; returns Markdown image lines (paths ``rel``/name)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -211,7 +211,7 @@ def plots(results: list[Path], outdir: Path) -> list[str]:
             name = f"curve_{exp.lower()}_{ds}.png"
             fig.savefig(outdir / name)
             plt.close(fig)
-            lines.append(f"![{exp} {ds} cumulative error]({outdir.name}/{name})")
+            lines.append(f"![{exp} {ds} cumulative error]({rel}/{name})")
         elif exp == "E1":
             by = defaultdict(list)
             for r in rows:
@@ -231,7 +231,7 @@ def plots(results: list[Path], outdir: Path) -> list[str]:
             fig.tight_layout()
             fig.savefig(outdir / "te_e1_tosca.png")
             plt.close(fig)
-            lines.append(f"![E1 T_e per class]({outdir.name}/te_e1_tosca.png)")
+            lines.append(f"![E1 T_e per class]({rel}/te_e1_tosca.png)")
         elif exp in ("E3", "E5"):
             key = "data_vertices" if exp == "E3" else "holes"
             by = defaultdict(list)
@@ -251,7 +251,7 @@ def plots(results: list[Path], outdir: Path) -> list[str]:
             name = f"{exp.lower()}_scape.png"
             fig.savefig(outdir / name)
             plt.close(fig)
-            lines.append(f"![{exp}]({outdir.name}/{name})")
+            lines.append(f"![{exp}]({rel}/{name})")
     return lines
 
 
