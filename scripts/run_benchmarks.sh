@@ -9,6 +9,8 @@ $B --dataset tosca --every 2                                      # E2 TOSCA    
 $B --dataset tosca --every 4 --gmds --orientation symmetry \
    --out results/e2_tosca_symmetry.json                           # E2 TOSCA, GMDS, symmetry mode
 $B --dataset scape --every 3                                      # E2 SCAPE       -> results/e2_scape.json
+$B --dataset scape --every 12 --pyfm --dense-samples 0 \
+   --out results/e2_scape_pyfm.json                               # E2 SCAPE with pyFM in the same run
 $B --dataset e1 --every 3 --gmds --dense-samples 0 --no-features  # E1 T_e         -> results/e1.json
 $B --dataset e4                                                   # E4             -> results/e4.json
 $B --dataset e4 --every 2 --gmds --out results/e4_gmds.json       # E4 with GMDS
@@ -16,5 +18,5 @@ $B --dataset e3 --every 23 --dense-samples 0                      # E3 resolutio
 $B --dataset e5 --every 23 --dense-samples 0                      # E5 holes       -> results/e5.json
 python scripts/bench_matcher.py                                   # cost           -> results/bench_matcher.json
 python scripts/bench_labelling.py --meshes 12                     # throughput     -> results/bench_labelling.json
-python scripts/report.py results/e1.json results/e2_tosca.json results/e2_tosca_symmetry.json results/e2_scape.json \
+python scripts/report.py results/e1.json results/e2_tosca.json results/e2_tosca_symmetry.json results/e2_scape.json results/e2_scape_pyfm.json \
     results/e3.json results/e4.json results/e4_gmds.json results/e5.json --out BENCHMARKS.md
