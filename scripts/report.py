@@ -93,8 +93,9 @@ def e2_table(path: Path) -> list[str]:
     searched = sum(r["info"].get("orientation_searched", False) for r in rows)
     flips = sum(r["info"].get("orientation_flipped", False) for r in rows)
     first_bad = sum(r["info"].get("orientation_first", 1.0) < 0.5 for r in rows)
+    sym_part = f"the template's symmetry turned it around on {flips}, " if any("orientation_flipped" in r["info"] for r in rows) else ""
     out.append(f"Mirrored (left/right swapped) results: {mirrored} of {len(rows)} pairs. The orientation test found the first "
-               f"solution mirrored on {first_bad} pairs; the template's symmetry turned it around on {flips}, a new search ran on {searched}.")
+               f"solution mirrored on {first_bad} pairs; {sym_part}a new search ran on {searched}.")
     # per class
     by = defaultdict(list)
     for r in rows:
@@ -167,7 +168,7 @@ def variant_table(path: Path, key: str, title: str, label: str) -> list[str]:
         dn = [r["dense_no_flip"]["mean"] for r in rs if r.get("dense_no_flip")]
         out.append(f"| {v:g}{extra} | {len(rs)} | {np.mean([r['feature_flip_allowed']['mean'] for r in rs]):.4f} | "
                    f"{np.mean([r['feature_no_flip']['mean'] for r in rs]):.4f} | {sum(r['flipped'] for r in rs)} | "
-                   f"{np.mean(dn) if dn else float('nan'):.4f} |")
+                   f"{(f'{np.mean(dn):.4f}') if dn else '-'} |")
     out.append("")
     return out
 
@@ -188,7 +189,7 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
         exp, ds = d["experiment"], d["dataset"]
         if exp == "E2" or exp == "E4":
             pub = {}
-            if exp == "E2":
+            if ds in ("tosca", "scape"):
                 pj = json.loads((ROOT.parent / "shared" / "benchmarks" / f"published_bim_{ds}.json").read_text())
                 pub = {(p["source"], p["target"]): p["algorithms"] for p in pj["pairs"]}
             fig, ax = plt.subplots(figsize=(5, 3.4), dpi=90)
@@ -204,11 +205,11 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
                 ax.plot(thr, [(e <= t).mean() for t in thr], label=lab, color=col, lw=lw, ls="-" if col else "--")
             ax.set_xlabel("geodesic error / sqrt(area)")
             ax.set_ylabel("fraction of feature points")
-            ax.set_title(f"{exp} {ds.upper()}: {len(rows)} pairs, flip allowed", fontsize=10)
+            ax.set_title(f"{'E4' if ds == 'e4' else exp} {ds.upper()} ({path.stem}): {len(rows)} pairs, flip allowed", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="lower right")
             fig.tight_layout()
-            name = f"curve_{exp.lower()}_{ds}.png"
+            name = f"curve_{path.stem}.png"
             fig.savefig(outdir / name)
             plt.close(fig)
             lines.append(f"![{exp} {ds} cumulative error]({rel}/{name})")
