@@ -8,6 +8,8 @@ B="python scripts/benchmark.py --target-vertices 2000"
 $B --dataset tosca --every 2                                      # E2 TOSCA       -> results/e2_tosca.json
 $B --dataset tosca --every 4 --gmds --orientation symmetry \
    --out results/e2_tosca_symmetry.json                           # E2 TOSCA, GMDS, symmetry mode
+$B --dataset tosca --pairs michael1:michael10,michael5:michael7 --dense-samples 0 \
+   --out results/e2_tosca_michael_default.json                    # the 2 pairs "symmetry" changed, default mode
 $B --dataset scape --every 3                                      # E2 SCAPE       -> results/e2_scape.json
 $B --dataset scape --every 12 --pyfm --dense-samples 0 \
    --out results/e2_scape_pyfm.json                               # E2 SCAPE with pyFM in the same run
@@ -19,4 +21,5 @@ $B --dataset e5 --every 23 --dense-samples 0                      # E5 holes    
 python scripts/bench_matcher.py                                   # cost           -> results/bench_matcher.json
 python scripts/bench_labelling.py --meshes 12                     # throughput     -> results/bench_labelling.json
 python scripts/report.py results/e1.json results/e2_tosca.json results/e2_tosca_symmetry.json results/e2_scape.json results/e2_scape_pyfm.json \
-    results/e3.json results/e4.json results/e4_gmds.json results/e5.json --out BENCHMARKS.md
+    results/e3.json results/e4.json results/e4_gmds.json results/e5.json --out BENCHMARKS.md \
+    --note "results/e2_tosca_symmetry.json=run with orientation='symmetry' (the default at that commit; the JSON records no orientation setting). It changed 2 of these 14 pairs; \`results/e2_tosca_michael_default.json\` reruns those 2 with the default 'search': michael1->michael10 0.1111 and michael5->michael7 0.0494, neither mirrored, so the default has 0 mirrored pairs on these 14 (flip allowed 0.0476, no flip 0.0476)."
