@@ -45,6 +45,8 @@ def main(argv=None):
     ap.add_argument("--meshes", type=int, default=12)
     ap.add_argument("--vertices", type=int, default=3000)
     ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="data-mesh geodesic backend")
+    ap.add_argument("--data-vertices", type=int, default=None, help="simplify data meshes to this many vertices (default: --vertices)")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_labelling.json"))
     args = ap.parse_args(argv)
@@ -67,9 +69,11 @@ def main(argv=None):
             b = bend(m, r, finger_radius=0.6 + 0.05 * i)
             write_off(inputs / f"hand{i:03d}.off", b.vertices, b.faces)
     t0 = time.perf_counter()
-    matcher = PGSEMatcher.from_mesh(template, cache_dir=args.cache_dir, model_target_vertices=args.vertices)
+    matcher = PGSEMatcher.from_mesh(template, cache_dir=args.cache_dir, model_target_vertices=args.vertices,
+                                    target_vertices=args.data_vertices or args.vertices, geodesic_backend=args.geodesics)
     t_template = time.perf_counter() - t0
     record = {"machine": machine(), "input": source, "meshes": args.meshes, "template_vertices": matcher.num_model_vertices,
+              "data_working_vertices": args.data_vertices or args.vertices, "geodesics": args.geodesics,
               "template_build_or_cache_s": t_template, "runs": []}
     for w in [int(x) for x in args.workers.split(",")]:
         out = tmp / f"out{w}"
