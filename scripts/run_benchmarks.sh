@@ -20,6 +20,8 @@ $B --dataset e3 --every 23 --dense-samples 0                      # E3 resolutio
 $B --dataset e5 --every 23 --dense-samples 0                      # E5 holes       -> results/e5.json
 python scripts/bench_matcher.py                                   # cost           -> results/bench_matcher.json
 python scripts/bench_labelling.py --meshes 12                     # throughput     -> results/bench_labelling.json
+python scripts/bench_labelling.py --meshes 12 --geodesics dijkstra --out results/bench_labelling_dijkstra.json
+python scripts/bench_labelling.py --meshes 12 --data-vertices 2000 --out results/bench_labelling_2000.json
 python scripts/report.py results/e1.json results/e2_tosca.json results/e2_tosca_symmetry.json results/e2_scape.json results/e2_scape_pyfm.json \
     results/e3.json results/e4.json results/e4_gmds.json results/e5.json --out BENCHMARKS.md \
     --note "results/e2_tosca_symmetry.json=run with orientation='symmetry' (the default at that commit; the JSON records no orientation setting). It changed 2 of these 14 pairs; \`results/e2_tosca_michael_default.json\` reruns those 2 with the default 'search': michael1->michael10 0.1111 and michael5->michael7 0.0494, neither mirrored, so the default has 0 mirrored pairs on these 14 (flip allowed 0.0476, no flip 0.0476)."
