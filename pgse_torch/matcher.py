@@ -492,8 +492,7 @@ class PGSEMatcher(nn.Module):
         dz = torch.from_numpy(np.stack([p.dz for p in preps])).to(dtype)
         gz = torch.from_numpy(np.stack([p.gz for p in preps])).to(dtype)
         a, b = pairwise_coefficients(dz, self.sigma_ratio, self.sigma_floor)
-        lbp_kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory, kernel=self.kernel,
-                      schedule=self.schedule, patience=self.patience)
+        lbp_kw = self._lbp_kwargs()
 
         t0 = time.perf_counter()
         v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, lbp_kw)
@@ -638,8 +637,7 @@ class PGSEMatcher(nn.Module):
         gz = self.signature[A][None].to(G.dtype)
         a, b = pairwise_coefficients(dz[None], self.sigma_ratio, self.sigma_floor)
         a, b = a.to(G.dtype), b.to(G.dtype)
-        kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory,
-                  kernel="eager", schedule=self.schedule, patience=self.patience)
+        kw = self._lbp_kwargs(kernel="eager")
         verts = self.model_vertices.double().numpy()
         normals = self._model_normals()
         a_np = A.numpy()
@@ -669,6 +667,13 @@ class PGSEMatcher(nn.Module):
                         return sym
         logger.info("template has no left/right symmetry (%d anchor/partner pairs tried)", tried)
         return torch.empty(0, dtype=torch.int64)
+
+    def _lbp_kwargs(self, **overrides) -> dict:
+        """The LBP schedule settings of this matcher, as keyword arguments of ``max_product_lbp``."""
+        kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory, kernel=self.kernel,
+                  schedule=self.schedule, patience=self.patience)
+        kw.update(overrides)
+        return kw
 
     def _crf_score(self, v: torch.Tensor, a: torch.Tensor, b: torch.Tensor, gz: torch.Tensor) -> float:
         """The CRF's log-score (up to a constant) of model vertices ``v (K,)`` for one mesh."""

@@ -83,6 +83,14 @@ def triangle_neighbours(faces: np.ndarray) -> np.ndarray:
     return nb
 
 
+def vertex_faces(faces: np.ndarray, num_vertices: int | None = None) -> np.ndarray:
+    """``(N,) int64``: one face containing each vertex (the last listed; 0 for a vertex in no face)."""
+    f = np.asarray(faces, np.int64)
+    vf = np.zeros(int(f.max()) + 1 if num_vertices is None else num_vertices, np.int64)
+    vf[f.reshape(-1)] = np.repeat(np.arange(len(f)), 3)
+    return vf
+
+
 def _quad(M, r, u):
     return np.einsum("...a,...ab,...b->...", u, M, u) - 2 * np.einsum("...a,...a->...", r, u)
 
@@ -151,8 +159,7 @@ def gmds_embed(G: torch.Tensor, faces: np.ndarray, dz: np.ndarray, init_vertices
     f = np.asarray(faces, np.int64)
     nb = triangle_neighbours(f) if neighbours is None else neighbours
     if vertex_face is None:
-        vertex_face = np.zeros(int(f.max()) + 1, np.int64)
-        vertex_face[f.reshape(-1)] = np.repeat(np.arange(len(f)), 3)
+        vertex_face = vertex_faces(f)
     Gd = G.double()
     D = np.asarray(dz, np.float64)
     K = len(D)
@@ -223,8 +230,7 @@ class GMDSMatcher:
         self.max_sweeps = int(max_sweeps)
         faces = matcher.model_faces.numpy()
         self._nb = triangle_neighbours(faces)
-        self._vf = np.zeros(matcher.num_model_vertices, np.int64)
-        self._vf[faces.reshape(-1)] = np.repeat(np.arange(len(faces)), 3)
+        self._vf = vertex_faces(faces, matcher.num_model_vertices)
 
     def greedy_init(self, dz: np.ndarray, gz: np.ndarray, start: int) -> np.ndarray:
         """A discrete embedding on the template samples (farthest-point order, best distance fit)."""
