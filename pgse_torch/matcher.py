@@ -34,7 +34,8 @@ from .geodesics import BACKENDS, GeodesicSolver
 from .lbp import max_product_lbp, parse_memory
 from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh
 from .orientation import orientation_score, vertex_normals
-from .potentials import pairwise_coefficients, unary_log_potential
+from .descriptors import wave_kernel_signature
+from .potentials import descriptor_log_potential, pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
 
 logger = logging.getLogger(__name__)
@@ -76,6 +77,8 @@ class DataPrep:
         fields: ``(K, N_Z) float32`` normalized geodesics from each marker (working vertices).
         dz: ``(K, K) float64`` normalized geodesics between markers.
         gz: ``(K,) float64`` geodesic signatures of the markers.
+        wz: ``(K, E) float32`` local shape descriptors (WKS) of the markers, or None
+            (``descriptor="none"``).
         timings: seconds per stage.
     """
 
@@ -85,6 +88,7 @@ class DataPrep:
     dz: np.ndarray
     gz: np.ndarray
     timings: dict = field(default_factory=dict)
+    wz: np.ndarray | None = None
 
     @property
     def name(self) -> str:
@@ -136,8 +140,9 @@ class MatchResult:
 _SETTINGS = (
     "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
     "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau", "orientation",
-    "orientation_margin",
+    "orientation_margin", "orientation_min", "orientation_starts", "descriptor", "sigma_d",
 )
+DESCRIPTORS = ("wks", "none")
 
 
 class PGSEMatcher(nn.Module):
@@ -163,6 +168,11 @@ class PGSEMatcher(nn.Module):
         sigma_ratio: sigma_kl = sigma_ratio * h(k, l; Z) (paper 0.1).
         sigma_floor: lower bound of sigma_kl (normalized units).
         sigma_k: the geodesic-signature term's sigma (default 0.05).
+        descriptor: "wks" (default): the unary also compares a local intrinsic shape descriptor,
+            the wave kernel signature (:mod:`pgse_torch.descriptors`), which tells apart points
+            the mean geodesic distance cannot (the chest and the back of a torso); "none": the
+            paper's unary (eq. 2) only.
+        sigma_d: the descriptor term's sigma (RMS log-ratio units; default 0.05).
         damping, tol, max_iter, schedule: LBP schedule (see :mod:`pgse_torch.lbp`;
             defaults: damping 0.5, tol 1e-3 log units, 100 sweeps, patience 5, sequential).
         max_memory: budget of an LBP step's working memory ("512MB").
@@ -225,6 +235,10 @@ class PGSEMatcher(nn.Module):
         dense_tau: float = 0.15,
         orientation: str = "search",
         orientation_margin: float = 0.02,
+        orientation_min: float = 0.7,
+        orientation_starts: int = 4,
+        descriptor: str = "wks",
+        sigma_d: float = 0.05,
     ):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
@@ -270,6 +284,12 @@ class PGSEMatcher(nn.Module):
             raise ValueError(f"orientation must be 'search', 'symmetry' or 'report', got {orientation!r}")
         self.orientation = orientation
         self.orientation_margin = float(orientation_margin)
+        self.orientation_min = float(orientation_min)
+        self.orientation_starts = int(orientation_starts)
+        if descriptor not in DESCRIPTORS:
+            raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {descriptor!r}")
+        self.descriptor = descriptor
+        self.sigma_d = float(sigma_d)
         self._build_derived()
         if symmetry is None:
             symmetry = self.find_symmetry()
@@ -284,6 +304,25 @@ class PGSEMatcher(nn.Module):
         g = self.geodesics
         self.register_buffer("signature", g.mean(dim=1), persistent=False)
         self.register_buffer("sample_geodesics", g[self.samples][:, self.samples].contiguous(), persistent=False)
+        self._descriptor_cache = None
+
+    def _model_descriptor(self) -> torch.Tensor | None:
+        """``(N_X, E)`` WKS of the model's working vertices (computed on first use; None without a descriptor)."""
+        if self.descriptor == "none":
+            return None
+        if self._descriptor_cache is None:
+            w = wave_kernel_signature(self.model_vertices.double().numpy(), self.model_faces.numpy(), name="template")
+            self._descriptor_cache = torch.from_numpy(w).to(self.geodesics.dtype)
+        return self._descriptor_cache
+
+    def _unary(self, idx: torch.Tensor, gz: torch.Tensor, wz: torch.Tensor | None) -> torch.Tensor:
+        """Log unary of model vertices ``idx (..., K, M)`` for markers with signatures ``gz (..., K)``
+        and descriptors ``wz (..., K, E)``: eq. (2), plus the descriptor term."""
+        un = unary_log_potential(self.signature[idx], gz, self.sigma_k)
+        wx = self._model_descriptor()
+        if wx is not None and wz is not None:
+            un = un + descriptor_log_potential(wx[idx], wz, self.sigma_d)
+        return un
 
     @property
     def num_model_samples(self) -> int:
@@ -446,8 +485,12 @@ class PGSEMatcher(nn.Module):
         np.fill_diagonal(dz, 0.0)
         gz = fields.mean(axis=1)
         t2 = time.perf_counter()
-        return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz,
-                        timings={"prepare": t1 - t0, "geodesics": t2 - t1})
+        wz = None
+        if self.descriptor == "wks":
+            wz = wave_kernel_signature(prepared.vertices, prepared.faces, name=mesh.name)[markers]
+        t3 = time.perf_counter()
+        return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz, wz=wz,
+                        timings={"prepare": t1 - t0, "geodesics": t2 - t1, "descriptor": t3 - t2})
 
     # ------------------------------------------------------------------ inference
 
@@ -491,47 +534,54 @@ class PGSEMatcher(nn.Module):
         L = len(S)
         dz = torch.from_numpy(np.stack([p.dz for p in preps])).to(dtype)
         gz = torch.from_numpy(np.stack([p.gz for p in preps])).to(dtype)
+        wz = None
+        if self.descriptor != "none":
+            if any(p.wz is None for p in preps):
+                raise ValueError(f"descriptor={self.descriptor!r} but a DataPrep has no descriptors (prepared with descriptor='none')")
+            wz = torch.from_numpy(np.stack([p.wz for p in preps])).to(dtype)
         a, b = pairwise_coefficients(dz, self.sigma_ratio, self.sigma_floor)
         lbp_kw = self._lbp_kwargs()
 
         t0 = time.perf_counter()
-        v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, lbp_kw)
+        v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, wz, lbp_kw)
         t1 = time.perf_counter()
-        # handedness (orientation.py): a mirrored solution (score under 0.5) gets a new LBP search
-        # and, with orientation="symmetry", its mirror image through the template's own symmetry
-        # (refined by round 2); an alternative is acceptable if orientation-preserving, better
-        # oriented than the first and nearly as probable (the CRF cannot tell a mirror image apart;
-        # a wrong solution scores clearly lower); the most probable acceptable one replaces the first
+        # handedness (orientation.py): a solution whose orientation score is under
+        # orientation_min (mirrored, or half-mirrored: LBP mixes the two near-symmetric modes)
+        # gets alternatives: a new LBP search without the first solution's round-1 samples,
+        # anchored restarts (one extremity marker held at each of its most likely distinct model
+        # samples, which breaks the tie between a solution and its mirror image) and, with
+        # orientation="symmetry", the mirror image through the template's own symmetry.
+        # The most probable orientation-preserving candidate wins (see _pick_oriented).
         scores = np.array([self._orientation(p, v2[i]) for i, p in enumerate(preps)])
         first_scores = scores.copy()
         searched = np.zeros(B, bool)
         flipped = np.zeros(B, bool)
-        redo = [i for i in range(B) if scores[i] < 0.5]
+        redo = [i for i in range(B) if scores[i] < self.orientation_min]
         if self.orientation in ("search", "symmetry") and redo:
             ri = torch.tensor(redo)
             searched[redo] = True
-            alternatives = []  # (v1, v2, conf, is_flip) per redo mesh, per kind
+            alternatives = []  # per kind: (v1, v2, conf, is_flip), each (len(redo), starts, K)
             if self.orientation == "symmetry" and self.symmetry.numel():
                 f1 = self.symmetry[v1[ri]]
-                f2, _, _ = self._refine(f1, a[ri], b[ri], gz[ri], lbp_kw, radius_scale=1.5)
-                alternatives.append((f1, f2, conf[ri], True))
+                f2, _, _ = self._refine(f1, a[ri], b[ri], gz[ri], _take(wz, ri), lbp_kw, radius_scale=1.5)
+                alternatives.append((f1[:, None], f2[:, None], conf[ri][:, None], True))
             # exclude each marker's first round-1 sample, widen round 2 so markers on the
             # symmetry axis can come back next to where they were
             allowed = torch.ones(len(redo), K, L, dtype=torch.bool)
             first = torch.nonzero(S[None, None, :] == v1[ri][..., None])  # (n, 3): mesh, marker, state
             allowed[first[:, 0], first[:, 1], first[:, 2]] = False
-            w1, w2, wconf, _, _, _ = self._solve(a[ri], b[ri], gz[ri], lbp_kw, state_mask1=allowed, radius_scale=2.0)
-            alternatives.append((w1, w2, wconf, False))
+            w1, w2, wconf, _, _, _ = self._solve(a[ri], b[ri], gz[ri], _take(wz, ri), lbp_kw, state_mask1=allowed, radius_scale=2.0)
+            alternatives.append((w1[:, None], w2[:, None], wconf[:, None], False))
+            if self.orientation_starts > 0:
+                alternatives.append(self._anchored_starts(preps, redo, a, b, gz, wz, lbp_kw))
             for j, i in enumerate(redo):
-                c1 = self._crf_score(v2[i], a[i], b[i], gz[i])
-                best = None
-                for x1, x2, xc, is_flip in alternatives:
-                    s2 = self._orientation(preps[i], x2[j])
-                    c2 = self._crf_score(x2[j], a[i], b[i], gz[i])
-                    if s2 >= 0.5 and s2 > scores[i] and c2 >= c1 - self.orientation_margin * abs(c1) and (best is None or c2 > best[0]):
-                        best = (c2, s2, x1[j], x2[j], xc[j], is_flip)
-                if best is not None:
-                    _, scores[i], v1[i], v2[i], conf[i], flipped[i] = best
+                cands = [(v1[i], v2[i], conf[i], False)]
+                cands += [(x1[j, t], x2[j, t], xc[j, t], f) for x1, x2, xc, f in alternatives for t in range(x1.shape[1])]
+                crf = [self._crf_score(c[1], a[i], b[i], gz[i], _take(wz, i)) for c in cands]
+                ori = [scores[i]] + [self._orientation(preps[i], c[1]) for c in cands[1:]]
+                pick = self._pick_oriented(crf, ori)
+                v1[i], v2[i], conf[i], flipped[i] = cands[pick]
+                scores[i] = ori[pick]
         t2 = time.perf_counter()
 
         out = []
@@ -579,28 +629,27 @@ class PGSEMatcher(nn.Module):
             ))
         return out
 
-    def _solve(self, a, b, gz, lbp_kw, state_mask1=None, radius_scale=1.0):
+    def _solve(self, a, b, gz, wz, lbp_kw, state_mask1=None, radius_scale=1.0):
         """Both LBP rounds for a batch: returns v1, v2 (B, K) model working vertices, confidence, LBP results, domains."""
         B, K = gz.shape
         S = self.samples
         L = len(S)
-        gX = self.signature
-        unary1 = unary_log_potential(gX[S].expand(B, K, L), gz, self.sigma_k)
+        unary1 = self._unary(S.expand(B, K, L), gz, wz)
         r1 = max_product_lbp(unary1, a, b, self.sample_geodesics, state_mask=state_mask1, **lbp_kw)
         best1 = r1.labels  # (B, K)
         conf = torch.softmax(r1.beliefs, dim=2).gather(2, best1[..., None])[..., 0]
         v1 = S[best1]
         if not self.refine:
             return v1, v1.clone(), conf, r1, None, None
-        v2, r2, dom = self._refine(v1, a, b, gz, lbp_kw, radius_scale)
+        v2, r2, dom = self._refine(v1, a, b, gz, wz, lbp_kw, radius_scale)
         return v1, v2, conf, r1, r2, dom
 
-    def _refine(self, v1, a, b, gz, lbp_kw, radius_scale=1.0):
+    def _refine(self, v1, a, b, gz, wz, lbp_kw, radius_scale=1.0):
         """Round 2: each marker searches the model vertices near its round-1 vertex ``v1 (B, K)``."""
         if not self.refine:
             return v1.clone(), None, None
         dom, mask = self._round2_domains(v1, radius_scale)
-        unary2 = unary_log_potential(self.signature[dom], gz, self.sigma_k)
+        unary2 = self._unary(dom, gz, wz)
         r2 = max_product_lbp(unary2, a, b, self.geodesics, domains=dom, state_mask=mask, **lbp_kw)
         v2 = dom.gather(2, r2.labels[..., None])[..., 0]
         return v2, r2, dom
@@ -635,6 +684,8 @@ class PGSEMatcher(nn.Module):
         A = S[:k_s]
         dz = G[A][:, A].to(torch.float32)
         gz = self.signature[A][None].to(G.dtype)
+        wx = self._model_descriptor()
+        wz = None if wx is None else wx[A][None]
         a, b = pairwise_coefficients(dz[None], self.sigma_ratio, self.sigma_floor)
         a, b = a.to(G.dtype), b.to(G.dtype)
         kw = self._lbp_kwargs(kernel="eager")
@@ -654,7 +705,7 @@ class PGSEMatcher(nn.Module):
                 mask = torch.ones(1, k_s, L, dtype=torch.bool)
                 mask[0, anchor] = False
                 mask[0, anchor, partner] = True
-                _, v2, _, _, _, _ = self._solve(a, b, gz, kw, state_mask1=mask)
+                _, v2, _, _, _, _ = self._solve(a, b, gz, wz, kw, state_mask1=mask)
                 v = v2[0]
                 score = orientation_score(verts[a_np], normals[a_np], verts[v.numpy()], normals[v.numpy()], dz.numpy())
                 distortion = float((G[v][:, v] - G[A][:, A]).abs().mean())
@@ -668,6 +719,59 @@ class PGSEMatcher(nn.Module):
         logger.info("template has no left/right symmetry (%d anchor/partner pairs tried)", tried)
         return torch.empty(0, dtype=torch.int64)
 
+    def _pick_oriented(self, crf: list, ori: list) -> int:
+        """Index of the candidate to keep; candidate 0 is the first solution.
+
+        Candidates whose CRF log-score falls more than ``orientation_margin`` (relative) under
+        the first's are never taken (a clearly less probable solution is a wrong one). Of the
+        rest, the most probable one with an orientation score of at least ``orientation_min``
+        wins; if there is none, the most probable one scoring at least 0.5 and better than the
+        first; else the first stays.
+        """
+        floor = crf[0] - self.orientation_margin * abs(crf[0])
+        ok = [j for j in range(len(crf)) if crf[j] >= floor]
+        good = [j for j in ok if ori[j] >= self.orientation_min]
+        if not good:
+            good = [j for j in ok if ori[j] >= 0.5 and ori[j] > ori[0]]
+        return max(good, key=lambda j: crf[j]) if good else 0
+
+    def _anchored_starts(self, preps, redo, a, b, gz, wz, lbp_kw, separation: float = 0.15):
+        """Both LBP rounds with one marker held fixed, ``orientation_starts`` times per mesh.
+
+        The anchor is the marker with the largest geodesic signature (an extremity: a hand, a
+        foot, a tail tip); it is held at each of its ``orientation_starts`` most likely model
+        samples (by the unary) that lie at least ``separation`` apart. On a bilaterally
+        symmetric shape the two modes put the anchor on different extremities, so one of the
+        starts lands in the orientation-preserving mode.
+
+        Returns ``(v1, v2, conf, False)`` with arrays ``(len(redo), starts, K)``.
+        """
+        K, S = self.num_markers, self.samples
+        L = len(S)
+        n = self.orientation_starts
+        masks, rows = [], []
+        for i in redo:
+            anchor = int(np.argmax(preps[i].gz))
+            un = self._unary(S[None], gz[i, anchor:anchor + 1], None if wz is None else wz[i, anchor:anchor + 1])[0]
+            picks: list[int] = []
+            for st in torch.argsort(un, descending=True).tolist():
+                if all(float(self.sample_geodesics[st, c]) >= separation for c in picks):
+                    picks.append(st)
+                    if len(picks) == n:
+                        break
+            while len(picks) < n:  # tiny templates: repeat the best start
+                picks.append(picks[0])
+            for st in picks:
+                m = torch.ones(K, L, dtype=torch.bool)
+                m[anchor] = False
+                m[anchor, st] = True
+                masks.append(m)
+                rows.append(i)
+        ri = torch.tensor(rows)
+        x1, x2, xc, _, _, _ = self._solve(a[ri], b[ri], gz[ri], _take(wz, ri), lbp_kw, state_mask1=torch.stack(masks))
+        R = len(redo)
+        return x1.reshape(R, n, K), x2.reshape(R, n, K), xc.reshape(R, n, K), False
+
     def _lbp_kwargs(self, **overrides) -> dict:
         """The LBP schedule settings of this matcher, as keyword arguments of ``max_product_lbp``."""
         kw = dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory, kernel=self.kernel,
@@ -675,9 +779,9 @@ class PGSEMatcher(nn.Module):
         kw.update(overrides)
         return kw
 
-    def _crf_score(self, v: torch.Tensor, a: torch.Tensor, b: torch.Tensor, gz: torch.Tensor) -> float:
+    def _crf_score(self, v: torch.Tensor, a: torch.Tensor, b: torch.Tensor, gz: torch.Tensor, wz: torch.Tensor | None) -> float:
         """The CRF's log-score (up to a constant) of model vertices ``v (K,)`` for one mesh."""
-        un = unary_log_potential(self.signature[v], gz, self.sigma_k).sum()
+        un = self._unary(v[:, None], gz, wz).sum()
         d = self.geodesics[v][:, v]
         return float(un.double() + 0.5 * ((a * d + b) * d).double().sum())
 
@@ -709,6 +813,10 @@ class PGSEMatcher(nn.Module):
         mask = torch.gather(inside, 1, order)
         B, K = v1.shape
         return order.reshape(B, K, m), mask.reshape(B, K, m)
+
+
+def _take(x, i):
+    return None if x is None else x[i]
 
 
 def _rebuild_matcher(state):

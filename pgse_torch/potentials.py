@@ -13,13 +13,17 @@ Unary (eq. 2): ``log phi(c_k = x) = -(g_X(x) - g_Z(k))^2 / (2 sigma_k^2)`` where
 ``g`` is the mean normalized geodesic distance to all vertices (the geodesic
 signature). The paper leaves ``sigma_k`` to the user; the default here is 0.05
 (normalized units; signatures span about 0.25-0.6 on human and animal shapes).
+
+Descriptor term (not in the paper; ``descriptor="wks"``): ``-d(w_X(x), w_Z(k))^2 / (2 sigma_d^2)``
+with ``d`` the RMS difference of log-normalized wave kernel signatures
+(:mod:`pgse_torch.descriptors`), added to the unary.
 """
 
 from __future__ import annotations
 
 import torch
 
-__all__ = ["pairwise_coefficients", "unary_log_potential", "pairwise_log_potential"]
+__all__ = ["pairwise_coefficients", "unary_log_potential", "pairwise_log_potential", "descriptor_log_potential"]
 
 
 def pairwise_coefficients(dz: torch.Tensor, sigma_ratio: float = 0.1, sigma_floor: float = 1e-3):
@@ -50,3 +54,14 @@ def unary_log_potential(g_model: torch.Tensor, g_data: torch.Tensor, sigma_k: fl
         g_data: ``(..., K)`` signatures of the markers.
     """
     return -((g_model - g_data[..., None]) ** 2) / (2 * sigma_k * sigma_k)
+
+
+def descriptor_log_potential(w_model: torch.Tensor, w_data: torch.Tensor, sigma_d: float = 0.05) -> torch.Tensor:
+    """The descriptor term of the unary in the log domain.
+
+    Args:
+        w_model: ``(..., K, L, E)`` descriptors of each marker's candidate model vertices.
+        w_data: ``(..., K, E)`` descriptors of the markers.
+    """
+    d2 = ((w_model - w_data[..., None, :]) ** 2).mean(-1)
+    return -d2 / (2 * sigma_d * sigma_d)

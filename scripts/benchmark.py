@@ -121,6 +121,10 @@ def main(argv=None):
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
     ap.add_argument("--orientation", default="search", choices=["search", "symmetry", "report"], help="the matcher's orientation mode")
+    ap.add_argument("--descriptor", default="wks", choices=["wks", "none"], help="the matcher's unary descriptor (none: the paper's)")
+    ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")
+    ap.add_argument("--orientation-min", type=float, default=0.7, help="orientation score under which alternatives are searched")
+    ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
     ap.add_argument("--samples", type=int, default=150)
     ap.add_argument("--target-vertices", type=int, default=3000)
     ap.add_argument("--dense-samples", type=int, default=1000, help="dense no-flip error at this many source samples (0: skip)")
@@ -163,7 +167,9 @@ def main(argv=None):
         variants = [(None, None)]
     jobs = [(p, v) for p in pairs for v in variants]
     out_path = Path(args.out or ROOT / "results" / (f"{args.dataset}.json" if experiment != "E2" else f"e2_{args.dataset}.json"))
-    settings = dict(num_markers=args.markers, target_vertices=args.target_vertices, orientation=args.orientation)
+    settings = dict(num_markers=args.markers, target_vertices=args.target_vertices, orientation=args.orientation,
+                    descriptor=args.descriptor, sigma_d=args.sigma_d, orientation_min=args.orientation_min,
+                    orientation_starts=args.orientation_starts)
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}
