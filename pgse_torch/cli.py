@@ -33,6 +33,8 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--orientation", choices=["search", "symmetry", "report"], default="search",
                    help="handedness: search again when mirrored; also try the template's mirror symmetry; or only report "
                         "(default %(default)s)")
+    p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
+                   help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache-dir", default=None, help="reuse template geodesics from this folder")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -44,6 +46,7 @@ def _matcher_kwargs(args) -> dict:
         num_model_samples=args.samples, model_target_vertices=target, template_backend=args.geodesics,
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
+        descriptor=args.descriptor,
     )
 
 
@@ -55,7 +58,8 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"model {i['model_working_vertices']} vertices used, K={i['K']} markers, L={i['L']} samples",
         f"time: template {template_s:.2f}s, prepare {t['prepare']:.2f}s, geodesics {t['geodesics']:.2f}s, "
         f"LBP {t['lbp']:.2f}s (round 1 {i['round1_iterations']} sweeps, round 2 {i['round2_iterations']} sweeps), "
-        f"orientation check {t['orientation']:.2f}s{' (mirrored: searched again)' if i['orientation_searched'] else ''}, "
+        f"descriptor {t.get('descriptor', 0.0):.2f}s, "
+        f"orientation check {t['orientation']:.2f}s{' (uncertain: searched again)' if i['orientation_searched'] else ''}, "
         f"dense {t['dense']:.2f}s, total {total_s:.2f}s",
         f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
         f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "

@@ -140,7 +140,7 @@ class MatchResult:
 _SETTINGS = (
     "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
     "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau", "orientation",
-    "orientation_margin", "orientation_min", "orientation_starts", "descriptor", "sigma_d",
+    "orientation_margin", "orientation_min", "orientation_starts", "polish", "descriptor", "sigma_d",
 )
 DESCRIPTORS = ("wks", "none")
 
@@ -185,14 +185,22 @@ class PGSEMatcher(nn.Module):
         max_domain: cap on the round-2 domain size (nearest vertices kept).
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
-        orientation: "search" (default): a solution whose orientation score is under 0.5
-            (mirrored) gets a new LBP search without the first solution's round-1 samples; it is
-            kept if it scores at least 0.5, better than the first, and its CRF log-score is within
-            ``orientation_margin`` (relative) of the first's. "symmetry": also try the first
-            solution's mirror image through the template's own left/right symmetry (``symmetry``
-            buffer, :meth:`find_symmetry`), refined by round 2; the most probable acceptable
-            alternative wins (exact on symmetric shapes; on the human benchmark pairs it made
-            one more pair mirrored than "search", see BENCHMARKS.md). "report": only score it.
+        orientation: "search" (default): a solution whose orientation score is under
+            ``orientation_min`` (mirrored, or half-mirrored) gets alternatives: a new LBP search
+            without the first solution's round-1 samples, and ``orientation_starts`` restarts with
+            one extremity marker held at each of its most likely distinct model samples; of the
+            candidates whose CRF log-score is within ``orientation_margin`` (relative) of the
+            first's, the most probable one scoring at least ``orientation_min`` wins (else the
+            most probable one scoring at least 0.5 and better than the first; else the first).
+            "symmetry": the first solution's mirror image through the template's own left/right
+            symmetry (``symmetry`` buffer, :meth:`find_symmetry`), refined by round 2, is a
+            candidate too (exact on symmetric shapes; see BENCHMARKS.md for the benchmark pairs).
+            "report": only score it.
+        orientation_min: the orientation score a solution needs to be taken as orientation-
+            preserving (default 0.7; true solutions score 0.7-0.95 on the benchmark pairs).
+        orientation_starts: anchored restarts in the orientation search (default 4; 0: none).
+        polish: region counts of the large-neighbourhood search after LBP (default (2, 3):
+            halves, then thirds, each re-solved given the rest; ``()``: off). See :meth:`_polish`.
     """
 
     geodesics: torch.Tensor
@@ -237,6 +245,7 @@ class PGSEMatcher(nn.Module):
         orientation_margin: float = 0.02,
         orientation_min: float = 0.7,
         orientation_starts: int = 4,
+        polish: tuple = (2, 3),
         descriptor: str = "wks",
         sigma_d: float = 0.05,
     ):
@@ -286,6 +295,9 @@ class PGSEMatcher(nn.Module):
         self.orientation_margin = float(orientation_margin)
         self.orientation_min = float(orientation_min)
         self.orientation_starts = int(orientation_starts)
+        self.polish = tuple(int(n) for n in polish)
+        if any(n < 2 for n in self.polish):
+            raise ValueError(f"polish region counts must be at least 2, got {polish!r}")
         if descriptor not in DESCRIPTORS:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {descriptor!r}")
         self.descriptor = descriptor
@@ -544,6 +556,9 @@ class PGSEMatcher(nn.Module):
 
         t0 = time.perf_counter()
         v1, v2, conf, r1, r2, dom = self._solve(a, b, gz, wz, lbp_kw)
+        polished = np.zeros(B, np.int64)
+        for i in range(B):
+            polished[i] = self._polish(i, v1, v2, conf, preps[i], a, b, gz, wz, lbp_kw)
         t1 = time.perf_counter()
         # handedness (orientation.py): a solution whose orientation score is under
         # orientation_min (mirrored, or half-mirrored: LBP mixes the two near-symmetric modes)
@@ -582,6 +597,8 @@ class PGSEMatcher(nn.Module):
                 pick = self._pick_oriented(crf, ori)
                 v1[i], v2[i], conf[i], flipped[i] = cands[pick]
                 scores[i] = ori[pick]
+                if pick > 0 and self._polish(i, v1, v2, conf, preps[i], a, b, gz, wz, lbp_kw):
+                    scores[i] = self._orientation(preps[i], v2[i])
         t2 = time.perf_counter()
 
         out = []
@@ -610,6 +627,7 @@ class PGSEMatcher(nn.Module):
                 "lbp_chunk": r1.chunk_size,
                 "lbp_work_bytes": max(r1.work_bytes, r2.work_bytes if r2 is not None else 0),
                 "repairs": list(p.prepared.repairs),
+                "polish_moves": int(polished[i]),
                 "orientation_first": float(first_scores[i]),
                 "orientation_searched": bool(searched[i]),
                 "orientation_flipped": bool(flipped[i]),
@@ -718,6 +736,60 @@ class PGSEMatcher(nn.Module):
                         return sym
         logger.info("template has no left/right symmetry (%d anchor/partner pairs tried)", tried)
         return torch.empty(0, dtype=torch.int64)
+
+    def _polish(self, i, v1, v2, conf, prep, a, b, gz, wz, lbp_kw) -> int:
+        """Large-neighbourhood search on mesh ``i``'s solution (in place); returns the moves taken.
+
+        LBP on these graphs can settle on a mixture of two near-symmetric modes: on a human
+        scan, the legs matched the right way round and the upper body mirrored, with the seam
+        at the waist; no single marker can move out of it. Here the markers are split into
+        ``n`` regions (geodesic Voronoi cells of ``n`` farthest-point markers, from the most
+        extreme one) for each ``n`` in ``polish``; each region is solved again by round-1 LBP
+        conditioned on the other markers' current vertices (their pairwise terms become
+        unaries), then round 2 runs for all markers, and the move is kept if the CRF log-score
+        rises. Regions a half or a third of the shape wide are what moves a mirrored half
+        back; the score can only go up.
+        """
+        if not self.polish:
+            return 0
+        K, S = self.num_markers, self.samples
+        L = len(S)
+        G = self.geodesics
+        dz = torch.from_numpy(prep.dz).to(G.dtype)
+        wi = _take(wz, slice(i, i + 1))
+        ai, bi, gi = a[i:i + 1], b[i:i + 1], gz[i:i + 1]
+        best = v2[i].clone()
+        score = self._crf_score(best, a[i], b[i], gz[i], _take(wz, i))
+        moves = 0
+        for n in self.polish:
+            centres = [int(np.argmax(prep.gz))]
+            d = dz[centres[0]].clone()
+            for _ in range(int(n) - 1):
+                centres.append(int(d.argmax()))
+                d = torch.minimum(d, dz[centres[-1]])
+            region = dz[centres].argmin(dim=0)
+            for c in range(int(n)):
+                C = torch.nonzero(region == c)[:, 0]
+                O = torch.nonzero(region != c)[:, 0]
+                if len(C) < 2 or len(O) == 0:
+                    continue
+                dx = G[S][:, best[O]]  # (L, |O|) sample -> fixed markers' vertices
+                ac, bc = a[i][C][:, O], b[i][C][:, O]
+                cond = ((ac[:, None, :] * dx[None] + bc[:, None, :]) * dx[None]).sum(-1)  # (|C|, L)
+                un = self._unary(S.expand(len(C), L), gz[i][C], None if wz is None else wz[i][C]) + cond
+                r = max_product_lbp(un[None], a[i][C][:, C][None], b[i][C][:, C][None], self.sample_geodesics, **lbp_kw)
+                c1 = v1[i].clone()
+                c1[O] = best[O]
+                c1[C] = S[r.labels[0]]
+                c2, _, _ = self._refine(c1[None], ai, bi, gi, wi, lbp_kw)
+                s2 = self._crf_score(c2[0], a[i], b[i], gz[i], _take(wz, i))
+                if s2 > score:
+                    score, best = s2, c2[0]
+                    v1[i, C] = c1[C]
+                    conf[i, C] = torch.softmax(r.beliefs[0], dim=1).gather(1, r.labels[0][:, None])[:, 0].to(conf.dtype)
+                    moves += 1
+        v2[i] = best
+        return moves
 
     def _pick_oriented(self, crf: list, ori: list) -> int:
         """Index of the candidate to keep; candidate 0 is the first solution.

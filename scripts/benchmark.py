@@ -125,6 +125,7 @@ def main(argv=None):
     ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")
     ap.add_argument("--orientation-min", type=float, default=0.7, help="orientation score under which alternatives are searched")
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
+    ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--samples", type=int, default=150)
     ap.add_argument("--target-vertices", type=int, default=3000)
     ap.add_argument("--dense-samples", type=int, default=1000, help="dense no-flip error at this many source samples (0: skip)")
@@ -169,7 +170,8 @@ def main(argv=None):
     out_path = Path(args.out or ROOT / "results" / (f"{args.dataset}.json" if experiment != "E2" else f"e2_{args.dataset}.json"))
     settings = dict(num_markers=args.markers, target_vertices=args.target_vertices, orientation=args.orientation,
                     descriptor=args.descriptor, sigma_d=args.sigma_d, orientation_min=args.orientation_min,
-                    orientation_starts=args.orientation_starts)
+                    orientation_starts=args.orientation_starts,
+                    polish=tuple(int(x) for x in args.polish.split(",") if x))
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}

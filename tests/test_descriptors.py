@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from pgse_torch import MeshError, PGSEMatcher
+from pgse_torch.descriptors import cotangent_laplacian, descriptor_distance, laplacian_eigenpairs, wave_kernel_signature
+from pgse_torch.potentials import descriptor_log_potential
+from pgse_torch.synthetic import bend, hand
+
+
+def _sphere():
+    s = trimesh.creation.icosphere(subdivisions=3)
+    return np.asarray(s.vertices, float), np.asarray(s.faces)
+
+
+def test_cotangent_laplacian_is_symmetric_psd_with_constants_in_its_kernel():
+    v, f = _sphere()
+    W, M = cotangent_laplacian(v, f)
+    assert abs(W - W.T).max() < 1e-12
+    assert np.abs(W @ np.ones(len(v))).max() < 1e-10
+    x = np.random.default_rng(0).normal(size=len(v))
+    assert x @ (W @ x) > 0
+    assert np.isclose(M.diagonal().sum(), trimesh.Trimesh(v, f).area)
+
+
+def test_sphere_spectrum_has_the_spherical_harmonics_multiplicities():
+    """On the unit sphere the eigenvalues are l(l+1): 0, then 2 (three times), then 6 (five times)."""
+    v, f = _sphere()
+    lam, phi = laplacian_eigenpairs(v, f, num_eigen=9)
+    assert abs(lam[0]) < 1e-8
+    np.testing.assert_allclose(lam[1:4], 2.0, rtol=0.02)
+    np.testing.assert_allclose(lam[4:9], 6.0, rtol=0.03)
+    _, M = cotangent_laplacian(v, f)
+    np.testing.assert_allclose(phi.T @ (M @ phi), np.eye(9), atol=1e-8)  # M-orthonormal
+
+
+def test_wks_is_invariant_to_rigid_motion_and_scale():
+    model, _ = hand(0.1)
+    w = wave_kernel_signature(model.vertices, model.faces)
+    rot = trimesh.transformations.rotation_matrix(0.7, [1, 2, 3])[:3, :3]
+    w2 = wave_kernel_signature(3.5 * model.vertices @ rot.T + 10.0, model.faces)
+    assert w.shape == (len(model.vertices), 32) and w.dtype == np.float32
+    assert np.abs(w - w2).max() < 1e-3
+
+
+def test_wks_matches_at_corresponding_points_of_a_bent_shape():
+    """Bending is (nearly) isometric: the WKS of corresponding points agrees far better than chance."""
+    model, rx = hand(0.1)
+    data = bend(model, rx)  # same vertices, moved: vertex i corresponds to vertex i
+    truth = np.arange(len(model.vertices))
+    wx = wave_kernel_signature(model.vertices, model.faces)
+    wz = wave_kernel_signature(data.vertices, data.faces)
+    same = descriptor_distance(wz, wx[truth])
+    other = descriptor_distance(wz, wx[np.random.default_rng(0).permutation(len(wx))[: len(wz)]])
+    assert np.median(same) < 0.25 * np.median(other), (np.median(same), np.median(other))
+
+
+def test_wks_refuses_a_degenerate_mesh():
+    v = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]])
+    with pytest.raises(MeshError):
+        wave_kernel_signature(v, np.array([[0, 1, 2]]))
+
+
+def test_descriptor_log_potential_shapes_and_value():
+    wx = torch.zeros(2, 3, 5, 4)
+    wz = torch.ones(2, 3, 4)
+    out = descriptor_log_potential(wx, wz, sigma_d=0.5)
+    assert out.shape == (2, 3, 5)
+    assert torch.allclose(out, torch.full_like(out, -2.0))  # -1 / (2 * 0.25)
+
+
+def test_descriptor_none_is_the_papers_unary(hand_pair, hand_matcher):
+    """descriptor='none' drops the WKS term: DataPrep carries none, and the unary is eq. (2) alone."""
+    _, data, _ = hand_pair
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="none")
+    prep = m.prepare(data)
+    assert prep.wz is None and m._model_descriptor() is None
+    idx = m.samples[None].expand(len(prep.gz), -1)
+    gz = torch.from_numpy(prep.gz).float()
+    from pgse_torch.potentials import unary_log_potential
+    assert torch.equal(m._unary(idx, gz, None), unary_log_potential(m.signature[idx], gz, m.sigma_k))
+    with pytest.raises(ValueError, match="descriptor"):
+        hand_matcher.match_prepared([prep])  # a WKS matcher needs the descriptors
+    with pytest.raises(ValueError, match="descriptor"):
+        PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="hks")
+
+
+def test_pick_oriented(hand_matcher):
+    pick = hand_matcher._pick_oriented  # margin 0.02, orientation_min 0.7 (defaults)
+    assert pick([100.0, 101.0, 99.5], [0.9, 0.95, 0.9]) == 1  # most probable oriented candidate
+    assert pick([100.0, 101.0, 99.5], [0.2, 0.1, 0.9]) == 2  # a mirrored one never wins over an oriented one
+    assert pick([100.0, 50.0], [0.2, 0.9]) == 0  # far less probable: not taken
+    assert pick([100.0, 99.9, 99.8], [0.2, 0.6, 0.55]) == 1  # no oriented one: best of the better-oriented
+    assert pick([100.0, 99.9], [0.2, 0.1]) == 0
