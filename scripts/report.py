@@ -92,10 +92,14 @@ def e2_table(path: Path) -> list[str]:
     mirrored = sum(r["flipped"] for r in rows)
     searched = sum(r["info"].get("orientation_searched", False) for r in rows)
     flips = sum(r["info"].get("orientation_flipped", False) for r in rows)
-    first_bad = sum(r["info"].get("orientation_first", 1.0) < 0.5 for r in rows)
+    omin = d["settings"].get("orientation_min", 0.5)
+    first_bad = sum(r["info"].get("orientation_first", 1.0) < omin for r in rows)
+    polished = [r["info"]["polish_moves"] for r in rows if "polish_moves" in r["info"]]
     sym_part = f"the template's symmetry turned it around on {flips}, " if any("orientation_flipped" in r["info"] for r in rows) else ""
-    out.append(f"Mirrored (left/right swapped) results: {mirrored} of {len(rows)} pairs. The orientation test found the first "
-               f"solution mirrored on {first_bad} pairs; {sym_part}a new search ran on {searched}.")
+    out.append(f"Mirrored results (the flipped map is better: left/right swapped): {mirrored} of {len(rows)} pairs. The orientation "
+               f"test scored the first solution under {omin} on {first_bad} pairs; {sym_part}a new search ran on {searched}."
+               + (f" The polish step moved part of the solution on {sum(x > 0 for x in polished)} of {len(polished)} pairs "
+                  f"({sum(polished)} moves)." if polished else ""))
     # per class
     by = defaultdict(list)
     for r in rows:

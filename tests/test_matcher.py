@@ -208,3 +208,48 @@ def test_old_state_dict_without_symmetry_recomputes_it(symmetric_matcher):
     assert empty.symmetry.numel() == 0
     empty.load_state_dict(sd)  # shapes differ ("none" is empty): loads all the same
     assert torch.equal(empty.symmetry, m.symmetry)
+
+
+def _unary_inputs(m, prep):
+    from pgse_torch.potentials import pairwise_coefficients
+
+    dz = torch.from_numpy(prep.dz[None]).to(m.geodesics.dtype)
+    a, b = pairwise_coefficients(dz, m.sigma_ratio, m.sigma_floor)
+    gz = torch.from_numpy(prep.gz[None]).to(dz.dtype)
+    wz = None if prep.wz is None else torch.from_numpy(prep.wz[None]).to(dz.dtype)
+    return a, b, gz, wz
+
+
+def test_polish_repairs_a_half_mirrored_solution(symmetric_matcher):
+    """LBP can return the palm matched right and the fingers mirrored (a seam across the shape):
+    the polish step re-solves halves and thirds given the rest and must bring the consistent map back."""
+    model, rx, m = symmetric_matcher
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    data = bend(fine, rz, thumb_radius=None)
+    prep = m.prepare(data)
+    a, b, gz, wz = _unary_inputs(m, prep)
+    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    truth = ground_truth(rz, rx)[prep.prepared.index[prep.markers]]
+    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
+    fingers = rz[prep.prepared.index[prep.markers], 1] > 1.4
+    mixed = torch.tensor([to_work[int(p if f else t)] for t, p, f in zip(truth, partner, fingers)])
+    assert fingers.sum() >= 5
+    v1, v2 = mixed[None].clone(), mixed[None].clone()
+    conf = torch.zeros(1, m.num_markers)
+    before = m._crf_score(mixed, a[0], b[0], gz[0], wz[0])
+    moves = m._polish(0, v1, v2, conf, prep, a, b, gz, wz, m._lbp_kwargs())
+    assert moves > 0
+    assert m._crf_score(v2[0], a[0], b[0], gz[0], wz[0]) > before
+    mi = m.model_index.numpy()
+    solver = GeodesicSolver(model.vertices, model.faces)
+    assert geodesic_errors(solver, mi[mixed.numpy()], truth).mean() > 3 * MEAN_BOUND  # the start is far off
+    err = geodesic_errors(solver, mi[v2[0].numpy()], truth)
+    assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
+    assert m._orientation(prep, v2[0]) > 0.8
+    # off: nothing moves
+    off = PGSEMatcher.from_state_dict(m.state_dict(), polish=())
+    v2b = mixed[None].clone()
+    assert off._polish(0, mixed[None].clone(), v2b, conf, prep, a, b, gz, wz, off._lbp_kwargs()) == 0
+    assert torch.equal(v2b[0], mixed)
+    with pytest.raises(ValueError, match="polish"):
+        PGSEMatcher.from_state_dict(m.state_dict(), polish=(1,))
