@@ -168,10 +168,12 @@ class PGSEMatcher(nn.Module):
         sigma_ratio: sigma_kl = sigma_ratio * h(k, l; Z) (paper 0.1).
         sigma_floor: lower bound of sigma_kl (normalized units).
         sigma_k: the geodesic-signature term's sigma (default 0.05).
-        descriptor: "wks" (default): the unary also compares a local intrinsic shape descriptor,
-            the wave kernel signature (:mod:`pgse_torch.descriptors`), which tells apart points
-            the mean geodesic distance cannot (the chest and the back of a torso); "none": the
-            paper's unary (eq. 2) only.
+        descriptor: "none" (default): the paper's unary (eq. 2) only. "wks": the unary also
+            compares a local intrinsic shape descriptor, the wave kernel signature
+            (:mod:`pgse_torch.descriptors`), which tells apart points the mean geodesic distance
+            cannot (the chest and the back of a torso). Measured: better within one subject
+            (TOSCA, SCAPE), useless across subjects (E4: SCAPE template, TOSCA michael data,
+            errors ~0.7): opt-in.
         sigma_d: the descriptor term's sigma (RMS log-ratio units; default 0.05).
         damping, tol, max_iter, schedule: LBP schedule (see :mod:`pgse_torch.lbp`;
             defaults: damping 0.5, tol 1e-3 log units, 100 sweeps, patience 5, sequential).
@@ -246,7 +248,7 @@ class PGSEMatcher(nn.Module):
         orientation_min: float = 0.7,
         orientation_starts: int = 4,
         polish: tuple = (2, 3),
-        descriptor: str = "wks",
+        descriptor: str = "none",
         sigma_d: float = 0.05,
     ):
         super().__init__()

@@ -121,7 +121,7 @@ def main(argv=None):
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
     ap.add_argument("--orientation", default="search", choices=["search", "symmetry", "report"], help="the matcher's orientation mode")
-    ap.add_argument("--descriptor", default="wks", choices=["wks", "none"], help="the matcher's unary descriptor (none: the paper's)")
+    ap.add_argument("--descriptor", default="none", choices=["wks", "none"], help="the matcher's unary descriptor (none: the paper's)")
     ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")
     ap.add_argument("--orientation-min", type=float, default=0.7, help="orientation score under which alternatives are searched")
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")

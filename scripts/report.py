@@ -266,16 +266,17 @@ def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     out = ["## Cost", "", f"From `{bench.as_posix()}` (`python scripts/bench_matcher.py`, commit {m['commit']}, {m['cores']} cores, "
            f"torch {m['torch']}, {d['when']}); pair: {d['pair']}, both simplified to 3,000 vertices, K=100, L=150, exact geodesics, "
            "template precomputed (cached).", "",
-           "| kernel | whole match | prepare (clean + simplify) | data geodesics | LBP (both rounds) | orientation check / search | dense | sweeps (round 1 / 2) |",
-           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+           "| kernel | whole match | prepare (clean + simplify) | data geodesics | descriptor (WKS) | LBP (both rounds + polish) | orientation check / search | dense | sweeps (round 1 / 2) |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in d["match"]:
-        out.append(f"| {r['kernel']} | {r['total_s']:.1f} s | {r['prepare']:.1f} s | {r['geodesics']:.1f} s | {r['lbp']:.2f} s | "
+        out.append(f"| {r['kernel']} | {r['total_s']:.1f} s | {r['prepare']:.1f} s | {r['geodesics']:.1f} s | {r.get('descriptor', 0.0):.2f} s | {r['lbp']:.2f} s | "
                    f"{r['orientation']:.2f} s | {r['dense']:.2f} s | {r['round1_sweeps']} / {r['round2_sweeps']} |")
     out += ["", f"Peak RSS of the whole benchmark process: {d['peak_rss_mb']:.0f} MB ({d['rss_before_match_mb']:.0f} MB before the first "
             f"match); LBP working set {d['match'][0]['lbp_work_mb']:.0f} MB under the default 1 GB budget. The paper: about 1 hour and "
             "5 GB per pair.", "",
-            "Template precomputation (clean, simplify, exact all-pairs geodesics in 2 processes, FPS, symmetry search): "
-            + ", ".join(f"{t['template_vertices']} vertices {t['template_s']:.0f} s" for t in d["template"]) + ".", "",
+            ("Template precomputation (clean, simplify, exact all-pairs geodesics in 2 processes, FPS, symmetry search): "
+             + ", ".join(f"{t['template_vertices']} vertices {t['template_s']:.0f} s" for t in d["template"]) + "."
+             if d.get("template") else "Template precomputation: not timed in this run (`--quick`)."), "",
             "One LBP sweep (sequential, round-1 form) against K and L, seconds, and the working set under a 1 GB budget:", "",
             "| K | L | compiled | eager | working set |", "| --- | --- | --- | --- | --- |"]
     for r in d["lbp_sweep"]:

@@ -71,9 +71,11 @@ def test_descriptor_log_potential_shapes_and_value():
 
 
 def test_descriptor_none_is_the_papers_unary(hand_pair, hand_matcher):
-    """descriptor='none' drops the WKS term: DataPrep carries none, and the unary is eq. (2) alone."""
+    """descriptor='none' (the default) drops the WKS term: DataPrep carries none, and the unary is eq. (2) alone."""
     _, data, _ = hand_pair
-    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="none")
+    assert hand_matcher.descriptor == "none"
+    m = hand_matcher
+    wks = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="wks")
     prep = m.prepare(data)
     assert prep.wz is None and m._model_descriptor() is None
     idx = m.samples[None].expand(len(prep.gz), -1)
@@ -81,7 +83,11 @@ def test_descriptor_none_is_the_papers_unary(hand_pair, hand_matcher):
     from pgse_torch.potentials import unary_log_potential
     assert torch.equal(m._unary(idx, gz, None), unary_log_potential(m.signature[idx], gz, m.sigma_k))
     with pytest.raises(ValueError, match="descriptor"):
-        hand_matcher.match_prepared([prep])  # a WKS matcher needs the descriptors
+        wks.match_prepared([prep])  # a WKS matcher needs the descriptors
+    pw = wks.prepare(data)
+    assert pw.wz.shape == (len(pw.markers), 32) and wks._model_descriptor().shape == (wks.num_model_vertices, 32)
+    res = wks(pw)
+    assert res.model_vertices.shape == (len(pw.markers),)
     with pytest.raises(ValueError, match="descriptor"):
         PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="hks")
 
