@@ -236,10 +236,11 @@ def test_polish_repairs_a_half_mirrored_solution(symmetric_matcher):
     assert fingers.sum() >= 5
     v1, v2 = mixed[None].clone(), mixed[None].clone()
     conf = torch.zeros(1, m.num_markers)
-    before = m._crf_score(mixed, a[0], b[0], gz[0], wz[0])
+    w0 = None if wz is None else wz[0]
+    before = m._crf_score(mixed, a[0], b[0], gz[0], w0)
     moves = m._polish(0, v1, v2, conf, prep, a, b, gz, wz, m._lbp_kwargs())
     assert moves > 0
-    assert m._crf_score(v2[0], a[0], b[0], gz[0], wz[0]) > before
+    assert m._crf_score(v2[0], a[0], b[0], gz[0], w0) > before
     mi = m.model_index.numpy()
     solver = GeodesicSolver(model.vertices, model.faces)
     assert geodesic_errors(solver, mi[mixed.numpy()], truth).mean() > 3 * MEAN_BOUND  # the start is far off
