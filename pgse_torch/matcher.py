@@ -192,8 +192,8 @@ class PGSEMatcher(nn.Module):
             without the first solution's round-1 samples, and ``orientation_starts`` restarts with
             one extremity marker held at each of its most likely distinct model samples; of the
             candidates whose CRF log-score is within ``orientation_margin`` (relative) of the
-            first's, the most probable one scoring at least ``orientation_min`` wins (else the
-            most probable one scoring at least 0.5 and better than the first; else the first).
+            first's, the most probable one scoring at least ``orientation_min`` wins (else one at
+            least as probable as the first and better oriented; else the first).
             "symmetry": the first solution's mirror image through the template's own left/right
             symmetry (``symmetry`` buffer, :meth:`find_symmetry`), refined by round 2, is a
             candidate too (exact on symmetric shapes; see BENCHMARKS.md for the benchmark pairs).
@@ -799,14 +799,13 @@ class PGSEMatcher(nn.Module):
         Candidates whose CRF log-score falls more than ``orientation_margin`` (relative) under
         the first's are never taken (a clearly less probable solution is a wrong one). Of the
         rest, the most probable one with an orientation score of at least ``orientation_min``
-        wins; if there is none, the most probable one scoring at least 0.5 and better than the
-        first; else the first stays.
+        wins; if there is none, the most probable one at least as probable as the first and
+        better oriented (at least 0.5); else the first stays.
         """
         floor = crf[0] - self.orientation_margin * abs(crf[0])
-        ok = [j for j in range(len(crf)) if crf[j] >= floor]
-        good = [j for j in ok if ori[j] >= self.orientation_min]
-        if not good:
-            good = [j for j in ok if ori[j] >= 0.5 and ori[j] > ori[0]]
+        good = [j for j in range(len(crf)) if crf[j] >= floor and ori[j] >= self.orientation_min]
+        if not good:  # nothing clearly oriented: no probability is traded for a little orientation
+            good = [j for j in range(1, len(crf)) if crf[j] >= crf[0] and ori[j] >= 0.5 and ori[j] > ori[0]]
         return max(good, key=lambda j: crf[j]) if good else 0
 
     def _anchored_starts(self, preps, redo, a, b, gz, wz, lbp_kw, separation: float = 0.15):

@@ -97,5 +97,6 @@ def test_pick_oriented(hand_matcher):
     assert pick([100.0, 101.0, 99.5], [0.9, 0.95, 0.9]) == 1  # most probable oriented candidate
     assert pick([100.0, 101.0, 99.5], [0.2, 0.1, 0.9]) == 2  # a mirrored one never wins over an oriented one
     assert pick([100.0, 50.0], [0.2, 0.9]) == 0  # far less probable: not taken
-    assert pick([100.0, 99.9, 99.8], [0.2, 0.6, 0.55]) == 1  # no oriented one: best of the better-oriented
+    assert pick([100.0, 100.5, 99.8], [0.2, 0.6, 0.55]) == 1  # no oriented one: better oriented and as probable
+    assert pick([100.0, 99.9], [0.2, 0.6]) == 0  # ... but not a less probable one
     assert pick([100.0, 99.9], [0.2, 0.1]) == 0
