@@ -775,7 +775,7 @@ class PGSEMatcher(nn.Module):
                 O = torch.nonzero(region != c)[:, 0]
                 if len(C) < 2 or len(O) == 0:
                     continue
-                dx = G[S][:, best[O]]  # (L, |O|) sample -> fixed markers' vertices
+                dx = G[S[:, None], best[O][None, :]]  # (L, |O|) sample -> fixed markers' vertices
                 ac, bc = a[i][C][:, O], b[i][C][:, O]
                 cond = ((ac[:, None, :] * dx[None] + bc[:, None, :]) * dx[None]).sum(-1)  # (|C|, L)
                 un = self._unary(S.expand(len(C), L), gz[i][C], None if wz is None else wz[i][C]) + cond
