@@ -158,7 +158,7 @@ def test_sigkill_and_restart_loses_nothing(tmp_path, small_matcher):
     for attempt in range(40):
         p = subprocess.Popen(cmd + [str(out)], env=env)
         try:
-            p.wait(timeout=float(rng.uniform(0.4, 0.8)) * duration)
+            p.wait(timeout=float(rng.uniform(0.3, 0.6)) * duration)  # short enough that a resumed run is cut again
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGKILL)
             p.wait()
