@@ -33,7 +33,7 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--orientation", choices=["search", "symmetry", "report"], default="search",
                    help="handedness: search again when mirrored; also try the template's mirror symmetry; or only report "
                         "(default %(default)s)")
-    p.add_argument("--descriptor", choices=["wks", "none"], default="none",
+    p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache-dir", default=None, help="reuse template geodesics from this folder")

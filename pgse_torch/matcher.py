@@ -141,6 +141,7 @@ _SETTINGS = (
     "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
     "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau", "orientation",
     "orientation_margin", "orientation_min", "orientation_starts", "polish", "descriptor", "sigma_d",
+    "descriptor_cap",
 )
 DESCRIPTORS = ("wks", "none")
 
@@ -168,13 +169,16 @@ class PGSEMatcher(nn.Module):
         sigma_ratio: sigma_kl = sigma_ratio * h(k, l; Z) (paper 0.1).
         sigma_floor: lower bound of sigma_kl (normalized units).
         sigma_k: the geodesic-signature term's sigma (default 0.05).
-        descriptor: "none" (default): the paper's unary (eq. 2) only. "wks": the unary also
-            compares a local intrinsic shape descriptor, the wave kernel signature
-            (:mod:`pgse_torch.descriptors`), which tells apart points the mean geodesic distance
-            cannot (the chest and the back of a torso). Measured: better within one subject
-            (TOSCA, SCAPE), useless across subjects (E4: SCAPE template, TOSCA michael data,
-            errors ~0.7): opt-in.
+        descriptor: "wks" (default): the unary also compares a local intrinsic shape descriptor,
+            the wave kernel signature (:mod:`pgse_torch.descriptors`), truncated at
+            ``descriptor_cap``, which tells apart points the mean geodesic distance cannot (the
+            chest and the back of a torso). "none": the paper's unary (eq. 2) only. Measured
+            (BENCHMARKS.md): better within a subject (TOSCA, SCAPE) and, with the cap, across
+            subjects (E4); without the cap it broke E4 (errors ~0.7).
         sigma_d: the descriptor term's sigma (RMS log-ratio units; default 0.05).
+        descriptor_cap: the descriptor difference is truncated at this value (default 0.2; None:
+            not truncated), so local shape the model lacks cannot outvote the geodesic terms
+            (:func:`pgse_torch.potentials.descriptor_log_potential`).
         damping, tol, max_iter, schedule: LBP schedule (see :mod:`pgse_torch.lbp`;
             defaults: damping 0.5, tol 1e-3 log units, 100 sweeps, patience 5, sequential).
         max_memory: budget of an LBP step's working memory ("512MB").
@@ -248,8 +252,9 @@ class PGSEMatcher(nn.Module):
         orientation_min: float = 0.7,
         orientation_starts: int = 4,
         polish: tuple = (2, 3),
-        descriptor: str = "none",
+        descriptor: str = "wks",
         sigma_d: float = 0.05,
+        descriptor_cap: float | None = 0.2,
     ):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
@@ -304,6 +309,9 @@ class PGSEMatcher(nn.Module):
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {descriptor!r}")
         self.descriptor = descriptor
         self.sigma_d = float(sigma_d)
+        self.descriptor_cap = None if descriptor_cap is None else float(descriptor_cap)
+        if self.descriptor_cap is not None and not self.descriptor_cap > 0:
+            raise ValueError(f"descriptor_cap must be positive or None, got {descriptor_cap!r}")
         self._build_derived()
         if symmetry is None:
             symmetry = self.find_symmetry()
@@ -335,7 +343,7 @@ class PGSEMatcher(nn.Module):
         un = unary_log_potential(self.signature[idx], gz, self.sigma_k)
         wx = self._model_descriptor()
         if wx is not None and wz is not None:
-            un = un + descriptor_log_potential(wx[idx], wz, self.sigma_d)
+            un = un + descriptor_log_potential(wx[idx], wz, self.sigma_d, self.descriptor_cap)
         return un
 
     @property

@@ -56,12 +56,22 @@ def unary_log_potential(g_model: torch.Tensor, g_data: torch.Tensor, sigma_k: fl
     return -((g_model - g_data[..., None]) ** 2) / (2 * sigma_k * sigma_k)
 
 
-def descriptor_log_potential(w_model: torch.Tensor, w_data: torch.Tensor, sigma_d: float = 0.05) -> torch.Tensor:
-    """The descriptor term of the unary in the log domain.
+def descriptor_log_potential(w_model: torch.Tensor, w_data: torch.Tensor, sigma_d: float = 0.05,
+                             cap: float | None = 0.2) -> torch.Tensor:
+    """The descriptor term of the unary in the log domain: a truncated quadratic.
+
+    ``-min(d, cap)^2 / (2 sigma_d^2)`` with ``d`` the RMS descriptor difference. The cap makes
+    the term robust: a marker whose local shape has no counterpart on the model (fingers on the
+    data, mittens on the template) costs at most ``cap^2 / (2 sigma_d^2)`` anywhere, so it falls
+    back on the geodesic terms instead of outvoting them (measured: SCAPE mesh000 against TOSCA
+    michael0, fingertip markers are at d ~1.5 from their true match, everything else under 0.4).
 
     Args:
         w_model: ``(..., K, L, E)`` descriptors of each marker's candidate model vertices.
         w_data: ``(..., K, E)`` descriptors of the markers.
+        cap: truncation of ``d`` (None: plain quadratic).
     """
     d2 = ((w_model - w_data[..., None, :]) ** 2).mean(-1)
+    if cap is not None:
+        d2 = torch.clamp(d2, max=float(cap) ** 2)
     return -d2 / (2 * sigma_d * sigma_d)

@@ -121,8 +121,9 @@ def main(argv=None):
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
     ap.add_argument("--orientation", default="search", choices=["search", "symmetry", "report"], help="the matcher's orientation mode")
-    ap.add_argument("--descriptor", default="none", choices=["wks", "none"], help="the matcher's unary descriptor (none: the paper's)")
+    ap.add_argument("--descriptor", default="wks", choices=["wks", "none"], help="the matcher's unary descriptor (default wks; none: the paper's)")
     ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")
+    ap.add_argument("--descriptor-cap", type=float, default=0.2, help="truncation of the descriptor difference (<= 0: none)")
     ap.add_argument("--orientation-min", type=float, default=0.7, help="orientation score under which alternatives are searched")
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
@@ -169,7 +170,8 @@ def main(argv=None):
     jobs = [(p, v) for p in pairs for v in variants]
     out_path = Path(args.out or ROOT / "results" / (f"{args.dataset}.json" if experiment != "E2" else f"e2_{args.dataset}.json"))
     settings = dict(num_markers=args.markers, target_vertices=args.target_vertices, orientation=args.orientation,
-                    descriptor=args.descriptor, sigma_d=args.sigma_d, orientation_min=args.orientation_min,
+                    descriptor=args.descriptor, sigma_d=args.sigma_d,
+                    descriptor_cap=args.descriptor_cap if args.descriptor_cap > 0 else None, orientation_min=args.orientation_min,
                     orientation_starts=args.orientation_starts,
                     polish=tuple(int(x) for x in args.polish.split(",") if x))
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),

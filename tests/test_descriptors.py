@@ -65,17 +65,32 @@ def test_wks_refuses_a_degenerate_mesh():
 def test_descriptor_log_potential_shapes_and_value():
     wx = torch.zeros(2, 3, 5, 4)
     wz = torch.ones(2, 3, 4)
-    out = descriptor_log_potential(wx, wz, sigma_d=0.5)
+    out = descriptor_log_potential(wx, wz, sigma_d=0.5, cap=None)
     assert out.shape == (2, 3, 5)
     assert torch.allclose(out, torch.full_like(out, -2.0))  # -1 / (2 * 0.25)
 
 
+def test_descriptor_log_potential_is_truncated_at_the_cap():
+    """Differences beyond the cap cost the same (a marker with no counterpart falls back on the geodesic terms);
+    under it the term is the plain quadratic."""
+    wx = torch.zeros(4, 1, 4)  # (K, L, E): one candidate per marker
+    wz = torch.tensor([0.1, 0.3, 1.5, 0.0])[:, None].expand(4, 4)  # (K, E): RMS differences 0.1, 0.3, 1.5, 0
+    out = descriptor_log_potential(wx, wz, sigma_d=0.05, cap=0.2)[:, 0]
+    plain = descriptor_log_potential(wx, wz, sigma_d=0.05, cap=None)[:, 0]
+    assert torch.allclose(out[0], plain[0]) and out[3] == 0  # under the cap: unchanged
+    assert torch.allclose(plain[0], torch.tensor(-(0.1 ** 2) / (2 * 0.05 ** 2)))
+    floor = -(0.2 ** 2) / (2 * 0.05 ** 2)
+    assert torch.allclose(out[1:3], torch.full((2,), floor))
+    assert plain[2] < 50 * floor  # without the cap a fingertip-like outlier outvotes everything
+
+
 def test_descriptor_none_is_the_papers_unary(hand_pair, hand_matcher):
-    """descriptor='none' (the default) drops the WKS term: DataPrep carries none, and the unary is eq. (2) alone."""
+    """descriptor='none' drops the WKS term (the default, 'wks', keeps it): DataPrep carries none, and the unary
+    is eq. (2) alone."""
     _, data, _ = hand_pair
-    assert hand_matcher.descriptor == "none"
-    m = hand_matcher
-    wks = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="wks")
+    assert hand_matcher.descriptor == "wks"
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="none")
+    wks = hand_matcher
     prep = m.prepare(data)
     assert prep.wz is None and m._model_descriptor() is None
     idx = m.samples[None].expand(len(prep.gz), -1)
