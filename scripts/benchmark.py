@@ -123,6 +123,7 @@ def main(argv=None):
     ap.add_argument("--orientation", default="search", choices=["search", "symmetry", "report"], help="the matcher's orientation mode")
     ap.add_argument("--descriptor", default="wks", choices=["wks", "none"], help="the matcher's unary descriptor (default wks; none: the paper's)")
     ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")
+    ap.add_argument("--sigma-ratio", type=float, default=None, help="sigma_kl / h(k,l;Z) of the pairwise term (default: the matcher's)")
     ap.add_argument("--descriptor-cap", type=float, default=0.2, help="truncation of the descriptor difference (<= 0: none)")
     ap.add_argument("--orientation-min", type=float, default=0.7, help="orientation score under which alternatives are searched")
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
@@ -174,6 +175,8 @@ def main(argv=None):
                     descriptor_cap=args.descriptor_cap if args.descriptor_cap > 0 else None, orientation_min=args.orientation_min,
                     orientation_starts=args.orientation_starts,
                     polish=tuple(int(x) for x in args.polish.split(",") if x))
+    if args.sigma_ratio is not None:
+        settings["sigma_ratio"] = args.sigma_ratio
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}

@@ -6,15 +6,23 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B="python scripts/benchmark.py --target-vertices 2000"
-# --- the current default (commit 08b281b: polish, orientation_min 0.7, anchored restarts; paper's unary)
-$B --dataset scape --every 3                                      # E2 SCAPE       -> results/e2_scape.json
-$B --dataset e4 --every 2                                         # E4 (10)        -> results/e4.json (f30900a)
-$B --dataset e4 --pairs michael8:mesh000,michael10:mesh000,michael12:mesh000 \
-   --out results/e4_fallback.json                                 # the 3 E4 pairs f30900a's fallback rule touched
-# --- commit a43355b: the same with descriptor="wks" (then the default; now opt-in)
-$B --dataset scape --every 3 --descriptor wks --out results/e2_scape_wks.json
-$B --dataset tosca --every 2 --descriptor wks --out results/e2_tosca_wks.json
+# --- the current default (commit a792cc2: WKS descriptor truncated at 0.2, polish, orientation_min 0.7,
+#     anchored restarts); about 80 minutes for these six
+$B --dataset e4                                                   # E4 (20)        -> results/e4.json
+$B --dataset scape --every 3                                      # E2 SCAPE (23)  -> results/e2_scape.json
+$B --dataset tosca --every 2                                      # E2 TOSCA (27)  -> results/e2_tosca.json
+$B --dataset e1 --every 3 --gmds --dense-samples 0 --no-features  # E1 T_e (17)    -> results/e1.json
+$B --dataset e3 --every 23 --dense-samples 0                      # E3 resolution  -> results/e3.json
+$B --dataset e5 --every 23 --dense-samples 0                      # E5 holes       -> results/e5.json
 python scripts/bench_matcher.py --quick                           # cost           -> results/bench_matcher.json
+# --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
+$B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
+$B --dataset e4 --every 2 --descriptor none --out results/e4_f30900a.json   # 7 of its pairs ran at f30900a
+$B --dataset e4 --pairs michael8:mesh000,michael10:mesh000,michael12:mesh000 --descriptor none \
+   --out results/e4_fallback_08b281b.json                         # the 3 E4 pairs f30900a's fallback rule touched
+# --- commit a43355b: WKS without the cap (`--descriptor-cap 0` reproduces it)
+$B --dataset scape --every 3 --descriptor-cap 0 --out results/e2_scape_wks_a43355b.json
+$B --dataset tosca --every 2 --descriptor-cap 0 --out results/e2_tosca_wks_a43355b.json
 # --- older commits (no polish, orientation threshold 0.5, no restarts); the flags they need now
 #     to reproduce that code path are not available: rerun them at their commit
 $B --dataset tosca --every 2 --out results/e2_tosca_f2bdd9a.json  # E2 TOSCA (27), commit f2bdd9a
@@ -26,21 +34,27 @@ $B --dataset tosca --pairs michael1:michael10,michael5:michael7 --dense-samples 
    --out results/e2_tosca_michael_default.json                    # the 2 pairs "symmetry" changed, default mode
 $B --dataset scape --every 12 --pyfm --dense-samples 0 \
    --out results/e2_scape_pyfm.json                               # E2 SCAPE with pyFM in the same run (0b3592b)
-$B --dataset e1 --every 3 --gmds --dense-samples 0 --no-features  # E1 T_e         -> results/e1.json (0b3592b)
+$B --dataset e1 --every 3 --gmds --dense-samples 0 --no-features --out results/e1_0b3592b.json  # E1 T_e (0b3592b)
 $B --dataset e4 --every 2 --gmds --out results/e4_gmds.json       # E4 with GMDS (0b3592b)
-$B --dataset e3 --every 23 --dense-samples 0                      # E3 resolution  -> results/e3.json (0b3592b)
-$B --dataset e5 --every 23 --dense-samples 0                      # E5 holes       -> results/e5.json (0b3592b)
+$B --dataset e3 --every 23 --dense-samples 0 --out results/e3_0b3592b.json  # E3 resolution (0b3592b)
+$B --dataset e5 --every 23 --dense-samples 0 --out results/e5_0b3592b.json  # E5 holes (0b3592b)
 python scripts/bench_labelling.py --meshes 12                     # throughput     -> results/bench_labelling.json (ce3074e)
 python scripts/bench_labelling.py --meshes 12 --geodesics dijkstra --out results/bench_labelling_dijkstra.json
 python scripts/bench_labelling.py --meshes 12 --data-vertices 2000 --out results/bench_labelling_2000.json
-python scripts/report.py results/e2_scape.json results/e4.json results/e4_fallback.json results/e2_tosca_wks.json results/e2_scape_wks.json \
-    results/e1.json results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
-    results/e3.json results/e4_7ec3a0b.json results/e4_gmds.json results/e5.json --out BENCHMARKS.md \
-    --note "results/e2_tosca_wks.json=commit a43355b: descriptor='wks' was the default there (it is opt-in now: \`--descriptor wks\`); polish and the orientation search as now." \
-    --note "results/e2_scape_wks.json=commit a43355b: descriptor='wks' was the default there (opt-in now); polish and the orientation search as now." \
-    --note "results/e4.json=Commit f30900a, whose orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected. With descriptor='wks' (commit a43355b) the first 3 of these pairs gave 0.74 / 0.71 / 0.67 (run stopped, not kept)." \
-    --note "results/e2_tosca_f2bdd9a.json=older code: no polish, orientation threshold 0.5, no anchored restarts (the paper's unary, as now)." \
-    --note "results/e2_scape_7ec3a0b.json=older code: no polish, orientation threshold 0.5, no anchored restarts (the paper's unary, as now)." \
-    --note "results/e4_7ec3a0b.json=older code: no polish, orientation threshold 0.5, no anchored restarts." \
-    --note "results/e1.json=commit 0b3592b: no polish, orientation threshold 0.5 (not rerun with the current default)." \
+python scripts/report.py results/e2_tosca.json results/e2_scape.json results/e4.json results/e1.json results/e3.json results/e5.json \
+    results/e2_scape_08b281b.json results/e4_f30900a.json results/e4_fallback_08b281b.json \
+    results/e2_tosca_wks_a43355b.json results/e2_scape_wks_a43355b.json \
+    results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
+    results/e1_0b3592b.json results/e3_0b3592b.json results/e4_7ec3a0b.json results/e4_gmds.json results/e5_0b3592b.json --out BENCHMARKS.md \
+    --note "results/e2_scape_08b281b.json=commit 08b281b: the paper's unary (descriptor='none', the default there), polish and the orientation search as now." \
+    --note "results/e4_f30900a.json=commit f30900a, the paper's unary (descriptor='none'); its orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback_08b281b.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected." \
+    --note "results/e4_fallback_08b281b.json=commit 08b281b, the paper's unary: the 3 pairs of results/e4_f30900a.json that the fallback fix can change." \
+    --note "results/e2_tosca_wks_a43355b.json=commit a43355b: WKS without the cap (descriptor_cap=None); polish and the orientation search as now. Without the cap E4 broke (first 3 pairs 0.74 / 0.71 / 0.67, run stopped, not kept)." \
+    --note "results/e2_scape_wks_a43355b.json=commit a43355b: WKS without the cap; polish and the orientation search as now." \
+    --note "results/e2_tosca_f2bdd9a.json=older code: the paper's unary, no polish, orientation threshold 0.5, no anchored restarts." \
+    --note "results/e2_scape_7ec3a0b.json=older code: the paper's unary, no polish, orientation threshold 0.5, no anchored restarts." \
+    --note "results/e4_7ec3a0b.json=older code: the paper's unary, no polish, orientation threshold 0.5, no anchored restarts." \
+    --note "results/e1_0b3592b.json=commit 0b3592b: the paper's unary, no polish, orientation threshold 0.5." \
+    --note "results/e3_0b3592b.json=commit 0b3592b: the paper's unary, no polish." \
+    --note "results/e5_0b3592b.json=commit 0b3592b: the paper's unary, no polish." \
     --note "results/e2_tosca_symmetry.json=run with orientation='symmetry' (the default at that commit; the JSON records no orientation setting), older code (no polish). It changed 2 of these 14 pairs; \`results/e2_tosca_michael_default.json\` reruns those 2 with the then default 'search': michael1->michael10 0.1111 and michael5->michael7 0.0494, neither mirrored."
