@@ -116,6 +116,7 @@ def main(argv=None):
     ap.add_argument("--holes", default="0,0.01,0.03,0.05", help="e5: fractions of the data's area removed (3 holes)")
     ap.add_argument("--limit", type=int, default=0, help="first N pairs (0: all)")
     ap.add_argument("--every", type=int, default=1, help="every n-th pair (spread a subset over the classes)")
+    ap.add_argument("--offset", type=int, default=0, help="with --every n: start at this pair (0..n-1), e.g. the other half")
     ap.add_argument("--pairs", default="", help="only these pairs, e.g. mesh012:mesh060,cat0:cat6")
     ap.add_argument("--out", default=None)
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
@@ -158,7 +159,7 @@ def main(argv=None):
     if args.pairs:
         want = [tuple(x.split(":")) for x in args.pairs.split(",")]
         pairs = [p for p in pairs if (p["source"], p["target"]) in want]
-    pairs = pairs[::args.every]
+    pairs = pairs[args.offset::args.every]
     if args.limit:
         pairs = pairs[:args.limit]
     experiment = {"e1": "E1", "e3": "E3", "e4": "E4", "e5": "E5"}.get(args.dataset, "E2")

@@ -231,12 +231,13 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
             ax.axhline(0.2799, color="tab:red", ls=":", lw=1, label="paper GMDS 0.280")
             ax.set_xticks(x, cls, fontsize=8)
             ax.set_ylabel("T_e")
-            ax.set_title(f"E1 TOSCA: T_e per class ({len(rows)} pairs)", fontsize=10)
+            ax.set_title(f"E1 TOSCA ({path.stem}): T_e per class ({len(rows)} pairs)", fontsize=9)
             ax.legend(fontsize=7)
             fig.tight_layout()
-            fig.savefig(outdir / "te_e1_tosca.png")
+            name = f"te_{path.stem}.png"
+            fig.savefig(outdir / name)
             plt.close(fig)
-            lines.append(f"![E1 T_e per class]({rel}/te_e1_tosca.png)")
+            lines.append(f"![E1 T_e per class]({rel}/{name})")
         elif exp in ("E3", "E5"):
             key = "data_vertices" if exp == "E3" else "holes"
             by = defaultdict(list)
@@ -249,11 +250,11 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
             ax.set_xlabel("data mesh vertices" if exp == "E3" else "fraction of the data's area removed")
             ax.set_ylabel("mean feature error")
             ax.set_ylim(bottom=0)
-            ax.set_title(f"{exp} SCAPE: error against {'resolution' if exp == 'E3' else 'missing area'}", fontsize=10)
+            ax.set_title(f"{exp} SCAPE ({path.stem}): error against {'resolution' if exp == 'E3' else 'missing area'}", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
             fig.tight_layout()
-            name = f"{exp.lower()}_scape.png"
+            name = f"{path.stem}_scape.png"
             fig.savefig(outdir / name)
             plt.close(fig)
             lines.append(f"![{exp}]({rel}/{name})")

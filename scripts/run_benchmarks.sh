@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The benchmark runs behind BENCHMARKS.md (subsets of the protocol's pairs; each JSON records its
 # commit, settings and duration). Needs ../shared and `pip install -e ".[bench]"`. Run it alone on
-# the machine: about 2.5 hours on 2 cores. Templates are cached in results/cache.
+# the machine: the current default's six runs took 77 minutes on 2 cores with the templates cached
+# (results/cache), the whole file several hours.
 # Each JSON records the commit it ran at; the groups below say which code each group measures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -46,6 +47,7 @@ python scripts/report.py results/e2_tosca.json results/e2_scape.json results/e4.
     results/e2_tosca_wks_a43355b.json results/e2_scape_wks_a43355b.json \
     results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
     results/e1_0b3592b.json results/e3_0b3592b.json results/e4_7ec3a0b.json results/e4_gmds.json results/e5_0b3592b.json --out BENCHMARKS.md \
+    --note "results/e2_tosca.json=The run was paused 4 times during its first 2 pairs (about 9 minutes in all) for side experiments on the same machine: those 2 match times and the run's duration include the pauses; errors are unaffected." \
     --note "results/e2_scape_08b281b.json=commit 08b281b: the paper's unary (descriptor='none', the default there), polish and the orientation search as now." \
     --note "results/e4_f30900a.json=commit f30900a, the paper's unary (descriptor='none'); its orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback_08b281b.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected." \
     --note "results/e4_fallback_08b281b.json=commit 08b281b, the paper's unary: the 3 pairs of results/e4_f30900a.json that the fallback fix can change." \

@@ -105,6 +105,11 @@ def test_descriptor_none_is_the_papers_unary(hand_pair, hand_matcher):
     assert res.model_vertices.shape == (len(pw.markers),)
     with pytest.raises(ValueError, match="descriptor"):
         PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="hks")
+    with pytest.raises(ValueError, match="descriptor_cap"):
+        PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor_cap=0.0)
+    plain = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor_cap=None)
+    assert plain.settings()["descriptor_cap"] is None and wks.settings()["descriptor_cap"] == 0.2
+    assert PGSEMatcher.from_state_dict(plain.state_dict()).descriptor_cap is None  # saved with the settings
 
 
 def test_pick_oriented(hand_matcher):
