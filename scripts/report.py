@@ -187,6 +187,13 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
     outdir.mkdir(parents=True, exist_ok=True)
     lines = []
     thr = np.linspace(0, 0.25, 101)
+
+    def save(fig, name: str, alt: str):
+        fig.tight_layout()
+        fig.savefig(outdir / name)
+        plt.close(fig)
+        lines.append(f"![{alt}]({rel}/{name})")
+
     for path in results:
         d = json.loads(path.read_text())
         rows = d["pairs"]
@@ -212,11 +219,7 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
             ax.set_title(f"{'E4' if ds == 'e4' else exp} {ds.upper()} ({path.stem}): {len(rows)} pairs, flip allowed", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="lower right")
-            fig.tight_layout()
-            name = f"curve_{path.stem}.png"
-            fig.savefig(outdir / name)
-            plt.close(fig)
-            lines.append(f"![{exp} {ds} cumulative error]({rel}/{name})")
+            save(fig, f"curve_{path.stem}.png", f"{exp} {ds} cumulative error")
         elif exp == "E1":
             by = defaultdict(list)
             for r in rows:
@@ -233,11 +236,7 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
             ax.set_ylabel("T_e")
             ax.set_title(f"E1 TOSCA ({path.stem}): T_e per class ({len(rows)} pairs)", fontsize=9)
             ax.legend(fontsize=7)
-            fig.tight_layout()
-            name = f"te_{path.stem}.png"
-            fig.savefig(outdir / name)
-            plt.close(fig)
-            lines.append(f"![E1 T_e per class]({rel}/{name})")
+            save(fig, f"te_{path.stem}.png", "E1 T_e per class")
         elif exp in ("E3", "E5"):
             key = "data_vertices" if exp == "E3" else "holes"
             by = defaultdict(list)
@@ -253,11 +252,7 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
             ax.set_title(f"{exp} SCAPE ({path.stem}): error against {'resolution' if exp == 'E3' else 'missing area'}", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-            fig.tight_layout()
-            name = f"{path.stem}_scape.png"
-            fig.savefig(outdir / name)
-            plt.close(fig)
-            lines.append(f"![{exp}]({rel}/{name})")
+            save(fig, f"{path.stem}_scape.png", exp)
     return lines
 
 

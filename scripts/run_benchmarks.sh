@@ -15,7 +15,7 @@ $B --dataset tosca --every 2                                      # E2 TOSCA (27
 $B --dataset e1 --every 3 --gmds --dense-samples 0 --no-features  # E1 T_e (17)    -> results/e1.json
 $B --dataset e3 --every 23 --dense-samples 0                      # E3 resolution  -> results/e3.json
 $B --dataset e5 --every 23 --dense-samples 0                      # E5 holes       -> results/e5.json
-$B --dataset scape --every 3 --offset 1 --out results/e2_scape_offset1.json  # the next third of SCAPE (commit 7b1ac61, same matcher code; stopped at the session's end)
+$B --dataset scape --every 3 --offset 1 --out results/e2_scape_offset1.json  # the next third of SCAPE (commit 7b1ac61, same matcher code)
 python scripts/bench_matcher.py --quick                           # cost           -> results/bench_matcher.json
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
@@ -49,7 +49,7 @@ python scripts/report.py results/e2_tosca.json results/e2_scape.json results/e2_
     results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
     results/e1_0b3592b.json results/e3_0b3592b.json results/e4_7ec3a0b.json results/e4_gmds.json results/e5_0b3592b.json --out BENCHMARKS.md \
     --note "results/e2_tosca.json=The run was paused 4 times during its first 2 pairs (about 9 minutes in all) for side experiments on the same machine: those 2 match times and the run's duration include the pauses; errors are unaffected." \
-    --note "results/e2_scape_offset1.json=The next third of the SCAPE pairs (every 3rd from the 2nd), current default (commit 7b1ac61: the matcher code of a792cc2), run at the end of session 4 and stopped by a time limit: the pairs it holds are the ones that finished." \
+    --note "results/e2_scape_offset1.json=The next third of the SCAPE pairs (every 3rd from the 2nd), current default (commit 7b1ac61: the matcher code of a792cc2), run at the end of session 4 (all 23 pairs finished; the new targets' templates were built during the run, which is in its duration)." \
     --note "results/e2_scape_08b281b.json=commit 08b281b: the paper's unary (descriptor='none', the default there), polish and the orientation search as now." \
     --note "results/e4_f30900a.json=commit f30900a, the paper's unary (descriptor='none'); its orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback_08b281b.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected." \
     --note "results/e4_fallback_08b281b.json=commit 08b281b, the paper's unary: the 3 pairs of results/e4_f30900a.json that the fallback fix can change." \
