@@ -63,9 +63,8 @@ def main(argv=None):
         for name, v in (("LBP answer", answer), ("truth", truth), ("truth, round 2", refined[0])):
             un = m._unary(v[None, :, None], gz, wz).sum()
             geo = m._unary(v[None, :, None], gz, None).sum()
-            d_x = m.geodesics[v][:, v]
-            pw = 0.5 * ((a[0] * d_x + b[0]) * d_x).sum()
             crf = m._crf_score(v, a[0], b[0], gz[0], None if wz is None else wz[0])
+            pw = crf - float(un)  # the matcher's own score, split: pairwise = total - unary
             print(f"{src}->{tgt} {name:15s} crf {crf:11.1f}  unary {float(un):8.1f} (signature {float(geo):7.1f}, "
                   f"descriptor {float(un - geo):7.1f})  pairwise {float(pw):11.1f}  orientation {m._orientation(prep, v):.3f}")
 
