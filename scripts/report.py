@@ -1,6 +1,8 @@
 """Write BENCHMARKS.md from the results JSON files of scripts/benchmark.py (and bench_matcher.py).
 
     python scripts/report.py results/e2_tosca.json results/e2_scape.json --out BENCHMARKS.md
+    python scripts/report.py results/e2_scape.json+results/e2_scape_offset1.json --out BENCHMARKS.md  # pooled
+
 
 Every figure in the output comes from the named JSON files.
 """
@@ -20,21 +22,55 @@ ALGS = [("BlendedMap", "Blended Intrinsic Maps"), ("LipmanGMDS", "Moebius voting
         ("Ovsjanikov1", "Heat kernel maps (1 pt)")]
 
 
-def e2_table(path: Path) -> list[str]:
-    d = json.loads(path.read_text())
+def load_run(spec: str) -> tuple[dict, str, str]:
+    """A results JSON, or several of one experiment joined with ``+`` (e.g. the thirds of SCAPE run
+    with ``--every 3 --offset 0/1/2``) pooled into one table.
+
+    Returns the run (pairs concatenated; commits, dates and durations of the parts kept), the
+    label printed above its table, and the stem its plots are named after.
+    """
+    parts = [Path(s) for s in spec.split("+")]
+    runs = [json.loads(p.read_text()) for p in parts]
+    label = " + ".join(f"`{p.as_posix()}`" for p in parts)
+    if len(runs) == 1:
+        return runs[0], label, parts[0].stem
+    first = runs[0]
+    for p, r in zip(parts[1:], runs[1:]):
+        if (r["experiment"], r["dataset"]) != (first["experiment"], first["dataset"]):
+            raise SystemExit(f"{spec}: {p} is {r['experiment']} {r['dataset']}, not {first['experiment']} {first['dataset']}")
+        if r["settings"] != first["settings"]:
+            raise SystemExit(f"{spec}: {p} ran with other settings than {parts[0]}: {r['settings']} vs {first['settings']}")
+    seen = set()
+    for p, r in zip(parts, runs):
+        for row in r["pairs"]:
+            key = (row["source"], row["target"], row.get("data_vertices"), row.get("holes"))
+            if key in seen:
+                raise SystemExit(f"{spec}: pair {key[0]} -> {key[1]} is in more than one part ({p})")
+            seen.add(key)
+    commits = list(dict.fromkeys(r["machine"]["commit"] for r in runs))  # in part order, once each
+    pooled = dict(first, pairs=[row for r in runs for row in r["pairs"]], total_s=sum(r.get("total_s", float("nan")) for r in runs),
+                  when=", ".join(r["when"] for r in runs), machine=dict(first["machine"], commit=" / ".join(commits)))
+    return pooled, label, parts[0].stem + "_pooled"
+
+
+def _source(d: dict, label: str) -> str:
+    m = d["machine"]
+    return (f"From {label} (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; "
+            f"run took {d.get('total_s', float('nan')) / 60:.0f} min)")
+
+
+def e2_table(d: dict, label: str) -> list[str]:
     rows = d["pairs"]
     if not rows:
         return []
     ours = np.array([r["feature_flip_allowed"]["mean"] for r in rows])
     ours_nf = np.array([r["feature_no_flip"]["mean"] for r in rows])
     pooled = np.concatenate([r["errors_flip_allowed"] for r in rows])
-    m = d["machine"]
     title = (f"### E4: SCAPE mesh000 as the template, {len(rows)} TOSCA michael meshes as the data (36 shared human feature points)"
              if d["dataset"] == "e4" else f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs")
     out = [title,
            "",
-           f"From `{path.as_posix()}` (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; "
-           f"run took {d.get('total_s', float('nan')) / 60:.0f} min). Feature points, geodesic error / sqrt(area), mean of per-pair means.",
+           f"{_source(d, label)}. Feature points, geodesic error / sqrt(area), mean of per-pair means.",
            "",
            "| method | mean (flip allowed) | pairs < 0.10 | points < 0.05 | points < 0.10 | points < 0.25 |",
            "| --- | --- | --- | --- | --- | --- |",
@@ -121,13 +157,10 @@ def _mean_sd(x):
     return f"{x.mean():.4f} ± {x.std():.4f}"
 
 
-def e1_table(path: Path) -> list[str]:
-    d = json.loads(path.read_text())
+def e1_table(d: dict, label: str) -> list[str]:
     rows = d["pairs"]
-    m = d["machine"]
     out = [f"### E1: the paper's TOSCA table, T_e ({len(rows)} pairs: each class's meshes to its mesh 0)", "",
-           f"From `{path.as_posix()}` (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; run took "
-           f"{d.get('total_s', float('nan')) / 60:.0f} min). T_e on the working meshes (data simplified to the settings' vertex count, "
+           f"{_source(d, label)}. T_e on the working meshes (data simplified to the settings' vertex count, "
            "template as matched), exact geodesic Voronoi regions; collapsed markers count as error 1.", "",
            "| class | pairs | PGSE (ours) T_e | GMDS (ours) T_e | PGSE feature error (flip allowed) | GMDS feature error |",
            "| --- | --- | --- | --- | --- | --- |"]
@@ -156,14 +189,11 @@ def e1_table(path: Path) -> list[str]:
     return out
 
 
-def variant_table(path: Path, key: str, title: str, label: str) -> list[str]:
-    d = json.loads(path.read_text())
+def variant_table(d: dict, label: str, key: str, title: str, column: str) -> list[str]:
     rows = d["pairs"]
-    m = d["machine"]
-    out = [title, "", f"From `{path.as_posix()}` (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; "
-           f"{len({(r['source'], r['target']) for r in rows})} SCAPE pairs; run took {d.get('total_s', float('nan')) / 60:.0f} min). "
+    out = [title, "", f"{_source(d, label)}; {len({(r['source'], r['target']) for r in rows})} SCAPE pairs. "
            "Feature points, mean of per-pair means.", "",
-           f"| {label} | pairs | flip allowed | no flip | mirrored | dense no flip |", "| --- | --- | --- | --- | --- | --- |"]
+           f"| {column} | pairs | flip allowed | no flip | mirrored | dense no flip |", "| --- | --- | --- | --- | --- | --- |"]
     by = defaultdict(list)
     for r in rows:
         by[r[key]].append(r)
@@ -177,7 +207,7 @@ def variant_table(path: Path, key: str, title: str, label: str) -> list[str]:
     return out
 
 
-def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[str]:
+def plots(results: list[tuple[dict, str, str]], outdir: Path, rel: str = "docs/plots") -> list[str]:
     """PNG plots beside BENCHMARKS.md; returns Markdown image lines (paths ``rel``/name)."""
     import matplotlib
 
@@ -194,8 +224,7 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
         plt.close(fig)
         lines.append(f"![{alt}]({rel}/{name})")
 
-    for path in results:
-        d = json.loads(path.read_text())
+    for d, _, stem in results:
         rows = d["pairs"]
         exp, ds = d["experiment"], d["dataset"]
         if exp == "E2" or exp == "E4":
@@ -216,10 +245,10 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
                 ax.plot(thr, [(e <= t).mean() for t in thr], label=lab, color=col, lw=lw, ls="-" if col else "--")
             ax.set_xlabel("geodesic error / sqrt(area)")
             ax.set_ylabel("fraction of feature points")
-            ax.set_title(f"{'E4' if ds == 'e4' else exp} {ds.upper()} ({path.stem}): {len(rows)} pairs, flip allowed", fontsize=9)
+            ax.set_title(f"{'E4' if ds == 'e4' else exp} {ds.upper()} ({stem}): {len(rows)} pairs, flip allowed", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="lower right")
-            save(fig, f"curve_{path.stem}.png", f"{exp} {ds} cumulative error")
+            save(fig, f"curve_{stem}.png", f"{exp} {ds} cumulative error")
         elif exp == "E1":
             by = defaultdict(list)
             for r in rows:
@@ -234,9 +263,9 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
             ax.axhline(0.2799, color="tab:red", ls=":", lw=1, label="paper GMDS 0.280")
             ax.set_xticks(x, cls, fontsize=8)
             ax.set_ylabel("T_e")
-            ax.set_title(f"E1 TOSCA ({path.stem}): T_e per class ({len(rows)} pairs)", fontsize=9)
+            ax.set_title(f"E1 TOSCA ({stem}): T_e per class ({len(rows)} pairs)", fontsize=9)
             ax.legend(fontsize=7)
-            save(fig, f"te_{path.stem}.png", "E1 T_e per class")
+            save(fig, f"te_{stem}.png", "E1 T_e per class")
         elif exp in ("E3", "E5"):
             key = "data_vertices" if exp == "E3" else "holes"
             by = defaultdict(list)
@@ -249,10 +278,10 @@ def plots(results: list[Path], outdir: Path, rel: str = "docs/plots") -> list[st
             ax.set_xlabel("data mesh vertices" if exp == "E3" else "fraction of the data's area removed")
             ax.set_ylabel("mean feature error")
             ax.set_ylim(bottom=0)
-            ax.set_title(f"{exp} SCAPE ({path.stem}): error against {'resolution' if exp == 'E3' else 'missing area'}", fontsize=9)
+            ax.set_title(f"{exp} SCAPE ({stem}): error against {'resolution' if exp == 'E3' else 'missing area'}", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-            save(fig, f"{path.stem}_scape.png", exp)
+            save(fig, f"{stem}_scape.png", exp)
     return lines
 
 
@@ -311,21 +340,21 @@ def main(argv=None):
         tail = text[text.index(args.keep_from):]
     lines = ["# Benchmarks", "", "Generated by `scripts/report.py` from the results JSON named above each table; "
              "protocol: `../shared/benchmarks/PROTOCOL.md`.", ""]
-    paths = [Path(p) for p in args.results]
+    runs = [load_run(spec) for spec in args.results]
     notes = dict(n.split("=", 1) for n in args.note)
-    for p in paths:
-        exp = json.loads(p.read_text())["experiment"]
-        if str(p) in notes:
-            lines += [f"*Note on `{p.as_posix()}`: {notes[str(p)]}*", ""]
+    for spec, (d, label, _) in zip(args.results, runs):
+        exp = d["experiment"]
+        if spec in notes:
+            lines += [f"*Note on {label}: {notes[spec]}*", ""]
         if exp == "E1":
-            lines += e1_table(p)
+            lines += e1_table(d, label)
         elif exp == "E3":
-            lines += variant_table(p, "data_vertices", "### E3: resolution of the data mesh (model at its working resolution)", "data vertices")
+            lines += variant_table(d, label, "data_vertices", "### E3: resolution of the data mesh (model at its working resolution)", "data vertices")
         elif exp == "E5":
-            lines += variant_table(p, "holes", "### E5: missing data (3 holes cut into the data mesh)", "area removed")
+            lines += variant_table(d, label, "holes", "### E5: missing data (3 holes cut into the data mesh)", "area removed")
         else:
-            lines += e2_table(p)
-    lines += ["## Plots", "", *plots(paths, out.parent / "docs" / "plots"), ""]
+            lines += e2_table(d, label)
+    lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]
     if Path(args.cost).exists():
         lines += cost_section(Path(args.cost), Path(args.labelling))
     out.write_text("\n".join(lines) + "\n" + (("\n" + tail) if tail else ""))
