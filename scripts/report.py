@@ -193,14 +193,16 @@ def variant_table(d: dict, label: str, key: str, title: str, column: str) -> lis
     rows = d["pairs"]
     out = [title, "", f"{_source(d, label)}; {len({(r['source'], r['target']) for r in rows})} SCAPE pairs. "
            "Feature points, mean of per-pair means.", "",
-           f"| {column} | pairs | flip allowed | no flip | mirrored | dense no flip |", "| --- | --- | --- | --- | --- | --- |"]
+           f"| {column} | pairs | flip allowed | median (flip allowed) | pairs < 0.10 | no flip | mirrored | dense no flip |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     by = defaultdict(list)
     for r in rows:
         by[r[key]].append(r)
     for v, rs in sorted(by.items(), reverse=key == "data_vertices"):
         extra = f" (measured {np.mean([r['removed_area'] for r in rs]):.1%})" if key == "holes" and v else ""
         dn = [r["dense_no_flip"]["mean"] for r in rs if r.get("dense_no_flip")]
-        out.append(f"| {v:g}{extra} | {len(rs)} | {np.mean([r['feature_flip_allowed']['mean'] for r in rs]):.4f} | "
+        fa = np.array([r["feature_flip_allowed"]["mean"] for r in rs])
+        out.append(f"| {v:g}{extra} | {len(rs)} | {fa.mean():.4f} | {np.median(fa):.4f} | {int(np.sum(fa < 0.1))} | "
                    f"{np.mean([r['feature_no_flip']['mean'] for r in rs]):.4f} | {sum(r['flipped'] for r in rs)} | "
                    f"{(f'{np.mean(dn):.4f}') if dn else '-'} |")
     out.append("")

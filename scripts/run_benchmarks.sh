@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The benchmark runs behind BENCHMARKS.md (subsets of the protocol's pairs; each JSON records its
 # commit, settings and duration). Needs ../shared and `pip install -e ".[bench]"`. Run it alone on
-# the machine: the current default's six runs took 77 minutes on 2 cores with the templates cached
-# (results/cache), the whole file several hours.
+# the machine: the current default's runs of the whole protocol took about 170 minutes on 2 cores
+# (77 for the session-4 subsets with templates cached, 93 for the rest in session 5), the whole file several hours.
 # Each JSON records the commit it ran at; the groups below say which code each group measures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,6 +16,14 @@ $B --dataset e1 --every 3 --gmds --dense-samples 0 --no-features  # E1 T_e (17) 
 $B --dataset e3 --every 23 --dense-samples 0                      # E3 resolution  -> results/e3.json
 $B --dataset e5 --every 23 --dense-samples 0                      # E5 holes       -> results/e5.json
 $B --dataset scape --every 3 --offset 1 --out results/e2_scape_offset1.json  # the next third of SCAPE (commit 7b1ac61, same matcher code)
+# --- the rest of the protocol's pairs with the same default (session 5, commit ef9dd26: the matcher code of a792cc2);
+#     report.py pools the parts (a.json+b.json+...) into one table per experiment
+$B --dataset tosca --every 2 --offset 1 --out results/e2_tosca_offset1.json   # the other TOSCA half (27)
+$B --dataset scape --every 3 --offset 2 --out results/e2_scape_offset2.json   # the last SCAPE third (23)
+$B --dataset e1 --every 3 --offset 1 --gmds --dense-samples 0 --no-features --out results/e1_offset1.json  # E1, 17 more
+$B --dataset e1 --every 3 --offset 2 --gmds --dense-samples 0 --no-features --out results/e1_offset2.json  # E1, the last 16
+$B --dataset e3 --every 23 --offset 11 --dense-samples 0 --out results/e3_offset11.json  # E3, 3 more pairs
+$B --dataset e5 --every 23 --offset 11 --dense-samples 0 --out results/e5_offset11.json  # E5, 3 more pairs
 python scripts/bench_matcher.py --quick                           # cost           -> results/bench_matcher.json
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
@@ -43,13 +51,19 @@ $B --dataset e5 --every 23 --dense-samples 0 --out results/e5_0b3592b.json  # E5
 python scripts/bench_labelling.py --meshes 12                     # throughput     -> results/bench_labelling.json (ce3074e)
 python scripts/bench_labelling.py --meshes 12 --geodesics dijkstra --out results/bench_labelling_dijkstra.json
 python scripts/bench_labelling.py --meshes 12 --data-vertices 2000 --out results/bench_labelling_2000.json
-python scripts/report.py results/e2_tosca.json results/e2_scape.json results/e2_scape_offset1.json results/e4.json results/e1.json results/e3.json results/e5.json \
+python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
+    results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json results/e4.json \
+    results/e1.json+results/e1_offset1.json+results/e1_offset2.json results/e3.json+results/e3_offset11.json \
+    results/e5.json+results/e5_offset11.json \
     results/e2_scape_08b281b.json results/e4_f30900a.json results/e4_fallback_08b281b.json \
     results/e2_tosca_wks_a43355b.json results/e2_scape_wks_a43355b.json \
     results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
     results/e1_0b3592b.json results/e3_0b3592b.json results/e4_7ec3a0b.json results/e4_gmds.json results/e5_0b3592b.json --out BENCHMARKS.md \
-    --note "results/e2_tosca.json=The run was paused 4 times during its first 2 pairs (about 9 minutes in all) for side experiments on the same machine: those 2 match times and the run's duration include the pauses; errors are unaffected." \
-    --note "results/e2_scape_offset1.json=The next third of the SCAPE pairs (every 3rd from the 2nd), current default (commit 7b1ac61: the matcher code of a792cc2), run at the end of session 4 (all 23 pairs finished; the new targets' templates were built during the run, which is in its duration)." \
+    --note "results/e2_tosca.json+results/e2_tosca_offset1.json=All 54 pairs, in two halves (every 2nd pair from the 1st, session 4, commit a792cc2; from the 2nd, session 5, commit ef9dd26: the same matcher code). The first half was paused 4 times during its first 2 pairs (about 9 minutes in all) for side experiments on the same machine: those 2 match times and its duration include the pauses; errors are unaffected. New targets' templates were built during the runs (in the durations, not in the match times)." \
+    --note "results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json=All 69 pairs, in thirds (every 3rd pair from the 1st, 2nd and 3rd: commits a792cc2, 7b1ac61, ef9dd26, all the matcher code of a792cc2). New targets' templates were built during the runs (in the durations)." \
+    --note "results/e1.json+results/e1_offset1.json+results/e1_offset2.json=All 50 pairs, in thirds (commits a792cc2, ef9dd26 twice: the same matcher code)." \
+    --note "results/e3.json+results/e3_offset11.json=6 SCAPE pairs (every 23rd from the 1st and from the 12th; commits a792cc2 and ef9dd26, the same matcher code)." \
+    --note "results/e5.json+results/e5_offset11.json=The same 6 SCAPE pairs as E3 (commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_08b281b.json=commit 08b281b: the paper's unary (descriptor='none', the default there), polish and the orientation search as now." \
     --note "results/e4_f30900a.json=commit f30900a, the paper's unary (descriptor='none'); its orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback_08b281b.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected." \
     --note "results/e4_fallback_08b281b.json=commit 08b281b, the paper's unary: the 3 pairs of results/e4_f30900a.json that the fallback fix can change." \
