@@ -730,9 +730,7 @@ class PGSEMatcher(nn.Module):
                 if not torch.isfinite(diff[partner]):
                     break
                 tried += 1
-                mask = torch.ones(1, k_s, L, dtype=torch.bool)
-                mask[0, anchor] = False
-                mask[0, anchor, partner] = True
+                mask = _held_state_mask(k_s, L, anchor, partner)[None]
                 _, v2, _, _, _, _ = self._solve(a, b, gz, wz, kw, state_mask1=mask)
                 v = v2[0]
                 score = orientation_score(verts[a_np], normals[a_np], verts[v.numpy()], normals[v.numpy()], dz.numpy())
@@ -843,10 +841,7 @@ class PGSEMatcher(nn.Module):
             while len(picks) < n:  # tiny templates: repeat the best start
                 picks.append(picks[0])
             for st in picks:
-                m = torch.ones(K, L, dtype=torch.bool)
-                m[anchor] = False
-                m[anchor, st] = True
-                masks.append(m)
+                masks.append(_held_state_mask(K, L, anchor, st))
                 rows.append(i)
         ri = torch.tensor(rows)
         x1, x2, xc, _, _, _ = self._solve(a[ri], b[ri], gz[ri], _take(wz, ri), lbp_kw, state_mask1=torch.stack(masks))
@@ -894,6 +889,14 @@ class PGSEMatcher(nn.Module):
         mask = torch.gather(inside, 1, order)
         B, K = v1.shape
         return order.reshape(B, K, m), mask.reshape(B, K, m)
+
+
+def _held_state_mask(K: int, L: int, marker: int, state: int) -> torch.Tensor:
+    """``(K, L)`` round-1 state mask that holds ``marker`` at sample ``state`` and leaves the others free."""
+    mask = torch.ones(K, L, dtype=torch.bool)
+    mask[marker] = False
+    mask[marker, state] = True
+    return mask
 
 
 def _take(x, i):

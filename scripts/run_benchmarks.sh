@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
-# The benchmark runs behind BENCHMARKS.md (subsets of the protocol's pairs; each JSON records its
+# The benchmark runs behind BENCHMARKS.md (all of the protocol's pairs for the current default, subsets
+# for older code; each JSON records its
 # commit, settings and duration). Needs ../shared and `pip install -e ".[bench]"`. Run it alone on
-# the machine: the current default's runs of the whole protocol took about 170 minutes on 2 cores
-# (77 for the session-4 subsets with templates cached, 93 for the rest in session 5), the whole file several hours.
+# the machine: the current default's runs of the whole protocol (the 13 runs of its group below) took
+# 200 minutes on 2 cores by their JSONs' durations (about 191 without a 9-minute pause in the first
+# TOSCA run; new targets' templates built on the way), the whole file several hours more.
 # Each JSON records the commit it ran at; the groups below say which code each group measures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B="python scripts/benchmark.py --target-vertices 2000"
 # --- the current default (commit a792cc2: WKS descriptor truncated at 0.2, polish, orientation_min 0.7,
-#     anchored restarts); about 80 minutes for these six
+#     anchored restarts); these six took 86 minutes (session 4)
 $B --dataset e4                                                   # E4 (20)        -> results/e4.json
 $B --dataset scape --every 3                                      # E2 SCAPE (23)  -> results/e2_scape.json
 $B --dataset tosca --every 2                                      # E2 TOSCA (27)  -> results/e2_tosca.json
