@@ -26,6 +26,7 @@ $B --dataset e1 --every 3 --offset 1 --gmds --dense-samples 0 --no-features --ou
 $B --dataset e1 --every 3 --offset 2 --gmds --dense-samples 0 --no-features --out results/e1_offset2.json  # E1, the last 16
 $B --dataset e3 --every 23 --offset 11 --dense-samples 0 --out results/e3_offset11.json  # E3, 3 more pairs
 $B --dataset e5 --every 23 --offset 11 --dense-samples 0 --out results/e5_offset11.json  # E5, 3 more pairs
+$B --dataset scape --every 3 --pyfm --dense-samples 0 --out results/e2_scape_pyfm_631fe0f.json  # pyFM beside PGSE, same run (631fe0f)
 python scripts/bench_matcher.py --quick                           # cost           -> results/bench_matcher.json
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
@@ -56,7 +57,7 @@ python scripts/bench_labelling.py --meshes 12 --data-vertices 2000 --out results
 python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json results/e4.json \
     results/e1.json+results/e1_offset1.json+results/e1_offset2.json results/e3.json+results/e3_offset11.json \
-    results/e5.json+results/e5_offset11.json \
+    results/e5.json+results/e5_offset11.json results/e2_scape_pyfm_631fe0f.json \
     results/e2_scape_08b281b.json results/e4_f30900a.json results/e4_fallback_08b281b.json \
     results/e2_tosca_wks_a43355b.json results/e2_scape_wks_a43355b.json \
     results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
@@ -65,6 +66,7 @@ python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     --note "results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json=All 69 pairs, in thirds (every 3rd pair from the 1st, 2nd and 3rd: commits a792cc2, 7b1ac61, ef9dd26, all the matcher code of a792cc2). New targets' templates were built during the runs (in the durations)." \
     --note "results/e1.json+results/e1_offset1.json+results/e1_offset2.json=All 50 pairs, in thirds (commits a792cc2, ef9dd26 twice: the same matcher code)." \
     --note "results/e3.json+results/e3_offset11.json=6 SCAPE pairs (every 23rd from the 1st and from the 12th; commits a792cc2 and ef9dd26, the same matcher code)." \
+    --note "results/e2_scape_pyfm_631fe0f.json=pyFM (pyfmaps, the protocol's settings) run beside PGSE in the same run on the first SCAPE third, commit 631fe0f (the matcher code of a792cc2 plus a refactor: PGSE's errors equal those of results/e2_scape.json pair for pair)." \
     --note "results/e5.json+results/e5_offset11.json=The same 6 SCAPE pairs as E3 (commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_08b281b.json=commit 08b281b: the paper's unary (descriptor='none', the default there), polish and the orientation search as now." \
     --note "results/e4_f30900a.json=commit f30900a, the paper's unary (descriptor='none'); its orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback_08b281b.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected." \
