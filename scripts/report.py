@@ -3,7 +3,6 @@
     python scripts/report.py results/e2_tosca.json results/e2_scape.json --out BENCHMARKS.md
     python scripts/report.py results/e2_scape.json+results/e2_scape_offset1.json --out BENCHMARKS.md  # pooled
 
-
 Every figure in the output comes from the named JSON files.
 """
 
@@ -56,7 +55,7 @@ def load_run(spec: str) -> tuple[dict, str, str]:
 def _source(d: dict, label: str) -> str:
     m = d["machine"]
     return (f"From {label} (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; "
-            f"run took {d.get('total_s', float('nan')) / 60:.0f} min)")
+            f"{'runs took' if ' + ' in label else 'run took'} {d.get('total_s', float('nan')) / 60:.0f} min)")
 
 
 def e2_table(d: dict, label: str) -> list[str]:
