@@ -27,6 +27,8 @@ $B --dataset e1 --every 3 --offset 2 --gmds --dense-samples 0 --no-features --ou
 $B --dataset e3 --every 23 --offset 11 --dense-samples 0 --out results/e3_offset11.json  # E3, 3 more pairs
 $B --dataset e5 --every 23 --offset 11 --dense-samples 0 --out results/e5_offset11.json  # E5, 3 more pairs
 $B --dataset scape --every 3 --pyfm --dense-samples 0 --out results/e2_scape_pyfm_631fe0f.json  # pyFM beside PGSE, same run (631fe0f)
+$B --dataset scape --every 3 --polish "" --dense-samples 0 --out results/e2_scape_nopolish_0a0dd3c.json  # polish off (README cost section)
+$B --dataset e4 --polish "" --dense-samples 0 --out results/e4_nopolish_0a0dd3c.json                # polish off
 python scripts/bench_matcher.py --quick                           # cost           -> results/bench_matcher.json
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
