@@ -32,8 +32,8 @@ from .dense import dense_labels
 from .errors import MeshError, PGSEError, ResourceError
 from .geodesics import BACKENDS, GeodesicSolver
 from .lbp import max_product_lbp, parse_memory
-from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh
-from .orientation import orientation_score, vertex_normals
+from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh, vertex_areas
+from .orientation import curvature_discrepancy, mean_curvature, orientation_score, vertex_normals
 from .descriptors import wave_kernel_signature
 from .potentials import descriptor_log_potential, pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
@@ -141,7 +141,7 @@ _SETTINGS = (
     "num_markers", "target_vertices", "sigma_ratio", "sigma_floor", "sigma_k", "damping", "tol", "max_iter", "patience",
     "max_memory", "kernel", "schedule", "geodesic_backend", "seed", "refine", "max_domain", "radius_factor", "dense", "dense_tau", "orientation",
     "orientation_margin", "orientation_min", "orientation_starts", "polish", "descriptor", "sigma_d",
-    "descriptor_cap",
+    "descriptor_cap", "turn_search", "turn_margin",
 )
 DESCRIPTORS = ("wks", "none")
 
@@ -207,6 +207,15 @@ class PGSEMatcher(nn.Module):
         orientation_starts: anchored restarts in the orientation search (default 4; 0: none).
         polish: region counts of the large-neighbourhood search after LBP (default (2, 3):
             halves, then thirds, each re-solved given the rest; ``()``: off). See :meth:`_polish`.
+        turn_search: also look for the 180-degree turn on every mesh (default False; about 3x
+            the match time). A human's front/back and left/right swap together is an
+            orientation-preserving near-isometry that the CRF can prefer to the truth and the
+            orientation score cannot see; this generates the other modes explicitly (anchored
+            restarts, and for each one that lands mirrored a second restart that excludes it) and
+            judges the orientation-preserving ones by the signed mean curvature that the dense map
+            carries over (:meth:`_turn_search`). ``info["turn_ratio"]`` reports the margin.
+        turn_margin: a candidate replaces the answer only if its curvature discrepancy is lower by
+            this fraction (default 0.05).
     """
 
     geodesics: torch.Tensor
@@ -255,6 +264,8 @@ class PGSEMatcher(nn.Module):
         descriptor: str = "wks",
         sigma_d: float = 0.05,
         descriptor_cap: float | None = 0.2,
+        turn_search: bool = False,
+        turn_margin: float = 0.05,
     ):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
@@ -312,6 +323,10 @@ class PGSEMatcher(nn.Module):
         self.descriptor_cap = None if descriptor_cap is None else float(descriptor_cap)
         if self.descriptor_cap is not None and not self.descriptor_cap > 0:
             raise ValueError(f"descriptor_cap must be positive or None, got {descriptor_cap!r}")
+        self.turn_search = bool(turn_search)
+        self.turn_margin = float(turn_margin)
+        if not 0 <= self.turn_margin < 1:
+            raise ValueError(f"turn_margin must be in [0, 1), got {turn_margin!r}")
         self._build_derived()
         if symmetry is None:
             symmetry = self.find_symmetry()
@@ -327,6 +342,7 @@ class PGSEMatcher(nn.Module):
         self.register_buffer("signature", g.mean(dim=1), persistent=False)
         self.register_buffer("sample_geodesics", g[self.samples][:, self.samples].contiguous(), persistent=False)
         self._descriptor_cache = None
+        self._curvature_cache = None
 
     def _model_descriptor(self) -> torch.Tensor | None:
         """``(N_X, E)`` WKS of the model's working vertices (computed on first use; None without a descriptor)."""
@@ -609,6 +625,10 @@ class PGSEMatcher(nn.Module):
                 scores[i] = ori[pick]
                 if pick > 0 and self._polish(i, v1, v2, conf, preps[i], a, b, gz, wz, lbp_kw):
                     scores[i] = self._orientation(preps[i], v2[i])
+        turn = [{} for _ in range(B)]
+        if self.turn_search:
+            for i in range(B):
+                turn[i] = self._turn_search(i, preps[i], v1, v2, conf, scores, a, b, gz, wz, lbp_kw)
         t2 = time.perf_counter()
 
         out = []
@@ -642,6 +662,7 @@ class PGSEMatcher(nn.Module):
                 "orientation_searched": bool(searched[i]),
                 "orientation_flipped": bool(flipped[i]),
                 "template_symmetry": bool(self.symmetry.numel()),
+                **turn[i],
             }
             timings = dict(p.timings)
             timings["lbp"] = (t1 - t0) / B
@@ -814,32 +835,39 @@ class PGSEMatcher(nn.Module):
             good = [j for j in range(1, len(crf)) if crf[j] >= crf[0] and ori[j] >= 0.5 and ori[j] > ori[0]]
         return max(good, key=lambda j: crf[j]) if good else 0
 
-    def _anchored_starts(self, preps, redo, a, b, gz, wz, lbp_kw, separation: float = 0.15):
+    def _anchor_picks(self, prep, gz_i, wz_i, separation: float = 0.15):
+        """The anchor marker of mesh ``prep`` (largest geodesic signature: an extremity) and its
+        ``orientation_starts`` most likely model samples (by the unary) at least ``separation`` apart."""
+        S = self.samples
+        n = self.orientation_starts
+        anchor = int(np.argmax(prep.gz))
+        un = self._unary(S[None], gz_i[anchor:anchor + 1], None if wz_i is None else wz_i[anchor:anchor + 1])[0]
+        picks: list[int] = []
+        for st in torch.argsort(un, descending=True).tolist():
+            if all(float(self.sample_geodesics[st, c]) >= separation for c in picks):
+                picks.append(st)
+                if len(picks) == n:
+                    break
+        while len(picks) < n:  # tiny templates: repeat the best start
+            picks.append(picks[0])
+        return anchor, picks
+
+    def _anchored_starts(self, preps, redo, a, b, gz, wz, lbp_kw):
         """Both LBP rounds with one marker held fixed, ``orientation_starts`` times per mesh.
 
         The anchor is the marker with the largest geodesic signature (an extremity: a hand, a
         foot, a tail tip); it is held at each of its ``orientation_starts`` most likely model
-        samples (by the unary) that lie at least ``separation`` apart. On a bilaterally
-        symmetric shape the two modes put the anchor on different extremities, so one of the
-        starts lands in the orientation-preserving mode.
+        samples (by the unary) that lie at least 0.15 apart (:meth:`_anchor_picks`). On a
+        bilaterally symmetric shape the two modes put the anchor on different extremities, so
+        one of the starts lands in the orientation-preserving mode.
 
         Returns ``(v1, v2, conf, False)`` with arrays ``(len(redo), starts, K)``.
         """
-        K, S = self.num_markers, self.samples
-        L = len(S)
+        K, L = self.num_markers, len(self.samples)
         n = self.orientation_starts
         masks, rows = [], []
         for i in redo:
-            anchor = int(np.argmax(preps[i].gz))
-            un = self._unary(S[None], gz[i, anchor:anchor + 1], None if wz is None else wz[i, anchor:anchor + 1])[0]
-            picks: list[int] = []
-            for st in torch.argsort(un, descending=True).tolist():
-                if all(float(self.sample_geodesics[st, c]) >= separation for c in picks):
-                    picks.append(st)
-                    if len(picks) == n:
-                        break
-            while len(picks) < n:  # tiny templates: repeat the best start
-                picks.append(picks[0])
+            anchor, picks = self._anchor_picks(preps[i], gz[i], _take(wz, i))
             for st in picks:
                 masks.append(_held_state_mask(K, L, anchor, st))
                 rows.append(i)
@@ -847,6 +875,98 @@ class PGSEMatcher(nn.Module):
         x1, x2, xc, _, _, _ = self._solve(a[ri], b[ri], gz[ri], _take(wz, ri), lbp_kw, state_mask1=torch.stack(masks))
         R = len(redo)
         return x1.reshape(R, n, K), x2.reshape(R, n, K), xc.reshape(R, n, K), False
+
+    def _turn_search(self, i, prep, v1, v2, conf, scores, a, b, gz, wz, lbp_kw) -> dict:
+        """Look for the 180-degree turn on mesh ``i`` and undo it (in place); returns info entries.
+
+        A human body has four near-isometric modes: the truth, its left/right mirror, its
+        front/back mirror and the turn (both swaps). The orientation score rules out the two
+        mirrors; the turn keeps the orientation, and on some pairs the CRF (geodesics and WKS,
+        both intrinsic) prefers it to the truth. Candidates: the anchored restarts of
+        :meth:`_anchored_starts`, each polished; a restart that lands mirrored (orientation
+        under 0.5: typically the front/back mirror, with the anchor on the right extremity) is
+        solved again with the anchor held and every other marker's nearest sample of that
+        solution excluded, which leaves the truth as the nearest remaining mode. Of the
+        candidates (and the answer) that score at least ``orientation_min``, the one whose
+        dense map best carries the data's signed mean curvature over to the model
+        (:func:`pgse_torch.orientation.curvature_discrepancy`: extrinsic, so it sees front from
+        back) wins, if it beats the answer by ``turn_margin``. Measured in BENCHMARKS.md.
+        """
+        if self.orientation_starts <= 0:
+            return {"turn_searched": False}
+        K, S = self.num_markers, self.samples
+        L = len(S)
+        n = self.orientation_starts
+        ai, bi, gi, wi = a[i:i + 1], b[i:i + 1], gz[i:i + 1], _take(wz, slice(i, i + 1))
+
+        def expand(t, m):
+            return None if t is None else t.expand(m, *t.shape[1:])
+
+        x1, x2, xc, _ = self._anchored_starts([prep], [0], ai, bi, gi, wi, lbp_kw)
+        anchor, picks = self._anchor_picks(prep, gz[i], _take(wz, i))
+        # restarts that came back to the answer's basin (markers within 0.05 on average) or to an
+        # earlier restart's add nothing: only the others are polished
+        G = self.geodesics
+        keep: list[int] = []
+        for t in range(n):
+            seen = [v2[i]] + [x2[0, u] for u in keep]
+            if all(float(G[x2[0, t], w].mean()) > 0.05 for w in seen):
+                keep.append(t)
+        m = len(keep)
+        c1, c2, cc = x1[0, keep].clone(), x2[0, keep].clone(), xc[0, keep].clone()
+        for t in range(m):
+            self._polish(t, c1, c2, cc, prep, expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw)
+        ori = [self._orientation(prep, c2[t]) for t in range(m)]
+        redo = [t for t in range(m) if ori[t] < 0.5]
+        cands = [(c1[t], c2[t], cc[t]) for t in range(m)]
+        picks = [picks[t] for t in keep]
+        if redo:
+            masks = []
+            for t in redo:
+                mask = _held_state_mask(K, L, anchor, picks[t])
+                near = self.geodesics[c2[t]][:, S].argmin(dim=1)
+                keep = torch.arange(K) != anchor
+                mask[torch.arange(K)[keep], near[keep]] = False
+                masks.append(mask)
+            m = len(redo)
+            y1, y2, yc, _, _, _ = self._solve(expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw,
+                                              state_mask1=torch.stack(masks))
+            for t in range(m):
+                self._polish(t, y1, y2, yc, prep, expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw)
+                cands.append((y1[t], y2[t], yc[t]))
+                ori.append(self._orientation(prep, y2[t]))
+        # judge: the answer and the orientation-preserving candidates, by the curvature the dense map carries over
+        pm = prep.prepared
+        hz = mean_curvature(pm.vertices, pm.faces)
+        hx = self._model_curvature()
+        areas = vertex_areas(pm.vertices, pm.faces)
+        fields = torch.from_numpy(prep.fields)
+
+        def discrepancy(v):
+            lab, _ = dense_labels(fields, self.geodesics[v], tau=self.dense_tau)
+            return curvature_discrepancy(hz, hx, lab.numpy(), areas)
+
+        c_answer = discrepancy(v2[i])
+        ok = [j for j in range(len(cands)) if ori[j] >= self.orientation_min]
+        cd = {j: discrepancy(cands[j][1]) for j in ok}
+        # the margin: the best orientation-preserving candidate in another basin (markers 0.1 away on average)
+        other = [cd[j] for j in ok if float(self.geodesics[cands[j][1], v2[i]].mean()) > 0.1]
+        ratio = min(other) / c_answer if other and c_answer > 0 else float("nan")
+        switched = False
+        if cd:
+            j = min(cd, key=cd.get)
+            if scores[i] < self.orientation_min or cd[j] < (1 - self.turn_margin) * c_answer:
+                v1[i], v2[i], conf[i] = cands[j]
+                scores[i] = ori[j]
+                c_answer, switched = cd[j], True
+        return {"turn_searched": True, "turn_switched": switched, "turn_candidates": len(cands),
+                "turn_ratio": float(ratio), "curvature_discrepancy": float(c_answer)}
+
+    def _model_curvature(self) -> np.ndarray:
+        """``(N_X,)`` heat-smoothed signed mean curvature of the model (computed on first use)."""
+        if self._curvature_cache is None:
+            self._curvature_cache = mean_curvature(self.model_vertices.double().numpy(), self.model_faces.numpy())
+        return self._curvature_cache
 
     def _lbp_kwargs(self, **overrides) -> dict:
         """The LBP schedule settings of this matcher, as keyword arguments of ``max_product_lbp``."""

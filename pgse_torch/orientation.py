@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["vertex_normals", "orientation_score"]
+__all__ = ["vertex_normals", "orientation_score", "mean_curvature", "curvature_discrepancy"]
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -70,3 +70,41 @@ def orientation_score(data_points: np.ndarray, data_normals: np.ndarray, model_p
     if not use.any():
         return float("nan")
     return float(np.mean(np.sign(sd[use]) == np.sign(sm[use])))
+
+
+def mean_curvature(vertices: np.ndarray, faces: np.ndarray, time: float = 0.01) -> np.ndarray:
+    """``(N,) float64`` signed mean curvature of the mesh scaled to unit area, heat-smoothed.
+
+    ``H = <M^-1 W x, n> / 2`` (cotangent Laplacian ``W``, lumped mass ``M``, outward normal
+    ``n``): positive where the surface bulges out (``sqrt(4 pi)`` on a unit-area sphere),
+    negative in hollows. Then smoothed by one implicit heat step ``(M + time W) h = M H`` so it
+    describes the shape over a patch (``time`` in unit-area units: 0.01 is a disc of radius
+    about 0.1, a body part) rather than the tessellation. Unlike the geodesics and the WKS it
+    is extrinsic: it tells the chest from the back, the front of a knee from its hollow, and
+    it is unchanged by bending wherever the surface itself does not stretch or fold.
+    """
+    from scipy.sparse.linalg import spsolve
+
+    from .descriptors import cotangent_laplacian
+    from .mesh import vertex_areas
+
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    total = float(vertex_areas(v, f).sum())
+    v = (v - v.mean(axis=0)) / np.sqrt(max(total, 1e-300))
+    W, M = cotangent_laplacian(v, f)
+    mass = np.maximum(M.diagonal(), 1e-12)
+    h = 0.5 * np.einsum("ij,ij->i", (W @ v) / mass[:, None], vertex_normals(v, f))
+    h = np.clip(h, -50.0, 50.0)  # needles and slivers: a few vertices must not dominate
+    if time > 0:
+        h = spsolve((M + time * W).tocsc(), M @ h)
+    return np.asarray(h, np.float64)
+
+
+def curvature_discrepancy(data_curvature: np.ndarray, model_curvature: np.ndarray, labels: np.ndarray,
+                          areas: np.ndarray) -> float:
+    """Area-weighted mean squared difference between each data vertex's mean curvature and that of
+    its model vertex under a dense map ``labels`` (lower: the map puts bulges on bulges)."""
+    a = np.asarray(areas, np.float64)
+    d = np.asarray(data_curvature, np.float64) - np.asarray(model_curvature, np.float64)[np.asarray(labels)]
+    return float((a * d * d).sum() / max(float(a.sum()), 1e-300))

@@ -128,6 +128,7 @@ def main(argv=None):
     ap.add_argument("--descriptor-cap", type=float, default=0.2, help="truncation of the descriptor difference (<= 0: none)")
     ap.add_argument("--orientation-min", type=float, default=0.7, help="orientation score under which alternatives are searched")
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
+    ap.add_argument("--turn-search", action="store_true", help="the matcher's turn_search (180-degree turn check on every pair)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--samples", type=int, default=150)
     ap.add_argument("--target-vertices", type=int, default=3000)
@@ -174,7 +175,7 @@ def main(argv=None):
     settings = dict(num_markers=args.markers, target_vertices=args.target_vertices, orientation=args.orientation,
                     descriptor=args.descriptor, sigma_d=args.sigma_d,
                     descriptor_cap=args.descriptor_cap if args.descriptor_cap > 0 else None, orientation_min=args.orientation_min,
-                    orientation_starts=args.orientation_starts,
+                    orientation_starts=args.orientation_starts, turn_search=args.turn_search,
                     polish=tuple(int(x) for x in args.polish.split(",") if x))
     if args.sigma_ratio is not None:
         settings["sigma_ratio"] = args.sigma_ratio
