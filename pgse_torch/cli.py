@@ -33,6 +33,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--orientation", choices=["search", "symmetry", "report"], default="search",
                    help="handedness: search again when mirrored; also try the template's mirror symmetry; or only report "
                         "(default %(default)s)")
+    p.add_argument("--turn-search", action="store_true",
+                   help="also look for the 180-degree turn (front/back + left/right) on every mesh, judged by surface "
+                        "curvature; about 3x the match time")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
@@ -46,7 +49,7 @@ def _matcher_kwargs(args) -> dict:
         num_model_samples=args.samples, model_target_vertices=target, template_backend=args.geodesics,
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
-        descriptor=args.descriptor,
+        descriptor=args.descriptor, turn_search=args.turn_search,
     )
 
 
@@ -65,6 +68,10 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "
         "(1: orientation kept, 0: mirrored)",
     ]
+    if i.get("turn_searched"):
+        lines.append(f"turn search: {i['turn_candidates']} candidates, {'switched' if i['turn_switched'] else 'kept'}; "
+                     f"curvature ratio of the best other basin {i['turn_ratio']:.2f} (above 1: the answer fits better; "
+                     "near 1: front/back uncertain)")
     return "\n".join(lines)
 
 

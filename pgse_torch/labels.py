@@ -206,7 +206,13 @@ def _write_outputs(src: str, out: str, vts: bool, result, t0: float) -> dict:
         write_vts(Path(out).with_suffix(".vts"), result.dense)
     return {"input": src, "output": out, "status": "done", "time_s": round(time.perf_counter() - t0, 3),
             "mean_confidence": float(result.dense_confidence.mean()), "orientation": result.orientation,
+            **({"turn_ratio": _finite_or_none(result.info["turn_ratio"])} if "turn_ratio" in result.info else {}),
             "vertices": int(result.info["data_vertices"])}
+
+
+def _finite_or_none(x: float):
+    """JSON has no NaN: a ratio that could not be computed is written as null."""
+    return float(x) if np.isfinite(x) else None
 
 
 def _failure(src: str, out: str, t0: float, exc: Exception) -> dict:

@@ -207,13 +207,15 @@ class PGSEMatcher(nn.Module):
         orientation_starts: anchored restarts in the orientation search (default 4; 0: none).
         polish: region counts of the large-neighbourhood search after LBP (default (2, 3):
             halves, then thirds, each re-solved given the rest; ``()``: off). See :meth:`_polish`.
-        turn_search: also look for the 180-degree turn on every mesh (default False; about 3x
+        turn_search: also look for the 180-degree turn on every mesh (default False; 3-4x
             the match time). A human's front/back and left/right swap together is an
             orientation-preserving near-isometry that the CRF can prefer to the truth and the
             orientation score cannot see; this generates the other modes explicitly (anchored
             restarts, and for each one that lands mirrored a second restart that excludes it) and
             judges the orientation-preserving ones by the signed mean curvature that the dense map
-            carries over (:meth:`_turn_search`). ``info["turn_ratio"]`` reports the margin.
+            carries over (:meth:`_turn_search`). ``info["turn_ratio"]``: the curvature discrepancy
+            of the best orientation-preserving alternative in another basin over the answer's
+            (above 1: the answer fits better; near 1: front/back uncertain; NaN: no alternative).
         turn_margin: a candidate replaces the answer only if its curvature discrepancy is lower by
             this fraction (default 0.05).
     """
@@ -946,19 +948,21 @@ class PGSEMatcher(nn.Module):
             lab, _ = dense_labels(fields, self.geodesics[v], tau=self.dense_tau)
             return curvature_discrepancy(hz, hx, lab.numpy(), areas)
 
-        c_answer = discrepancy(v2[i])
         ok = [j for j in range(len(cands)) if ori[j] >= self.orientation_min]
         cd = {j: discrepancy(cands[j][1]) for j in ok}
-        # the margin: the best orientation-preserving candidate in another basin (markers 0.1 away on average)
-        other = [cd[j] for j in ok if float(self.geodesics[cands[j][1], v2[i]].mean()) > 0.1]
-        ratio = min(other) / c_answer if other and c_answer > 0 else float("nan")
+        pool = [(v2[i].clone(), discrepancy(v2[i]), scores[i] >= self.orientation_min)] + [(cands[j][1], cd[j], True) for j in ok]
         switched = False
         if cd:
             j = min(cd, key=cd.get)
-            if scores[i] < self.orientation_min or cd[j] < (1 - self.turn_margin) * c_answer:
+            if not pool[0][2] or cd[j] < (1 - self.turn_margin) * pool[0][1]:
                 v1[i], v2[i], conf[i] = cands[j]
                 scores[i] = ori[j]
-                c_answer, switched = cd[j], True
+                switched = True
+        c_answer = min(cd.values()) if switched else pool[0][1]
+        # the margin: the best orientation-preserving candidate in another basin than the final answer
+        # (markers 0.1 apart on average): near 1, front/back is uncertain
+        other = [c for v, c, good in pool if good and float(self.geodesics[v, v2[i]].mean()) > 0.1]
+        ratio = min(other) / c_answer if other and c_answer > 0 else float("nan")
         return {"turn_searched": True, "turn_switched": switched, "turn_candidates": len(cands),
                 "turn_ratio": float(ratio), "curvature_discrepancy": float(c_answer)}
 

@@ -30,6 +30,15 @@ $B --dataset scape --every 3 --pyfm --dense-samples 0 --out results/e2_scape_pyf
 $B --dataset scape --every 3 --polish "" --dense-samples 0 --out results/e2_scape_nopolish_0a0dd3c.json  # polish off (README cost section)
 $B --dataset e4 --polish "" --dense-samples 0 --out results/e4_nopolish_0a0dd3c.json                # polish off
 python scripts/bench_matcher.py --quick                           # cost           -> results/bench_matcher.json
+# --- the opt-in turn search (turn_search=True, session 6, commit 84ca21b: the default's matcher code
+#     plus the search); the first SCAPE third, the other mirrored pairs, E4 and every 6th TOSCA pair (about 75 min)
+$B --dataset scape --every 3 --turn-search --dense-samples 0 --out results/e2_scape_turn_84ca21b.json
+$B --dataset scape --pairs mesh001:mesh002,mesh032:mesh046,mesh069:mesh024,mesh024:mesh048,mesh058:mesh029 --turn-search \
+   --dense-samples 0 --out results/e2_scape_turn_mirrored_84ca21b.json
+$B --dataset tosca --pairs michael1:michael10,michael11:michael4,michael0:michael2 --turn-search --dense-samples 0 \
+   --out results/e2_tosca_turn_mirrored_84ca21b.json
+$B --dataset e4 --turn-search --dense-samples 0 --out results/e4_turn_84ca21b.json
+$B --dataset tosca --every 6 --turn-search --dense-samples 0 --out results/e2_tosca_turn_every6_84ca21b.json
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
 $B --dataset e4 --every 2 --descriptor none --out results/e4_f30900a.json   # 7 of its pairs ran at f30900a
@@ -60,6 +69,8 @@ python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json results/e4.json \
     results/e1.json+results/e1_offset1.json+results/e1_offset2.json results/e3.json+results/e3_offset11.json \
     results/e5.json+results/e5_offset11.json results/e2_scape_pyfm_631fe0f.json \
+    results/e2_scape_turn_84ca21b.json results/e2_scape_turn_mirrored_84ca21b.json results/e2_tosca_turn_mirrored_84ca21b.json \
+    results/e4_turn_84ca21b.json results/e2_tosca_turn_every6_84ca21b.json \
     results/e2_scape_08b281b.json results/e4_f30900a.json results/e4_fallback_08b281b.json \
     results/e2_tosca_wks_a43355b.json results/e2_scape_wks_a43355b.json \
     results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
@@ -69,6 +80,11 @@ python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     --note "results/e1.json+results/e1_offset1.json+results/e1_offset2.json=All 50 pairs, in thirds (commits a792cc2, ef9dd26 twice: the same matcher code)." \
     --note "results/e3.json+results/e3_offset11.json=6 SCAPE pairs (every 23rd from the 1st and from the 12th; commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_pyfm_631fe0f.json=pyFM (pyfmaps, the protocol's settings) run beside PGSE in the same run on the first SCAPE third, commit 631fe0f (the matcher code of a792cc2 plus a refactor: PGSE's errors equal those of results/e2_scape.json pair for pair)." \
+    --note "results/e2_scape_turn_84ca21b.json=turn_search=True (opt-in, session 6, commit 84ca21b: the current default plus the turn search), the first SCAPE third: the default on the same 23 pairs (results/e2_scape.json) 0.0681 / 0.1144 no flip / 3 mirrored at 12.9 s median match. Its info turn_ratio is the pre-switch definition (best other candidate over the first answer); the code after 84ca21b reports it against the final answer." \
+    --note "results/e2_scape_turn_mirrored_84ca21b.json=turn_search=True on the other 5 SCAPE pairs that the default mirrors (default: all 5 mirrored, 0.0992 / 0.4534). The match time of mesh069 -> mesh024 (335.7 s) overlapped with a test run on the same 2 cores; errors are unaffected." \
+    --note "results/e2_tosca_turn_mirrored_84ca21b.json=turn_search=True on the 3 TOSCA pairs that the default mirrors (default: 0.0762 / 0.4733 / 3)." \
+    --note "results/e4_turn_84ca21b.json=turn_search=True on E4 (default, results/e4.json: 0.0506 / 0.0877 / 2 mirrored at 19.2 s median)." \
+    --note "results/e2_tosca_turn_every6_84ca21b.json=turn_search=True on every 6th TOSCA pair (9; the default on the same pairs: 0.0500 / 0.0953 / 1 mirrored at 16.0 s median)." \
     --note "results/e5.json+results/e5_offset11.json=The same 6 SCAPE pairs as E3 (commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_08b281b.json=commit 08b281b: the paper's unary (descriptor='none', the default there), polish and the orientation search as now." \
     --note "results/e4_f30900a.json=commit f30900a, the paper's unary (descriptor='none'); its orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback_08b281b.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected." \

@@ -1,0 +1,81 @@
+"""Front/back: the signed mean curvature, the curvature discrepancy of a dense map, and the
+matcher's turn search (``turn_search=True``)."""
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from pgse_torch import PGSEMatcher
+from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.mesh import vertex_areas
+from pgse_torch.metrics import geodesic_errors
+from pgse_torch.orientation import curvature_discrepancy, mean_curvature
+
+MEAN_BOUND = 0.05  # as in test_matcher: about one model edge
+
+
+def _sphere(subdivisions=3, radius=1.0):
+    s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(s.vertices, np.float64), np.asarray(s.faces, np.int64)
+
+
+def test_mean_curvature_of_a_sphere_is_constant_positive_and_scale_free():
+    v, f = _sphere()
+    h = mean_curvature(v, f, time=0.0)
+    # unit area: radius 1 / sqrt(4 pi), H = 1 / radius; the lumped mass is off at the 12
+    # valence-5 vertices (+14%), which the heat smoothing spreads out
+    ref = np.sqrt(4 * np.pi)
+    assert abs(np.median(h) / ref - 1) < 0.01 and np.allclose(h, ref, rtol=0.15), (h.min(), h.max())
+    assert np.allclose(mean_curvature(v, f), ref, rtol=0.03)
+    assert np.allclose(mean_curvature(5.0 * v + 2.0, f), mean_curvature(v, f), atol=1e-6)
+    assert np.allclose(mean_curvature(v, f[:, ::-1]), -mean_curvature(v, f), atol=1e-9)  # inward: sign flips
+
+
+def _bump_and_dent(height=0.35, width=0.35):
+    """An ellipsoid with a bump on its +z side and a dent of the same profile on its -z side.
+
+    The 180-degree turn about the long (x) axis maps the bump onto the dent: a bump and a dent of
+    one profile have (nearly) the same intrinsic geometry, so geodesics and the WKS barely see the
+    turn; the sign of the mean curvature does."""
+    v, f = _sphere(4)
+    base = v * np.array([2.0, 1.0, 1.0])
+    out = base.copy()
+    for pole, sign in ((np.array([0.0, 0.0, 1.0]), 1.0), (np.array([0.0, 0.0, -1.0]), -1.0)):
+        d2 = ((v - pole) ** 2).sum(1)
+        out += sign * height * np.exp(-d2 / (2 * width**2))[:, None] * v
+    return out, f, base
+
+
+def test_curvature_discrepancy_sees_the_turn_that_geodesics_do_not():
+    v, f, base = _bump_and_dent()
+    h = mean_curvature(v, f)
+    a = vertex_areas(v, f)
+    ident = np.arange(len(v))
+    turned = cKDTree(base).query(base * np.array([1.0, -1.0, -1.0]))[1]  # (x, y, z) -> (x, -y, -z)
+    assert curvature_discrepancy(h, h, ident, a) == 0.0
+    # the turn is a symmetry of the ellipsoid: without the bump and the dent it costs ~nothing
+    hb = mean_curvature(base, f)
+    assert curvature_discrepancy(hb, hb, turned, vertex_areas(base, f)) < 0.02
+    assert curvature_discrepancy(h, h, turned, a) > 25 * curvature_discrepancy(hb, hb, turned, vertex_areas(base, f))
+    raw = mean_curvature(v, f, time=0.0)
+    top, bottom = np.argmax(base[:, 2]), np.argmin(base[:, 2])
+    assert raw[top] > 0 > raw[bottom] and h[top] > h[bottom]  # the bump bulges out, the dent hollows in
+
+
+def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
+    model, data, truth = hand_pair
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_search=True)
+    assert m.settings()["turn_search"] is True
+    res = m(data)
+    assert res.info["turn_searched"] and res.info["turn_candidates"] >= 0
+    assert set(res.info) >= {"turn_switched", "turn_ratio", "curvature_discrepancy"}
+    assert np.isnan(res.info["turn_ratio"]) or res.info["turn_ratio"] > 0
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
+    assert err.mean() < MEAN_BOUND, err
+    assert "turn_searched" not in hand_matcher(data).info  # off by default
+
+
+def test_turn_margin_validated(hand_matcher):
+    with pytest.raises(ValueError, match="turn_margin"):
+        PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_margin=1.5)
