@@ -39,6 +39,7 @@ $B --dataset tosca --pairs michael1:michael10,michael11:michael4,michael0:michae
    --out results/e2_tosca_turn_mirrored_84ca21b.json
 $B --dataset e4 --turn-search --dense-samples 0 --out results/e4_turn_84ca21b.json
 $B --dataset tosca --every 6 --turn-search --dense-samples 0 --out results/e2_tosca_turn_every6_84ca21b.json
+$B --dataset scape --every 3 --offset 1 --turn-search --dense-samples 0 --out results/e2_scape_offset1_turn_db83f4f.json  # (db83f4f)
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
 $B --dataset e4 --every 2 --descriptor none --out results/e4_f30900a.json   # 7 of its pairs ran at f30900a
@@ -70,7 +71,7 @@ python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     results/e1.json+results/e1_offset1.json+results/e1_offset2.json results/e3.json+results/e3_offset11.json \
     results/e5.json+results/e5_offset11.json results/e2_scape_pyfm_631fe0f.json \
     results/e2_scape_turn_84ca21b.json results/e2_scape_turn_mirrored_84ca21b.json results/e2_tosca_turn_mirrored_84ca21b.json \
-    results/e4_turn_84ca21b.json results/e2_tosca_turn_every6_84ca21b.json \
+    results/e4_turn_84ca21b.json results/e2_tosca_turn_every6_84ca21b.json results/e2_scape_offset1_turn_db83f4f.json \
     results/e2_scape_08b281b.json results/e4_f30900a.json results/e4_fallback_08b281b.json \
     results/e2_tosca_wks_a43355b.json results/e2_scape_wks_a43355b.json \
     results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
@@ -85,6 +86,7 @@ python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     --note "results/e2_tosca_turn_mirrored_84ca21b.json=turn_search=True on the 3 TOSCA pairs that the default mirrors (default: 0.0762 / 0.4733 / 3)." \
     --note "results/e4_turn_84ca21b.json=turn_search=True on E4 (default, results/e4.json: 0.0506 / 0.0877 / 2 mirrored at 19.2 s median)." \
     --note "results/e2_tosca_turn_every6_84ca21b.json=turn_search=True on every 6th TOSCA pair (9; the default on the same pairs: 0.0500 / 0.0953 / 1 mirrored at 16.0 s median)." \
+    --note "results/e2_scape_offset1_turn_db83f4f.json=turn_search=True on the second SCAPE third (commit db83f4f: 84ca21b with turn_ratio reported against the final answer); the default on the same pairs: results/e2_scape_offset1.json." \
     --note "results/e5.json+results/e5_offset11.json=The same 6 SCAPE pairs as E3 (commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_08b281b.json=commit 08b281b: the paper's unary (descriptor='none', the default there), polish and the orientation search as now." \
     --note "results/e4_f30900a.json=commit f30900a, the paper's unary (descriptor='none'); its orientation fallback (no candidate at 0.7 or more) took a better-oriented but less probable candidate; 08b281b fixed that. It can only change pairs ending under 0.7: michael8, michael10, michael12, rerun in results/e4_fallback_08b281b.json. The first pairs of this run overlapped with a CI run on the same 2 cores (paused for part of it): its match times are not clean; errors are unaffected." \
