@@ -927,8 +927,8 @@ class PGSEMatcher(nn.Module):
             for t in redo:
                 mask = _held_state_mask(K, L, anchor, picks[t])
                 near = self.geodesics[c2[t]][:, S].argmin(dim=1)
-                keep = torch.arange(K) != anchor
-                mask[torch.arange(K)[keep], near[keep]] = False
+                others = torch.arange(K) != anchor
+                mask[torch.arange(K)[others], near[others]] = False
                 masks.append(mask)
             m = len(redo)
             y1, y2, yc, _, _, _ = self._solve(expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw,
