@@ -38,6 +38,13 @@ from .descriptors import wave_kernel_signature
 from .potentials import descriptor_log_potential, pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
 
+# the turn search (PGSEMatcher._turn_search), set on the 25 benchmark pairs of the session-7
+# study (NOTES.md): the heat time of the signed mean curvature that judges front from back
+# (unit-area units; 0.001 is a patch of radius about 0.03, a few working edges), and the annulus
+# (inner, outer radius) the exclusion restart keeps each marker in around a mirrored solution
+TURN_CURVATURE_TIME = 0.001
+TURN_EXCLUSION = (0.05, 0.22)
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["PGSEMatcher", "MatchResult", "DataPrep", "match", "as_mesh"]
@@ -216,8 +223,9 @@ class PGSEMatcher(nn.Module):
             carries over (:meth:`_turn_search`). ``info["turn_ratio"]``: the curvature discrepancy
             of the best orientation-preserving alternative in another basin over the answer's
             (above 1: the answer fits better; near 1: front/back uncertain; NaN: no alternative).
-        turn_margin: a candidate replaces the answer only if its curvature discrepancy is lower by
-            this fraction (default 0.05).
+        turn_margin: a candidate replaces an oriented answer only if its curvature discrepancy is
+            lower by this fraction (default 0.05), and an answer under ``orientation_min`` unless
+            it is higher by this fraction.
     """
 
     geodesics: torch.Tensor
@@ -854,23 +862,24 @@ class PGSEMatcher(nn.Module):
             picks.append(picks[0])
         return anchor, picks
 
-    def _anchored_starts(self, preps, redo, a, b, gz, wz, lbp_kw):
+    def _anchored_starts(self, preps, redo, a, b, gz, wz, lbp_kw, picks=None):
         """Both LBP rounds with one marker held fixed, ``orientation_starts`` times per mesh.
 
         The anchor is the marker with the largest geodesic signature (an extremity: a hand, a
         foot, a tail tip); it is held at each of its ``orientation_starts`` most likely model
         samples (by the unary) that lie at least 0.15 apart (:meth:`_anchor_picks`). On a
         bilaterally symmetric shape the two modes put the anchor on different extremities, so
-        one of the starts lands in the orientation-preserving mode.
+        one of the starts lands in the orientation-preserving mode. ``picks``: the
+        ``(anchor, samples)`` of each mesh in ``redo`` if already computed.
 
         Returns ``(v1, v2, conf, False)`` with arrays ``(len(redo), starts, K)``.
         """
         K, L = self.num_markers, len(self.samples)
         n = self.orientation_starts
         masks, rows = [], []
-        for i in redo:
-            anchor, picks = self._anchor_picks(preps[i], gz[i], _take(wz, i))
-            for st in picks:
+        for j, i in enumerate(redo):
+            anchor, starts = picks[j] if picks is not None else self._anchor_picks(preps[i], gz[i], _take(wz, i))
+            for st in starts:
                 masks.append(_held_state_mask(K, L, anchor, st))
                 rows.append(i)
         ri = torch.tensor(rows)
@@ -892,7 +901,9 @@ class PGSEMatcher(nn.Module):
         candidates (and the answer) that score at least ``orientation_min``, the one whose
         dense map best carries the data's signed mean curvature over to the model
         (:func:`pgse_torch.orientation.curvature_discrepancy`: extrinsic, so it sees front from
-        back) wins, if it beats the answer by ``turn_margin``. Measured in BENCHMARKS.md.
+        back) wins if its discrepancy is under the answer's times ``1 - turn_margin``, or, when
+        the answer itself scores under ``orientation_min``, times ``1 + turn_margin``.
+        Measured in BENCHMARKS.md.
         """
         if self.orientation_starts <= 0:
             return {"turn_searched": False}
@@ -904,8 +915,9 @@ class PGSEMatcher(nn.Module):
         def expand(t, m):
             return None if t is None else t.expand(m, *t.shape[1:])
 
-        x1, x2, xc, _ = self._anchored_starts([prep], [0], ai, bi, gi, wi, lbp_kw)
+        score_before = float(scores[i])
         anchor, picks = self._anchor_picks(prep, gz[i], _take(wz, i))
+        x1, x2, xc, _ = self._anchored_starts([prep], [0], ai, bi, gi, wi, lbp_kw, picks=[(anchor, picks)])
         # restarts that came back to the answer's basin (markers within 0.05 on average) or to an
         # earlier restart's add nothing: only the others are polished
         G = self.geodesics
@@ -925,11 +937,17 @@ class PGSEMatcher(nn.Module):
         if redo:
             masks = []
             for t in redo:
-                mask = _held_state_mask(K, L, anchor, picks[t])
-                near = self.geodesics[c2[t]][:, S].argmin(dim=1)
-                others = torch.arange(K) != anchor
-                mask[torch.arange(K)[others], near[others]] = False
-                masks.append(mask)
+                # each other marker must move off its sample (at least TURN_EXCLUSION[0] away, and
+                # off the nearest sample) but stay within TURN_EXCLUSION[1]: the front/back flip of
+                # that solution, a body's thickness away, is the nearest mode left
+                d = self.geodesics[c2[t]][:, S]
+                out = (d < TURN_EXCLUSION[0]) | (d > TURN_EXCLUSION[1])
+                out[torch.arange(K), d.argmin(dim=1)] = True
+                out[anchor] = False
+                empty = (~out).sum(dim=1) == 0  # a coarse template: no sample in the annulus
+                out[empty] = False
+                out[empty, d[empty].argmin(dim=1)] = True
+                masks.append(_held_state_mask(K, L, anchor, picks[t]) & ~out)
             m = len(redo)
             y1, y2, yc, _, _, _ = self._solve(expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw,
                                               state_mask1=torch.stack(masks))
@@ -939,7 +957,7 @@ class PGSEMatcher(nn.Module):
                 ori.append(self._orientation(prep, y2[t]))
         # judge: the answer and the orientation-preserving candidates, by the curvature the dense map carries over
         pm = prep.prepared
-        hz = mean_curvature(pm.vertices, pm.faces)
+        hz = mean_curvature(pm.vertices, pm.faces, time=TURN_CURVATURE_TIME)
         hx = self._model_curvature()
         areas = vertex_areas(pm.vertices, pm.faces)
         fields = torch.from_numpy(prep.fields)
@@ -951,25 +969,25 @@ class PGSEMatcher(nn.Module):
         ok = [j for j in range(len(cands)) if ori[j] >= self.orientation_min]
         cd = {j: discrepancy(cands[j][1]) for j in ok}
         pool = [(v2[i].clone(), discrepancy(v2[i]), scores[i] >= self.orientation_min)] + [(cands[j][1], cd[j], True) for j in ok]
-        switched = False
-        if cd:
-            j = min(cd, key=cd.get)
-            if not pool[0][2] or cd[j] < (1 - self.turn_margin) * pool[0][1]:
-                v1[i], v2[i], conf[i] = cands[j]
-                scores[i] = ori[j]
-                switched = True
+        j = _turn_choice(pool[0][1], pool[0][2], cd, self.turn_margin)
+        switched = j is not None
+        if switched:
+            v1[i], v2[i], conf[i] = cands[j]
+            scores[i] = ori[j]
         c_answer = min(cd.values()) if switched else pool[0][1]
         # the margin: the best orientation-preserving candidate in another basin than the final answer
         # (markers 0.1 apart on average): near 1, front/back is uncertain
         other = [c for v, c, good in pool if good and float(self.geodesics[v, v2[i]].mean()) > 0.1]
         ratio = min(other) / c_answer if other and c_answer > 0 else float("nan")
         return {"turn_searched": True, "turn_switched": switched, "turn_candidates": len(cands),
-                "turn_ratio": float(ratio), "curvature_discrepancy": float(c_answer)}
+                "turn_ratio": float(ratio), "curvature_discrepancy": float(c_answer),
+                "orientation_before_turn": score_before, "curvature_discrepancy_before_turn": float(pool[0][1])}
 
     def _model_curvature(self) -> np.ndarray:
         """``(N_X,)`` heat-smoothed signed mean curvature of the model (computed on first use)."""
         if self._curvature_cache is None:
-            self._curvature_cache = mean_curvature(self.model_vertices.double().numpy(), self.model_faces.numpy())
+            self._curvature_cache = mean_curvature(self.model_vertices.double().numpy(), self.model_faces.numpy(),
+                                                   time=TURN_CURVATURE_TIME)
         return self._curvature_cache
 
     def _lbp_kwargs(self, **overrides) -> dict:
@@ -1021,6 +1039,24 @@ def _held_state_mask(K: int, L: int, marker: int, state: int) -> torch.Tensor:
     mask[marker] = False
     mask[marker, state] = True
     return mask
+
+
+def _turn_choice(answer: float, oriented: bool, candidates: dict, margin: float):
+    """The turn search's rule: the key of the candidate (curvature discrepancies ``candidates``,
+    all orientation-preserving) that replaces the answer (discrepancy ``answer``), or None.
+
+    The margin leans towards the better-oriented side: an oriented answer stays unless the best
+    candidate fits the curvature clearly better (under ``(1 - margin) * answer``); an answer
+    under orientation_min gives way unless the best candidate fits clearly worse (over
+    ``(1 + margin) * answer``). The second case is a left/right mirror (which the curvature
+    cannot tell from the truth: a body is nearly mirror-symmetric in 3D too) against the truth,
+    or a low-scoring right answer against a turn (which fits the curvature worse).
+    """
+    if not candidates:
+        return None
+    j = min(candidates, key=candidates.get)
+    limit = (1 - margin if oriented else 1 + margin) * answer
+    return j if candidates[j] < limit else None
 
 
 def _take(x, i):

@@ -19,6 +19,10 @@ does this for closed and nearly closed surfaces (:func:`pgse_torch.mesh.orient_f
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse.linalg import spsolve
+
+from .descriptors import cotangent_laplacian
+from .mesh import vertex_areas
 
 __all__ = ["vertex_normals", "orientation_score", "mean_curvature", "curvature_discrepancy"]
 
@@ -83,11 +87,6 @@ def mean_curvature(vertices: np.ndarray, faces: np.ndarray, time: float = 0.01) 
     is extrinsic: it tells the chest from the back, the front of a knee from its hollow, and
     it is unchanged by bending wherever the surface itself does not stretch or fold.
     """
-    from scipy.sparse.linalg import spsolve
-
-    from .descriptors import cotangent_laplacian
-    from .mesh import vertex_areas
-
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
     total = float(vertex_areas(v, f).sum())

@@ -69,7 +69,9 @@ def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     assert m.settings()["turn_search"] is True
     res = m(data)
     assert res.info["turn_searched"] and res.info["turn_candidates"] >= 0
-    assert set(res.info) >= {"turn_switched", "turn_ratio", "curvature_discrepancy"}
+    assert set(res.info) >= {"turn_switched", "turn_ratio", "curvature_discrepancy", "orientation_before_turn",
+                             "curvature_discrepancy_before_turn"}
+    assert res.info["orientation_before_turn"] == pytest.approx(res.orientation) or res.info["turn_switched"]
     assert np.isnan(res.info["turn_ratio"]) or res.info["turn_ratio"] > 0
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
     assert err.mean() < MEAN_BOUND, err
@@ -79,3 +81,15 @@ def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
 def test_turn_margin_validated(hand_matcher):
     with pytest.raises(ValueError, match="turn_margin"):
         PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_margin=1.5)
+
+
+def test_turn_choice_leans_to_the_oriented_side():
+    from pgse_torch.matcher import _turn_choice
+    # an oriented answer stays unless a candidate fits the curvature clearly better
+    assert _turn_choice(1.0, True, {}, 0.05) is None
+    assert _turn_choice(1.0, True, {3: 0.97}, 0.05) is None
+    assert _turn_choice(1.0, True, {3: 0.97, 5: 0.9}, 0.05) == 5
+    # an answer under orientation_min gives way unless the candidate fits clearly worse (a turn)
+    assert _turn_choice(1.0, False, {2: 1.03}, 0.05) == 2
+    assert _turn_choice(1.0, False, {2: 1.2}, 0.05) is None
+    assert _turn_choice(1.0, False, {2: 1.2, 4: 0.5}, 0.0) == 4
