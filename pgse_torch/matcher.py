@@ -895,9 +895,11 @@ class PGSEMatcher(nn.Module):
         mirrors; the turn keeps the orientation, and on some pairs the CRF (geodesics and WKS,
         both intrinsic) prefers it to the truth. Candidates: the anchored restarts of
         :meth:`_anchored_starts`, each polished; a restart that lands mirrored (orientation
-        under 0.5: typically the front/back mirror, with the anchor on the right extremity) is
-        solved again with the anchor held and every other marker's nearest sample of that
-        solution excluded, which leaves the truth as the nearest remaining mode. Of the
+        under 0.5: typically the front/back mirror, with the anchor on the right extremity), and
+        the answer itself if it scores under 0.5, is solved again with the anchor held and every
+        other marker kept in an annulus around its vertex in that solution (``TURN_EXCLUSION``:
+        0.05 to 0.22 away, about a body's thickness), where the front/back flip of that
+        solution, the truth for a front/back mirror, is the nearest mode left. Of the
         candidates (and the answer) that score at least ``orientation_min``, the one whose
         dense map best carries the data's signed mean curvature over to the model
         (:func:`pgse_torch.orientation.curvature_discrepancy`: extrinsic, so it sees front from
@@ -931,24 +933,17 @@ class PGSEMatcher(nn.Module):
         for t in range(m):
             self._polish(t, c1, c2, cc, prep, expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw)
         ori = [self._orientation(prep, c2[t]) for t in range(m)]
-        redo = [t for t in range(m) if ori[t] < 0.5]
         cands = [(c1[t], c2[t], cc[t]) for t in range(m)]
-        picks = [picks[t] for t in keep]
-        if redo:
+        # mirrored solutions (a restart's, or the answer itself if it scores under 0.5) with the
+        # sample their anchor sits at: each is solved again around its front/back flip
+        flips = [(c2[t], picks[keep[t]]) for t in range(m) if ori[t] < 0.5]
+        if score_before < 0.5:
+            flips.insert(0, (v2[i].clone(), int(G[v2[i][anchor], S].argmin())))
+        if flips:
             masks = []
-            for t in redo:
-                # each other marker must move off its sample (at least TURN_EXCLUSION[0] away, and
-                # off the nearest sample) but stay within TURN_EXCLUSION[1]: the front/back flip of
-                # that solution, a body's thickness away, is the nearest mode left
-                d = self.geodesics[c2[t]][:, S]
-                out = (d < TURN_EXCLUSION[0]) | (d > TURN_EXCLUSION[1])
-                out[torch.arange(K), d.argmin(dim=1)] = True
-                out[anchor] = False
-                empty = (~out).sum(dim=1) == 0  # a coarse template: no sample in the annulus
-                out[empty] = False
-                out[empty, d[empty].argmin(dim=1)] = True
-                masks.append(_held_state_mask(K, L, anchor, picks[t]) & ~out)
-            m = len(redo)
+            for w, st in flips:
+                masks.append(_flip_restart_mask(G[w][:, S], anchor, st, *TURN_EXCLUSION))
+            m = len(flips)
             y1, y2, yc, _, _, _ = self._solve(expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw,
                                               state_mask1=torch.stack(masks))
             for t in range(m):
@@ -1039,6 +1034,25 @@ def _held_state_mask(K: int, L: int, marker: int, state: int) -> torch.Tensor:
     mask[marker] = False
     mask[marker, state] = True
     return mask
+
+
+def _flip_restart_mask(d: torch.Tensor, anchor: int, state: int, inner: float, outer: float) -> torch.Tensor:
+    """``(K, L) bool`` allowed round-1 states of the turn search's restart around a mirrored solution.
+
+    ``d (K, L)``: geodesic distance from each marker's vertex in that solution to each sample.
+    The anchor is held at ``state``; every other marker must move off its sample (at least
+    ``inner`` away, and off the nearest sample) but stay within ``outer``: the front/back flip
+    of that solution, a body's thickness away, is then the nearest mode left. A marker with no
+    sample in that annulus (a coarse template) only loses its nearest sample.
+    """
+    K, L = d.shape
+    out = (d < inner) | (d > outer)
+    out[torch.arange(K), d.argmin(dim=1)] = True
+    out[anchor] = False
+    empty = (~out).sum(dim=1) == 0
+    out[empty] = False
+    out[empty, d[empty].argmin(dim=1)] = True
+    return _held_state_mask(K, L, anchor, state) & ~out
 
 
 def _turn_choice(answer: float, oriented: bool, candidates: dict, margin: float):

@@ -93,3 +93,18 @@ def test_turn_choice_leans_to_the_oriented_side():
     assert _turn_choice(1.0, False, {2: 1.03}, 0.05) == 2
     assert _turn_choice(1.0, False, {2: 1.2}, 0.05) is None
     assert _turn_choice(1.0, False, {2: 1.2, 4: 0.5}, 0.0) == 4
+
+
+def test_flip_restart_mask_keeps_markers_in_the_annulus():
+    import torch
+
+    from pgse_torch.matcher import _flip_restart_mask
+    d = torch.tensor([[0.00, 0.03, 0.10, 0.30],   # the anchor: held at state 3, whatever d says
+                      [0.01, 0.06, 0.20, 0.50],   # keeps 0.06 and 0.20 (inside 0.05..0.22)
+                      [0.30, 0.40, 0.02, 0.50],   # nothing in the annulus: only the nearest goes
+                      [0.07, 0.08, 0.09, 0.30]])  # the nearest (0.07) goes though it is in the annulus
+    m = _flip_restart_mask(d, anchor=0, state=3, inner=0.05, outer=0.22)
+    assert m.tolist() == [[False, False, False, True],
+                          [False, True, True, False],
+                          [True, True, False, True],
+                          [False, True, True, False]]
