@@ -35,7 +35,7 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                         "(default %(default)s)")
     p.add_argument("--turn-search", action="store_true",
                    help="also look for the 180-degree turn (front/back + left/right) on every mesh, judged by surface "
-                        "curvature; 3-4x the match time")
+                        "curvature; 2-4x the match time")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--seed", type=int, default=0)

@@ -214,11 +214,11 @@ class PGSEMatcher(nn.Module):
         orientation_starts: anchored restarts in the orientation search (default 4; 0: none).
         polish: region counts of the large-neighbourhood search after LBP (default (2, 3):
             halves, then thirds, each re-solved given the rest; ``()``: off). See :meth:`_polish`.
-        turn_search: also look for the 180-degree turn on every mesh (default False; 3-4x
+        turn_search: also look for the 180-degree turn on every mesh (default False; 2-4x
             the match time). A human's front/back and left/right swap together is an
             orientation-preserving near-isometry that the CRF can prefer to the truth and the
             orientation score cannot see; this generates the other modes explicitly (anchored
-            restarts, and for each one that lands mirrored a second restart that excludes it) and
+            restarts, and for each mirrored solution a restart around its front/back flip) and
             judges the orientation-preserving ones by the signed mean curvature that the dense map
             carries over (:meth:`_turn_search`). ``info["turn_ratio"]``: the curvature discrepancy
             of the best orientation-preserving alternative in another basin over the answer's

@@ -40,6 +40,20 @@ $B --dataset tosca --pairs michael1:michael10,michael11:michael4,michael0:michae
 $B --dataset e4 --turn-search --dense-samples 0 --out results/e4_turn_84ca21b.json
 $B --dataset tosca --every 6 --turn-search --dense-samples 0 --out results/e2_tosca_turn_every6_84ca21b.json
 $B --dataset scape --every 3 --offset 1 --turn-search --dense-samples 0 --out results/e2_scape_offset1_turn_db83f4f.json  # (db83f4f)
+# --- the opt-in turn search reworked (session 7, commit 4163042: annulus restart, curvature at time
+#     0.001, margin towards the better-oriented side): the pairs the default mirrors and those the
+#     session-6 search changed, then held-out sets (E4, the last SCAPE third, every 6th TOSCA pair from the 4th)
+T7="$B --turn-search --dense-samples 0"
+$T7 --dataset scape --pairs mesh021:mesh045,mesh025:mesh058,mesh062:mesh026,mesh001:mesh002,mesh032:mesh046,mesh069:mesh024,mesh024:mesh048,mesh058:mesh029,mesh026:mesh008,mesh007:mesh019,mesh059:mesh052,mesh019:mesh035,mesh029:mesh043 \
+    --out results/e2_scape_turn_hard_4163042.json
+$T7 --dataset tosca --pairs michael1:michael10,michael11:michael4,michael0:michael2 --out results/e2_tosca_turn_mirrored_4163042.json
+$T7 --dataset e4 --out results/e4_turn_4163042.json
+$T7 --dataset scape --every 3 --offset 2 --out results/e2_scape_offset2_turn_4163042.json
+$T7 --dataset tosca --every 6 --offset 3 --out results/e2_tosca_every6_offset3_turn_4163042.json
+# commit c4cb9a6 (the answer, when it scores under 0.5, also gets the flip restart) changes only the pairs
+# whose answer entered the turn search under 0.5 (info orientation_before_turn; /work/exp/affected.py listed them):
+$T7 --dataset scape --pairs mesh026:mesh008,mesh029:mesh043,mesh059:mesh052 --out results/e2_scape_turn_affected_c4cb9a6.json  # (c4cb9a6)
+$T7 --dataset tosca --pairs michael0:michael2 --out results/e2_tosca_turn_affected_c4cb9a6.json                              # (c4cb9a6)
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
 $B --dataset e4 --every 2 --descriptor none --out results/e4_f30900a.json   # 7 of its pairs ran at f30900a
@@ -70,6 +84,9 @@ python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json results/e4.json \
     results/e1.json+results/e1_offset1.json+results/e1_offset2.json results/e3.json+results/e3_offset11.json \
     results/e5.json+results/e5_offset11.json results/e2_scape_pyfm_631fe0f.json \
+    results/e2_scape_turn_hard_4163042.json results/e2_tosca_turn_mirrored_4163042.json results/e4_turn_4163042.json \
+    results/e2_scape_offset2_turn_4163042.json results/e2_tosca_every6_offset3_turn_4163042.json \
+    results/e2_scape_turn_affected_c4cb9a6.json results/e2_tosca_turn_affected_c4cb9a6.json \
     results/e2_scape_turn_84ca21b.json results/e2_scape_turn_mirrored_84ca21b.json results/e2_tosca_turn_mirrored_84ca21b.json \
     results/e4_turn_84ca21b.json results/e2_tosca_turn_every6_84ca21b.json results/e2_scape_offset1_turn_db83f4f.json \
     results/e2_scape_08b281b.json results/e4_f30900a.json results/e4_fallback_08b281b.json \
@@ -81,6 +98,13 @@ python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
     --note "results/e1.json+results/e1_offset1.json+results/e1_offset2.json=All 50 pairs, in thirds (commits a792cc2, ef9dd26 twice: the same matcher code)." \
     --note "results/e3.json+results/e3_offset11.json=6 SCAPE pairs (every 23rd from the 1st and from the 12th; commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_pyfm_631fe0f.json=pyFM (pyfmaps, the protocol's settings) run beside PGSE in the same run on the first SCAPE third, commit 631fe0f (the matcher code of a792cc2 plus a refactor: PGSE's errors equal those of results/e2_scape.json pair for pair)." \
+    --note "results/e2_scape_turn_hard_4163042.json=turn_search=True as reworked in session 7 (commit 4163042): the 8 SCAPE pairs the default mirrors and the 5 others the session-6 turn search changed. The default on the same pairs: 0.1163 / 0.3343 / 8 mirrored at 23.1 s median; the session-6 turn search 0.0638 / 0.1992 / 5." \
+    --note "results/e2_tosca_turn_mirrored_4163042.json=turn_search=True (4163042) on the 3 TOSCA pairs the default mirrors (default 0.0762 / 0.4733 / 3; session 6 0.0648 / 0.3261 / 2). The match time of michael0 -> michael2 (336.6 s) overlapped with a test run on the same 2 cores; errors are unaffected." \
+    --note "results/e4_turn_4163042.json=turn_search=True (4163042) on E4 (default, results/e4.json: 0.0506 / 0.0877 / 2 mirrored at 19.2 s median; session 6 0.0478 / 0.0663 / 1)." \
+    --note "results/e2_scape_offset2_turn_4163042.json=turn_search=True (4163042) on the last SCAPE third, held out from the session-7 study but for 2 pairs (mesh024 -> mesh048, mesh058 -> mesh029); the default on the same pairs: results/e2_scape_offset2.json, 0.0676 / 0.0984 / 2 mirrored at 20.5 s median." \
+    --note "results/e2_tosca_every6_offset3_turn_4163042.json=turn_search=True (4163042) on every 6th TOSCA pair from the 4th (9, held out); the default on the same pairs: 0.0410 / 0.0410 / 0 mirrored at 24.9 s median (results/e2_tosca_offset1.json)." \
+    --note "results/e2_scape_turn_affected_c4cb9a6.json=commit c4cb9a6 (4163042 plus: the answer itself, when it scores under 0.5, also gets the front/back flip restart): the only SCAPE pairs of the 4163042 runs it can change (orientation_before_turn under 0.5). Errors equal 4163042's on all 3 (mesh026 -> mesh008 stays turned)." \
+    --note "results/e2_tosca_turn_affected_c4cb9a6.json=commit c4cb9a6 on the only TOSCA pair of the 4163042 runs it can change." \
     --note "results/e2_scape_turn_84ca21b.json=turn_search=True (opt-in, session 6, commit 84ca21b: the current default plus the turn search), the first SCAPE third: the default on the same 23 pairs (results/e2_scape.json) 0.0681 / 0.1144 no flip / 3 mirrored at 12.9 s median match. Its info turn_ratio is the pre-switch definition (best other candidate over the first answer); the code after 84ca21b reports it against the final answer." \
     --note "results/e2_scape_turn_mirrored_84ca21b.json=turn_search=True on the other 5 SCAPE pairs that the default mirrors (default: all 5 mirrored, 0.0992 / 0.4534). The match time of mesh069 -> mesh024 (335.7 s) overlapped with a test run on the same 2 cores; errors are unaffected." \
     --note "results/e2_tosca_turn_mirrored_84ca21b.json=turn_search=True on the 3 TOSCA pairs that the default mirrors (default: 0.0762 / 0.4733 / 3)." \
