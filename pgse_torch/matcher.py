@@ -928,10 +928,14 @@ class PGSEMatcher(nn.Module):
             seen = [v2[i]] + [x2[0, u] for u in keep]
             if all(float(G[x2[0, t], w].mean()) > 0.05 for w in seen):
                 keep.append(t)
+        def polish_all(p1, p2, pc):  # each of a batch of solutions of this mesh, in place
+            m = len(p1)
+            for t in range(m):
+                self._polish(t, p1, p2, pc, prep, expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw)
+
         m = len(keep)
         c1, c2, cc = x1[0, keep].clone(), x2[0, keep].clone(), xc[0, keep].clone()
-        for t in range(m):
-            self._polish(t, c1, c2, cc, prep, expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw)
+        polish_all(c1, c2, cc)
         ori = [self._orientation(prep, c2[t]) for t in range(m)]
         cands = [(c1[t], c2[t], cc[t]) for t in range(m)]
         # mirrored solutions (a restart's, or the answer itself if it scores under 0.5) with the
@@ -946,8 +950,8 @@ class PGSEMatcher(nn.Module):
             m = len(flips)
             y1, y2, yc, _, _, _ = self._solve(expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw,
                                               state_mask1=torch.stack(masks))
+            polish_all(y1, y2, yc)
             for t in range(m):
-                self._polish(t, y1, y2, yc, prep, expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw)
                 cands.append((y1[t], y2[t], yc[t]))
                 ori.append(self._orientation(prep, y2[t]))
         # judge: the answer and the orientation-preserving candidates, by the curvature the dense map carries over
@@ -958,25 +962,26 @@ class PGSEMatcher(nn.Module):
         fields = torch.from_numpy(prep.fields)
 
         def discrepancy(v):
-            lab, _ = dense_labels(fields, self.geodesics[v], tau=self.dense_tau)
+            lab, _ = dense_labels(fields, G[v], tau=self.dense_tau)
             return curvature_discrepancy(hz, hx, lab.numpy(), areas)
 
         ok = [j for j in range(len(cands)) if ori[j] >= self.orientation_min]
         cd = {j: discrepancy(cands[j][1]) for j in ok}
-        pool = [(v2[i].clone(), discrepancy(v2[i]), scores[i] >= self.orientation_min)] + [(cands[j][1], cd[j], True) for j in ok]
-        j = _turn_choice(pool[0][1], pool[0][2], cd, self.turn_margin)
+        answer, answer_cd, oriented = v2[i].clone(), discrepancy(v2[i]), score_before >= self.orientation_min
+        pool = [(answer, answer_cd, oriented)] + [(cands[j][1], cd[j], True) for j in ok]
+        j = _turn_choice(answer_cd, oriented, cd, self.turn_margin)
         switched = j is not None
         if switched:
             v1[i], v2[i], conf[i] = cands[j]
             scores[i] = ori[j]
-        c_answer = min(cd.values()) if switched else pool[0][1]
+        c_answer = cd[j] if switched else answer_cd
         # the margin: the best orientation-preserving candidate in another basin than the final answer
         # (markers 0.1 apart on average): near 1, front/back is uncertain
-        other = [c for v, c, good in pool if good and float(self.geodesics[v, v2[i]].mean()) > 0.1]
+        other = [c for v, c, good in pool if good and float(G[v, v2[i]].mean()) > 0.1]
         ratio = min(other) / c_answer if other and c_answer > 0 else float("nan")
         return {"turn_searched": True, "turn_switched": switched, "turn_candidates": len(cands),
                 "turn_ratio": float(ratio), "curvature_discrepancy": float(c_answer),
-                "orientation_before_turn": score_before, "curvature_discrepancy_before_turn": float(pool[0][1])}
+                "orientation_before_turn": score_before, "curvature_discrepancy_before_turn": float(answer_cd)}
 
     def _model_curvature(self) -> np.ndarray:
         """``(N_X,)`` heat-smoothed signed mean curvature of the model (computed on first use)."""
