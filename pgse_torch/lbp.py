@@ -252,20 +252,26 @@ def max_product_lbp(
     active = torch.ones(B, dtype=torch.bool)
     offdiag = ~torch.eye(K, dtype=torch.bool)
 
+    padded = not bool(state_mask.all())
+
     def sender_messages(beliefs, act, k):
         """Normalized messages from marker k to every marker of meshes ``act``: ``(len(act), K, L)``.
 
         The row l = k is zero (no self-message). Rows are computed in chunks of ``chunk``.
+        With all meshes active, slices stand in for the index gathers (same values, fewer copies).
         """
         A = len(act)
         all_active = A == B
-        cav = (beliefs[act, k][:, None, :] - messages[act, :, k]).reshape(A * K, L)
+        if all_active:
+            cav = (beliefs[:, k][:, None, :] - messages[:, :, k]).reshape(A * K, L)
+        else:
+            cav = (beliefs[act, k][:, None, :] - messages[act, :, k]).reshape(A * K, L)
         ak = (a[:, k] if all_active else a[act, k]).reshape(A * K)
         bk = (b[:, k] if all_active else b[act, k]).reshape(A * K)
         valid = (state_mask if all_active else state_mask[act]).reshape(A * K, L)
         if blocks is not None:
             dk = (blocks[:, k] if all_active else blocks[act, k]).reshape(A * K, L, L)
-        new = torch.empty(A * K, L, dtype=dtype)
+        new = None if chunk >= A * K else torch.empty(A * K, L, dtype=dtype)
         for s in range(0, A * K, chunk):
             e = min(s + chunk, A * K)
             if domains is None:
@@ -278,10 +284,17 @@ def max_product_lbp(
                 lin = domains[cb, k][:, :, None] * n_x + domains[cb, cl][:, None, :]
                 d = flat_dist[lin]
             out = _run_kernel(kernel, cav[s:e], ak[s:e], bk[s:e], d)
-            v = valid[s:e]
-            out = torch.where(v, out, torch.full_like(out, NEG))
-            out = out - out.amax(dim=1, keepdim=True)
-            new[s:e] = torch.where(v, out, torch.zeros_like(out))
+            if padded:
+                v = valid[s:e]
+                out = torch.where(v, out, NEG)
+                out = out - out.amax(dim=1, keepdim=True)
+                out = torch.where(v, out, 0.0)
+            else:
+                out = out - out.amax(dim=1, keepdim=True)
+            if new is None:
+                new = out
+            else:
+                new[s:e] = out
         new = new.reshape(A, K, L)
         new[:, k] = 0.0
         return new
@@ -325,13 +338,18 @@ def max_product_lbp(
             beliefs = unary + messages.sum(dim=1)
         else:
             # sequential: one sender at a time, its receivers' beliefs updated at once
+            all_active = len(act) == B
             for k in range(K):
                 new = sender_messages(beliefs, act, k)
-                old = messages[act, k]
+                old = messages[:, k] if all_active else messages[act, k]
                 upd = damping * old + (1.0 - damping) * new if damping > 0 else new
                 delta = upd - old
-                messages[act, k] = upd
-                beliefs[act] += delta
+                if all_active:
+                    messages[:, k] = upd
+                    beliefs += delta
+                else:
+                    messages[act, k] = upd
+                    beliefs[act] += delta
                 res = torch.maximum(res, delta.abs().amax(dim=(1, 2)))
         residual[act] = res
         iterations[act] += 1

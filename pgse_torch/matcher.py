@@ -787,19 +787,31 @@ class PGSEMatcher(nn.Module):
         conditioned on the other markers' current vertices (their pairwise terms become
         unaries), then round 2 runs for all markers, and the move is kept if the CRF log-score
         rises. Regions a half or a third of the shape wide are what moves a mirrored half
-        back; the score can only go up.
+        back; the score can only go up. See :meth:`_polish_rows` (several solutions of one mesh at once).
         """
-        if not self.polish:
-            return 0
-        K, S = self.num_markers, self.samples
+        sl = slice(i, i + 1)
+        return self._polish_rows(v1[sl], v2[sl], conf[sl], prep, a[i], b[i], gz[i], _take(wz, i), lbp_kw)[0]
+
+    def _polish_rows(self, v1, v2, conf, prep, ai, bi, gi, wi, lbp_kw) -> list[int]:
+        """:meth:`_polish` for ``m`` solutions ``v1, v2, conf (m, K)`` of one data mesh (in place).
+
+        ``ai, bi (K, K)``, ``gi (K,)``, ``wi (K, D)`` or None: that mesh's CRF terms. The regions
+        depend on the data mesh only, so the solutions' LBP problems of a region are solved as
+        one batch; LBP treats the meshes of a batch independently, so each solution ends as it
+        would alone. Returns the moves taken per solution.
+        """
+        m = len(v2)
+        if not self.polish or m == 0:
+            return [0] * m
+        S = self.samples
         L = len(S)
         G = self.geodesics
         dz = torch.from_numpy(prep.dz).to(G.dtype)
-        wi = _take(wz, slice(i, i + 1))
-        ai, bi, gi = a[i:i + 1], b[i:i + 1], gz[i:i + 1]
-        best = v2[i].clone()
-        score = self._crf_score(best, a[i], b[i], gz[i], _take(wz, i))
-        moves = 0
+        A, Bc, Gz = ai.expand(m, *ai.shape), bi.expand(m, *bi.shape), gi.expand(m, *gi.shape)
+        W = None if wi is None else wi.expand(m, *wi.shape)
+        best = v2.clone()
+        score = [self._crf_score(best[r], ai, bi, gi, wi) for r in range(m)]
+        moves = [0] * m
         for n in self.polish:
             centres = [int(np.argmax(prep.gz))]
             d = dz[centres[0]].clone()
@@ -812,22 +824,28 @@ class PGSEMatcher(nn.Module):
                 O = torch.nonzero(region != c)[:, 0]
                 if len(C) < 2 or len(O) == 0:
                     continue
-                dx = G[S[:, None], best[O][None, :]]  # (L, |O|) sample -> fixed markers' vertices
-                ac, bc = a[i][C][:, O], b[i][C][:, O]
-                cond = ((ac[:, None, :] * dx[None] + bc[:, None, :]) * dx[None]).sum(-1)  # (|C|, L)
-                un = self._unary(S.expand(len(C), L), gz[i][C], None if wz is None else wz[i][C]) + cond
-                r = max_product_lbp(un[None], a[i][C][:, C][None], b[i][C][:, C][None], self.sample_geodesics, **lbp_kw)
-                c1 = v1[i].clone()
-                c1[O] = best[O]
-                c1[C] = S[r.labels[0]]
-                c2, _, _ = self._refine(c1[None], ai, bi, gi, wi, lbp_kw)
-                s2 = self._crf_score(c2[0], a[i], b[i], gz[i], _take(wz, i))
-                if s2 > score:
-                    score, best = s2, c2[0]
-                    v1[i, C] = c1[C]
-                    conf[i, C] = torch.softmax(r.beliefs[0], dim=1).gather(1, r.labels[0][:, None])[:, 0].to(conf.dtype)
-                    moves += 1
-        v2[i] = best
+                ac, bc = ai[C][:, O], bi[C][:, O]
+                base = self._unary(S.expand(len(C), L), gi[C], None if wi is None else wi[C])
+                un = []
+                for r in range(m):
+                    dx = G[S[:, None], best[r, O][None, :]]  # (L, |O|) sample -> fixed markers' vertices
+                    cond = ((ac[:, None, :] * dx[None] + bc[:, None, :]) * dx[None]).sum(-1)  # (|C|, L)
+                    un.append(base + cond)
+                aC, bC = ai[C][:, C], bi[C][:, C]
+                res = max_product_lbp(torch.stack(un), aC.expand(m, *aC.shape), bC.expand(m, *bC.shape),
+                                      self.sample_geodesics, **lbp_kw)
+                c1 = v1.clone()
+                c1[:, O] = best[:, O]
+                c1[:, C] = S[res.labels]
+                c2, _, _ = self._refine(c1, A, Bc, Gz, W, lbp_kw)
+                for r in range(m):
+                    s2 = self._crf_score(c2[r], ai, bi, gi, wi)
+                    if s2 > score[r]:
+                        score[r], best[r] = s2, c2[r]
+                        v1[r, C] = c1[r, C]
+                        conf[r, C] = torch.softmax(res.beliefs[r], dim=1).gather(1, res.labels[r][:, None])[:, 0].to(conf.dtype)
+                        moves[r] += 1
+        v2.copy_(best)
         return moves
 
     def _pick_oriented(self, crf: list, ori: list) -> int:
@@ -928,10 +946,8 @@ class PGSEMatcher(nn.Module):
             seen = [v2[i]] + [x2[0, u] for u in keep]
             if all(float(G[x2[0, t], w].mean()) > 0.05 for w in seen):
                 keep.append(t)
-        def polish_all(p1, p2, pc):  # each of a batch of solutions of this mesh, in place
-            m = len(p1)
-            for t in range(m):
-                self._polish(t, p1, p2, pc, prep, expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw)
+        def polish_all(p1, p2, pc):  # a batch of solutions of this mesh, in place
+            self._polish_rows(p1, p2, pc, prep, a[i], b[i], gz[i], _take(wz, i), lbp_kw)
 
         m = len(keep)
         c1, c2, cc = x1[0, keep].clone(), x2[0, keep].clone(), xc[0, keep].clone()
