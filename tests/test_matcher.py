@@ -254,3 +254,28 @@ def test_polish_repairs_a_half_mirrored_solution(symmetric_matcher):
     assert torch.equal(v2b[0], mixed)
     with pytest.raises(ValueError, match="polish"):
         PGSEMatcher.from_state_dict(m.state_dict(), polish=(1,))
+
+
+def test_polish_of_a_batch_equals_each_alone(symmetric_matcher):
+    """The turn search polishes several solutions of one mesh as one LBP batch (_polish_rows):
+    each must end exactly as it would polished alone (LBP's meshes of a batch are independent)."""
+    model, rx, m = symmetric_matcher
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    prep = m.prepare(bend(fine, rz, thumb_radius=None))
+    a, b, gz, wz = _unary_inputs(m, prep)
+    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    truth = ground_truth(rz, rx)[prep.prepared.index[prep.markers]]
+    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
+    fingers = rz[prep.prepared.index[prep.markers], 1] > 1.4
+    starts = torch.stack([torch.tensor([to_work[int(p if f else t)] for t, p, f in zip(truth, partner, fingers)]),
+                          torch.tensor([to_work[int(t if f else p)] for t, p, f in zip(truth, partner, fingers)]),
+                          torch.tensor([to_work[int(p)] for p in partner])])
+    kw = m._lbp_kwargs()
+    w0 = None if wz is None else wz[0]
+    v1, v2, conf = starts.clone(), starts.clone(), torch.zeros(len(starts), m.num_markers)
+    moves = m._polish_rows(v1, v2, conf, prep, a[0], b[0], gz[0], w0, kw)
+    assert sum(moves) > 0
+    for r in range(len(starts)):
+        u1, u2, uc = starts[r:r + 1].clone(), starts[r:r + 1].clone(), torch.zeros(1, m.num_markers)
+        assert m._polish(0, u1, u2, uc, prep, a, b, gz, wz, kw) == moves[r]
+        assert torch.equal(u1[0], v1[r]) and torch.equal(u2[0], v2[r]) and torch.equal(uc[0], conf[r])
