@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 
@@ -22,15 +23,19 @@ ALGS = [("BlendedMap", "Blended Intrinsic Maps"), ("LipmanGMDS", "Moebius voting
 
 
 def load_run(spec: str) -> tuple[dict, str, str]:
-    """A results JSON, or several of one experiment joined with ``+`` (e.g. the thirds of SCAPE run
-    with ``--every 3 --offset 0/1/2``) pooled into one table.
+    """A results JSON, or several of one experiment pooled into one table: joined with ``+``
+    (e.g. the thirds of SCAPE run with ``--every 3 --offset 0/1/2``; no pair may be in two parts),
+    or with ``~``: the part after it replaces the rows of the same pairs so far and adds the
+    others (a rerun of some pairs at a later commit).
 
     Returns the run (pairs concatenated; commits, dates and durations of the parts kept), the
     label printed above its table, and the stem its plots are named after.
     """
-    parts = [Path(s) for s in spec.split("+")]
+    tokens = re.split(r"([+~])", spec)
+    parts = [Path(s) for s in tokens[::2]]
+    joins = tokens[1::2]
     runs = [json.loads(p.read_text()) for p in parts]
-    label = " + ".join(f"`{p.as_posix()}`" for p in parts)
+    label = "".join(f"`{t}`" if i % 2 == 0 else f" {t} " for i, t in enumerate(tokens))
     if len(runs) == 1:
         return runs[0], label, parts[0].stem
     first = runs[0]
@@ -39,15 +44,15 @@ def load_run(spec: str) -> tuple[dict, str, str]:
             raise SystemExit(f"{spec}: {p} is {r['experiment']} {r['dataset']}, not {first['experiment']} {first['dataset']}")
         if r["settings"] != first["settings"]:
             raise SystemExit(f"{spec}: {p} ran with other settings than {parts[0]}: {r['settings']} vs {first['settings']}")
-    seen = set()
-    for p, r in zip(parts, runs):
+    rows: dict = {}
+    for j, (p, r) in enumerate(zip(parts, runs)):
         for row in r["pairs"]:
             key = (row["source"], row["target"], row.get("data_vertices"), row.get("holes"))
-            if key in seen:
-                raise SystemExit(f"{spec}: pair {key[0]} -> {key[1]} is in more than one part ({p})")
-            seen.add(key)
+            if key in rows and (j == 0 or joins[j - 1] == "+"):
+                raise SystemExit(f"{spec}: pair {key[0]} -> {key[1]} is in more than one part ({p}); join with ~ to replace it")
+            rows[key] = row
     commits = list(dict.fromkeys(r["machine"]["commit"] for r in runs))  # in part order, once each
-    pooled = dict(first, pairs=[row for r in runs for row in r["pairs"]], total_s=sum(r.get("total_s", float("nan")) for r in runs),
+    pooled = dict(first, pairs=list(rows.values()), total_s=sum(r.get("total_s", float("nan")) for r in runs),
                   when=", ".join(r["when"] for r in runs), machine=dict(first["machine"], commit=" / ".join(commits)))
     return pooled, label, parts[0].stem + "_pooled"
 
@@ -55,7 +60,7 @@ def load_run(spec: str) -> tuple[dict, str, str]:
 def _source(d: dict, label: str) -> str:
     m = d["machine"]
     return (f"From {label} (commit {m['commit']}, {m['cores']} cores, {d['when']}; settings {d['settings']}; "
-            f"{'runs took' if ' + ' in label else 'run took'} {d.get('total_s', float('nan')) / 60:.0f} min)")
+            f"{'runs took' if len(d.get('when', '').split(', ')) > 1 else 'run took'} {d.get('total_s', float('nan')) / 60:.0f} min)")
 
 
 def e2_table(d: dict, label: str) -> list[str]:
