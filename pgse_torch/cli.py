@@ -33,9 +33,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--orientation", choices=["search", "symmetry", "report"], default="search",
                    help="handedness: search again when mirrored; also try the template's mirror symmetry; or only report "
                         "(default %(default)s)")
-    p.add_argument("--turn-search", action="store_true",
-                   help="also look for the 180-degree turn (front/back + left/right) on every mesh, judged by surface "
-                        "curvature; 2-4x the match time")
+    p.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
+                   help="look for the 180-degree turn (front/back + left/right) on every mesh, judged by surface "
+                        "curvature (default on; --no-turn-search is about 2-3x faster and leaves more mirrored labels)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--seed", type=int, default=0)

@@ -214,8 +214,9 @@ class PGSEMatcher(nn.Module):
         orientation_starts: anchored restarts in the orientation search (default 4; 0: none).
         polish: region counts of the large-neighbourhood search after LBP (default (2, 3):
             halves, then thirds, each re-solved given the rest; ``()``: off). See :meth:`_polish`.
-        turn_search: also look for the 180-degree turn on every mesh (default False; 2-4x
-            the match time). A human's front/back and left/right swap together is an
+        turn_search: also look for the 180-degree turn on every mesh (default True; about 2-3x
+            the match time, so ``False`` is the fast mode, which leaves more mirrored labels on
+            human shapes: BENCHMARKS.md). A human's front/back and left/right swap together is an
             orientation-preserving near-isometry that the CRF can prefer to the truth and the
             orientation score cannot see; this generates the other modes explicitly (anchored
             restarts, and for each mirrored solution a restart around its front/back flip) and
@@ -274,7 +275,7 @@ class PGSEMatcher(nn.Module):
         descriptor: str = "wks",
         sigma_d: float = 0.05,
         descriptor_cap: float | None = 0.2,
-        turn_search: bool = False,
+        turn_search: bool = True,
         turn_margin: float = 0.05,
     ):
         super().__init__()

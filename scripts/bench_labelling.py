@@ -47,6 +47,8 @@ def main(argv=None):
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="data-mesh geodesic backend")
     ap.add_argument("--data-vertices", type=int, default=None, help="simplify data meshes to this many vertices (default: --vertices)")
+    ap.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
+                    help="the matcher's turn search (default on, as in the matcher)")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_labelling.json"))
     args = ap.parse_args(argv)
@@ -70,11 +72,12 @@ def main(argv=None):
             write_off(inputs / f"hand{i:03d}.off", b.vertices, b.faces)
     t0 = time.perf_counter()
     matcher = PGSEMatcher.from_mesh(template, cache_dir=args.cache_dir, model_target_vertices=args.vertices,
-                                    target_vertices=args.data_vertices or args.vertices, geodesic_backend=args.geodesics)
+                                    target_vertices=args.data_vertices or args.vertices, geodesic_backend=args.geodesics,
+                                    turn_search=args.turn_search)
     t_template = time.perf_counter() - t0
     record = {"machine": machine(), "input": source, "meshes": args.meshes, "template_vertices": matcher.num_model_vertices,
               "data_working_vertices": args.data_vertices or args.vertices, "geodesics": args.geodesics,
-              "template_build_or_cache_s": t_template, "runs": []}
+              "template_build_or_cache_s": t_template, "settings": matcher.settings(), "runs": []}
     for w in [int(x) for x in args.workers.split(",")]:
         out = tmp / f"out{w}"
         t0 = time.perf_counter()

@@ -128,7 +128,8 @@ def main(argv=None):
     ap.add_argument("--descriptor-cap", type=float, default=0.2, help="truncation of the descriptor difference (<= 0: none)")
     ap.add_argument("--orientation-min", type=float, default=0.7, help="orientation score under which alternatives are searched")
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
-    ap.add_argument("--turn-search", action="store_true", help="the matcher's turn_search (180-degree turn check on every pair)")
+    ap.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
+                    help="the matcher's turn_search (180-degree turn check on every pair; default on, as in the matcher)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--samples", type=int, default=150)
     ap.add_argument("--target-vertices", type=int, default=3000)

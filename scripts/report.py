@@ -63,6 +63,12 @@ def _source(d: dict, label: str) -> str:
             f"{'runs took' if len(d.get('when', '').split(', ')) > 1 else 'run took'} {d.get('total_s', float('nan')) / 60:.0f} min)")
 
 
+def _run_tag(d: dict) -> str:
+    """What tells tables of the same experiment apart in their headings: commit(s), turn search."""
+    turn = ", turn search" if d["settings"].get("turn_search") else ""
+    return f" ({d['machine']['commit']}{turn})"
+
+
 def e2_table(d: dict, label: str) -> list[str]:
     rows = d["pairs"]
     if not rows:
@@ -71,7 +77,7 @@ def e2_table(d: dict, label: str) -> list[str]:
     ours_nf = np.array([r["feature_no_flip"]["mean"] for r in rows])
     pooled = np.concatenate([r["errors_flip_allowed"] for r in rows])
     title = (f"### E4: SCAPE mesh000 as the template, {len(rows)} TOSCA michael meshes as the data (36 shared human feature points)"
-             if d["dataset"] == "e4" else f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs")
+             if d["dataset"] == "e4" else f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs") + _run_tag(d)
     out = [title,
            "",
            f"{_source(d, label)}. Feature points, geodesic error / sqrt(area), mean of per-pair means.",
@@ -163,7 +169,7 @@ def _mean_sd(x):
 
 def e1_table(d: dict, label: str) -> list[str]:
     rows = d["pairs"]
-    out = [f"### E1: the paper's TOSCA table, T_e ({len(rows)} pairs: each class's meshes to its mesh 0)", "",
+    out = [f"### E1: the paper's TOSCA table, T_e ({len(rows)} pairs: each class's meshes to its mesh 0)" + _run_tag(d), "",
            f"{_source(d, label)}. T_e on the working meshes (data simplified to the settings' vertex count, "
            "template as matched), exact geodesic Voronoi regions; collapsed markers count as error 1.", "",
            "| class | pairs | PGSE (ours) T_e | GMDS (ours) T_e | PGSE feature error (flip allowed) | GMDS feature error |",
@@ -355,9 +361,9 @@ def main(argv=None):
         if exp == "E1":
             lines += e1_table(d, label)
         elif exp == "E3":
-            lines += variant_table(d, label, "data_vertices", "### E3: resolution of the data mesh (model at its working resolution)", "data vertices")
+            lines += variant_table(d, label, "data_vertices", "### E3: resolution of the data mesh (model at its working resolution)" + _run_tag(d), "data vertices")
         elif exp == "E5":
-            lines += variant_table(d, label, "holes", "### E5: missing data (3 holes cut into the data mesh)", "area removed")
+            lines += variant_table(d, label, "holes", "### E5: missing data (3 holes cut into the data mesh)" + _run_tag(d), "area removed")
         else:
             lines += e2_table(d, label)
     lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]

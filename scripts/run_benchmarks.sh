@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
-# The benchmark runs behind BENCHMARKS.md (all of the protocol's pairs for the current default, subsets
-# for older code; each JSON records its
-# commit, settings and duration). Needs ../shared and `pip install -e ".[bench]"`. Run it alone on
-# the machine: the current default's runs of the whole protocol (the 13 runs of its group below) took
-# 200 minutes on 2 cores by their JSONs' durations (about 191 without a 9-minute pause in the first
-# TOSCA run; new targets' templates built on the way), the whole file several hours more.
+# The benchmark runs behind BENCHMARKS.md (each JSON records its commit, settings and duration). Needs
+# ../shared and `pip install -e ".[bench]"`. Run it alone on the machine: two runs on the same 2 cores
+# slow each other by several times. The default since session 8 (turn_search=True) covers all of
+# the protocol's E2 and E4 pairs through the groups "the opt-in turn search reworked (session 7)" and
+# "session 8" (pooled by report.py; about 3 hours of runs in all); the runs of the earlier default
+# (turn search off, `--no-turn-search` now: 13 runs, 200 minutes by their JSONs) cover E1-E5; the whole
+# file takes several hours more.
 # Each JSON records the commit it ran at; the groups below say which code each group measures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-B="python scripts/benchmark.py --target-vertices 2000"
+B="python scripts/benchmark.py --target-vertices 2000 --no-turn-search"  # the runs up to session 7 (turn search off)
+B0="python scripts/benchmark.py --target-vertices 2000"  # at older commits, which have no --no-turn-search
 # --- the current default (commit a792cc2: WKS descriptor truncated at 0.2, polish, orientation_min 0.7,
 #     anchored restarts); these six took 86 minutes (session 4)
 $B --dataset e4                                                   # E4 (20)        -> results/e4.json
@@ -43,7 +45,7 @@ $B --dataset scape --every 3 --offset 1 --turn-search --dense-samples 0 --out re
 # --- the opt-in turn search reworked (session 7, commit 4163042: annulus restart, curvature at time
 #     0.001, margin towards the better-oriented side): the pairs the default mirrors and those the
 #     session-6 search changed, then held-out sets (E4, the last SCAPE third, every 6th TOSCA pair from the 4th)
-T7="$B --turn-search --dense-samples 0"
+T7="python scripts/benchmark.py --target-vertices 2000 --turn-search --dense-samples 0"
 $T7 --dataset scape --pairs mesh021:mesh045,mesh025:mesh058,mesh062:mesh026,mesh001:mesh002,mesh032:mesh046,mesh069:mesh024,mesh024:mesh048,mesh058:mesh029,mesh026:mesh008,mesh007:mesh019,mesh059:mesh052,mesh019:mesh035,mesh029:mesh043 \
     --out results/e2_scape_turn_hard_4163042.json
 $T7 --dataset tosca --pairs michael1:michael10,michael11:michael4,michael0:michael2 --out results/e2_tosca_turn_mirrored_4163042.json
@@ -54,6 +56,15 @@ $T7 --dataset tosca --every 6 --offset 3 --out results/e2_tosca_every6_offset3_t
 # whose answer entered the turn search under 0.5 (info orientation_before_turn; /work/exp/affected.py listed them):
 $T7 --dataset scape --pairs mesh026:mesh008,mesh029:mesh043,mesh059:mesh052 --out results/e2_scape_turn_affected_c4cb9a6.json  # (c4cb9a6)
 $T7 --dataset tosca --pairs michael0:michael2 --out results/e2_tosca_turn_affected_c4cb9a6.json                              # (c4cb9a6)
+# --- session 8 (commit a1f3101: the session-7 turn search with the candidates of a mesh polished as one
+#     LBP batch: the same results, about 30% faster): the 77 E2 pairs it had not run on, so that the
+#     turn search covers all 143 of the protocol (pooled with the runs above by report.py, `+` and `~`);
+#     the default from then on (turn_search=True; the flag, needed at a1f3101, is harmless after it)
+T8="python scripts/benchmark.py --target-vertices 2000 --turn-search --dense-samples 0"
+$T8 --dataset scape --pairs mesh000:mesh037,mesh003:mesh050,mesh006:mesh057,mesh009:mesh070,mesh012:mesh060,mesh015:mesh054,mesh018:mesh006,mesh028:mesh018,mesh031:mesh015,mesh034:mesh025,mesh037:mesh011,mesh040:mesh018,mesh043:mesh016,mesh046:mesh011,mesh049:mesh040,mesh053:mesh040,mesh056:mesh008,mesh065:mesh033,mesh068:mesh060,mesh004:mesh041,mesh010:mesh064,mesh013:mesh038,mesh016:mesh067,mesh022:mesh027,mesh035:mesh047,mesh038:mesh026,mesh041:mesh027,mesh044:mesh056,mesh047:mesh030,mesh050:mesh055,mesh054:mesh031,mesh057:mesh036,mesh060:mesh014,mesh063:mesh038,mesh066:mesh017 \
+    --out results/e2_scape_rest_turn_a1f3101.json
+$T8 --dataset tosca --pairs cat0:cat6,cat2:cat6,cat4:cat1,cat6:cat3,cat8:cat7,cat10:cat3,centaur1:centaur4,centaur3:centaur0,centaur5:centaur2,dog1:dog0,dog3:dog6,dog6:dog1,horse5:horse7,horse7:horse15,horse14:horse10,horse17:horse5,michael3:michael1,michael5:michael7,michael7:michael6,michael9:michael13,michael13:michael2,michael15:michael14,michael17:michael14,michael19:michael3,wolf1:wolf2,cat1:cat10,cat5:cat4,cat7:cat1,centaur0:centaur5,centaur2:centaur0,dog0:dog6,dog2:dog0,horse0:horse10,horse6:horse14,horse15:horse10,michael4:michael5,michael6:michael16,michael10:michael17,michael12:michael15,michael16:michael7,michael18:michael4,wolf2:wolf0 \
+    --out results/e2_tosca_rest_turn_a1f3101.json
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
 $B --dataset e4 --every 2 --descriptor none --out results/e4_f30900a.json   # 7 of its pairs ran at f30900a
@@ -64,47 +75,43 @@ $B --dataset scape --every 3 --descriptor-cap 0 --out results/e2_scape_wks_a4335
 $B --dataset tosca --every 2 --descriptor-cap 0 --out results/e2_tosca_wks_a43355b.json
 # --- older commits (no polish, orientation threshold 0.5, no restarts); the flags they need now
 #     to reproduce that code path are not available: rerun them at their commit
-$B --dataset tosca --every 2 --out results/e2_tosca_f2bdd9a.json  # E2 TOSCA (27), commit f2bdd9a
-$B --dataset scape --every 3 --out results/e2_scape_7ec3a0b.json  # E2 SCAPE (23), commit 7ec3a0b
-$B --dataset e4 --out results/e4_7ec3a0b.json                     # E4 (20), commit 7ec3a0b
-$B --dataset tosca --every 4 --gmds --orientation symmetry \
+$B0 --dataset tosca --every 2 --out results/e2_tosca_f2bdd9a.json  # E2 TOSCA (27), commit f2bdd9a
+$B0 --dataset scape --every 3 --out results/e2_scape_7ec3a0b.json  # E2 SCAPE (23), commit 7ec3a0b
+$B0 --dataset e4 --out results/e4_7ec3a0b.json                     # E4 (20), commit 7ec3a0b
+$B0 --dataset tosca --every 4 --gmds --orientation symmetry \
    --out results/e2_tosca_symmetry.json                           # E2 TOSCA, GMDS, symmetry mode (0734ef2)
-$B --dataset tosca --pairs michael1:michael10,michael5:michael7 --dense-samples 0 \
+$B0 --dataset tosca --pairs michael1:michael10,michael5:michael7 --dense-samples 0 \
    --out results/e2_tosca_michael_default.json                    # the 2 pairs "symmetry" changed, default mode
-$B --dataset scape --every 12 --pyfm --dense-samples 0 \
+$B0 --dataset scape --every 12 --pyfm --dense-samples 0 \
    --out results/e2_scape_pyfm.json                               # E2 SCAPE with pyFM in the same run (0b3592b)
-$B --dataset e1 --every 3 --gmds --dense-samples 0 --no-features --out results/e1_0b3592b.json  # E1 T_e (0b3592b)
-$B --dataset e4 --every 2 --gmds --out results/e4_gmds.json       # E4 with GMDS (0b3592b)
-$B --dataset e3 --every 23 --dense-samples 0 --out results/e3_0b3592b.json  # E3 resolution (0b3592b)
-$B --dataset e5 --every 23 --dense-samples 0 --out results/e5_0b3592b.json  # E5 holes (0b3592b)
+$B0 --dataset e1 --every 3 --gmds --dense-samples 0 --no-features --out results/e1_0b3592b.json  # E1 T_e (0b3592b)
+$B0 --dataset e4 --every 2 --gmds --out results/e4_gmds.json       # E4 with GMDS (0b3592b)
+$B0 --dataset e3 --every 23 --dense-samples 0 --out results/e3_0b3592b.json  # E3 resolution (0b3592b)
+$B0 --dataset e5 --every 23 --dense-samples 0 --out results/e5_0b3592b.json  # E5 holes (0b3592b)
 python scripts/bench_labelling.py --meshes 12                     # throughput     -> results/bench_labelling.json (ce3074e)
 python scripts/bench_labelling.py --meshes 12 --geodesics dijkstra --out results/bench_labelling_dijkstra.json
 python scripts/bench_labelling.py --meshes 12 --data-vertices 2000 --out results/bench_labelling_2000.json
-python scripts/report.py results/e2_tosca.json+results/e2_tosca_offset1.json \
+python scripts/report.py results/e2_tosca_turn_mirrored_4163042.json+results/e2_tosca_every6_offset3_turn_4163042.json+results/e2_tosca_rest_turn_a1f3101.json~results/e2_tosca_turn_affected_c4cb9a6.json \
+    results/e2_scape_turn_hard_4163042.json~results/e2_scape_offset2_turn_4163042.json+results/e2_scape_rest_turn_a1f3101.json~results/e2_scape_turn_affected_c4cb9a6.json \
+    results/e4_turn_4163042.json \
+    results/e2_tosca.json+results/e2_tosca_offset1.json \
     results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json results/e4.json \
     results/e1.json+results/e1_offset1.json+results/e1_offset2.json results/e3.json+results/e3_offset11.json \
     results/e5.json+results/e5_offset11.json results/e2_scape_pyfm_631fe0f.json \
-    results/e2_scape_turn_hard_4163042.json results/e2_tosca_turn_mirrored_4163042.json results/e4_turn_4163042.json \
-    results/e2_scape_offset2_turn_4163042.json results/e2_tosca_every6_offset3_turn_4163042.json \
-    results/e2_scape_turn_affected_c4cb9a6.json results/e2_tosca_turn_affected_c4cb9a6.json \
     results/e2_scape_turn_84ca21b.json results/e2_scape_turn_mirrored_84ca21b.json results/e2_tosca_turn_mirrored_84ca21b.json \
     results/e4_turn_84ca21b.json results/e2_tosca_turn_every6_84ca21b.json results/e2_scape_offset1_turn_db83f4f.json \
     results/e2_scape_08b281b.json results/e4_f30900a.json results/e4_fallback_08b281b.json \
     results/e2_tosca_wks_a43355b.json results/e2_scape_wks_a43355b.json \
     results/e2_tosca_f2bdd9a.json results/e2_tosca_symmetry.json results/e2_scape_7ec3a0b.json results/e2_scape_pyfm.json \
     results/e1_0b3592b.json results/e3_0b3592b.json results/e4_7ec3a0b.json results/e4_gmds.json results/e5_0b3592b.json --out BENCHMARKS.md \
-    --note "results/e2_tosca.json+results/e2_tosca_offset1.json=All 54 pairs, in two halves (every 2nd pair from the 1st, session 4, commit a792cc2; from the 2nd, session 5, commit ef9dd26: the same matcher code). The first half was paused 4 times during its first 2 pairs (about 9 minutes in all) for side experiments on the same machine: those 2 match times and its duration include the pauses; errors are unaffected. New targets' templates were built during the runs (in the durations, not in the match times)." \
+    --note "results/e2_tosca_turn_mirrored_4163042.json+results/e2_tosca_every6_offset3_turn_4163042.json+results/e2_tosca_rest_turn_a1f3101.json~results/e2_tosca_turn_affected_c4cb9a6.json=The default since session 8 (turn_search=True) on all 54 pairs: the session-7 runs (commit 4163042: the 3 pairs the old default mirrored, every 6th pair from the 4th) and the 42 others at a1f3101 (session 8: the same turn search, a mesh's candidates polished as one LBP batch, identical results, about 30% faster), with michael0 -> michael2 from its c4cb9a6 rerun (the only change since 4163042 that can touch it; same errors). Match times mix the two speeds. The old default (turn search off) on the same pairs: the table of results/e2_tosca.json + results/e2_tosca_offset1.json below." \
+    --note "results/e2_scape_turn_hard_4163042.json~results/e2_scape_offset2_turn_4163042.json+results/e2_scape_rest_turn_a1f3101.json~results/e2_scape_turn_affected_c4cb9a6.json=The default since session 8 (turn_search=True) on all 69 pairs: the session-7 runs at 4163042 (13 hard pairs: the 8 the old default mirrored and 5 the session-6 turn search changed; the last third, 2 pairs in both, its rows kept), the 35 others at a1f3101 (identical results, about 30% faster), and the 3 pairs c4cb9a6 can change from their rerun (same errors). Match times mix the two speeds: a1f3101's 35 pairs alone have a median of 34.2 s (12.9 s with the turn search off). The old default on the same pairs: the table of the three results/e2_scape*.json thirds below." \
+    --note "results/e4_turn_4163042.json=The default since session 8 (turn_search=True), commit 4163042 (no E4 pair can be changed by c4cb9a6 or a1f3101: none enters the turn search under 0.5, and a1f3101 is faster with identical results). The old default: results/e4.json below." \
+    --note "results/e2_tosca.json+results/e2_tosca_offset1.json=The default up to session 7 (turn search off, now \`--no-turn-search\`). All 54 pairs, in two halves (every 2nd pair from the 1st, session 4, commit a792cc2; from the 2nd, session 5, commit ef9dd26: the same matcher code). The first half was paused 4 times during its first 2 pairs (about 9 minutes in all) for side experiments on the same machine: those 2 match times and its duration include the pauses; errors are unaffected. New targets' templates were built during the runs (in the durations, not in the match times)." \
     --note "results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json=All 69 pairs, in thirds (every 3rd pair from the 1st, 2nd and 3rd: commits a792cc2, 7b1ac61, ef9dd26, all the matcher code of a792cc2). New targets' templates were built during the runs (in the durations)." \
     --note "results/e1.json+results/e1_offset1.json+results/e1_offset2.json=All 50 pairs, in thirds (commits a792cc2, ef9dd26 twice: the same matcher code)." \
     --note "results/e3.json+results/e3_offset11.json=6 SCAPE pairs (every 23rd from the 1st and from the 12th; commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_pyfm_631fe0f.json=pyFM (pyfmaps, the protocol's settings) run beside PGSE in the same run on the first SCAPE third, commit 631fe0f (the matcher code of a792cc2 plus a refactor: PGSE's errors equal those of results/e2_scape.json pair for pair)." \
-    --note "results/e2_scape_turn_hard_4163042.json=turn_search=True as reworked in session 7 (commit 4163042): the 8 SCAPE pairs the default mirrors and the 5 others the session-6 turn search changed. The default on the same pairs: 0.1163 / 0.3343 / 8 mirrored at 23.1 s median; the session-6 turn search 0.0638 / 0.1992 / 5." \
-    --note "results/e2_tosca_turn_mirrored_4163042.json=turn_search=True (4163042) on the 3 TOSCA pairs the default mirrors (default 0.0762 / 0.4733 / 3; session 6 0.0648 / 0.3261 / 2). The match time of michael0 -> michael2 (336.6 s) overlapped with a test run on the same 2 cores; errors are unaffected." \
-    --note "results/e4_turn_4163042.json=turn_search=True (4163042) on E4 (default, results/e4.json: 0.0506 / 0.0877 / 2 mirrored at 19.2 s median; session 6 0.0478 / 0.0663 / 1)." \
-    --note "results/e2_scape_offset2_turn_4163042.json=turn_search=True (4163042) on the last SCAPE third, held out from the session-7 study but for 2 pairs (mesh024 -> mesh048, mesh058 -> mesh029); the default on the same pairs: results/e2_scape_offset2.json, 0.0676 / 0.0984 / 2 mirrored at 20.5 s median." \
-    --note "results/e2_tosca_every6_offset3_turn_4163042.json=turn_search=True (4163042) on every 6th TOSCA pair from the 4th (9, held out); the default on the same pairs: 0.0410 / 0.0410 / 0 mirrored at 24.9 s median (results/e2_tosca_offset1.json)." \
-    --note "results/e2_scape_turn_affected_c4cb9a6.json=commit c4cb9a6 (4163042 plus: the answer itself, when it scores under 0.5, also gets the front/back flip restart): the only SCAPE pairs of the 4163042 runs it can change (orientation_before_turn under 0.5). Errors equal 4163042's on all 3 (mesh026 -> mesh008 stays turned)." \
-    --note "results/e2_tosca_turn_affected_c4cb9a6.json=commit c4cb9a6 on the only TOSCA pair of the 4163042 runs it can change." \
     --note "results/e2_scape_turn_84ca21b.json=turn_search=True (opt-in, session 6, commit 84ca21b: the current default plus the turn search), the first SCAPE third: the default on the same 23 pairs (results/e2_scape.json) 0.0681 / 0.1144 no flip / 3 mirrored at 12.9 s median match. Its info turn_ratio is the pre-switch definition (best other candidate over the first answer); the code after 84ca21b reports it against the final answer." \
     --note "results/e2_scape_turn_mirrored_84ca21b.json=turn_search=True on the other 5 SCAPE pairs that the default mirrors (default: all 5 mirrored, 0.0992 / 0.4534). The match time of mesh069 -> mesh024 (335.7 s) overlapped with a test run on the same 2 cores; errors are unaffected." \
     --note "results/e2_tosca_turn_mirrored_84ca21b.json=turn_search=True on the 3 TOSCA pairs that the default mirrors (default: 0.0762 / 0.4733 / 3)." \

@@ -1,5 +1,5 @@
 """Front/back: the signed mean curvature, the curvature discrepancy of a dense map, and the
-matcher's turn search (``turn_search=True``)."""
+matcher's turn search (``turn_search``, on by default)."""
 
 import numpy as np
 import pytest
@@ -65,8 +65,8 @@ def test_curvature_discrepancy_sees_the_turn_that_geodesics_do_not():
 
 def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     model, data, truth = hand_pair
-    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_search=True)
-    assert m.settings()["turn_search"] is True
+    m = hand_matcher
+    assert m.settings()["turn_search"] is True  # on by default
     res = m(data)
     assert res.info["turn_searched"] and res.info["turn_candidates"] >= 0
     assert set(res.info) >= {"turn_switched", "turn_ratio", "curvature_discrepancy", "orientation_before_turn",
@@ -75,7 +75,8 @@ def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     assert np.isnan(res.info["turn_ratio"]) or res.info["turn_ratio"] > 0
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
     assert err.mean() < MEAN_BOUND, err
-    assert "turn_searched" not in hand_matcher(data).info  # off by default
+    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_search=False)
+    assert "turn_searched" not in off(data).info
 
 
 def test_turn_margin_validated(hand_matcher):
