@@ -297,10 +297,18 @@ def plots(results: list[tuple[dict, str, str]], outdir: Path, rel: str = "docs/p
     return lines
 
 
+def _rel(p: Path) -> str:
+    """``p`` relative to the repository where it lies inside it (the defaults are absolute)."""
+    try:
+        return p.resolve().relative_to(ROOT).as_posix()
+    except ValueError:
+        return p.as_posix()
+
+
 def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     d = json.loads(bench.read_text())
     m = d["machine"]
-    out = ["## Cost", "", f"From `{bench.as_posix()}` (`python scripts/bench_matcher.py`, commit {m['commit']}, {m['cores']} cores, "
+    out = ["## Cost", "", f"From `{_rel(bench)}` (`python scripts/bench_matcher.py`, commit {m['commit']}, {m['cores']} cores, "
            f"torch {m['torch']}, {d['when']}); pair: {d['pair']}, both simplified to 3,000 vertices, K=100, L=150, exact geodesics, "
            "template precomputed (cached).", "",
            "| kernel | whole match | prepare (clean + simplify) | data geodesics | descriptor (WKS) | LBP (both rounds + polish) | orientation check / search | dense | sweeps (round 1 / 2) |",
@@ -326,7 +334,7 @@ def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     if labelling is not None and labelling.exists():
         b = json.loads(labelling.read_text())
         mm = b["machine"]
-        out += [f"Labelling throughput (`python scripts/bench_labelling.py`, `{labelling.as_posix()}`, commit {mm['commit']}, "
+        out += [f"Labelling throughput (`python scripts/bench_labelling.py`, `{_rel(labelling)}`, commit {mm['commit']}, "
                 f"{mm['cores']} cores): {b['meshes']} {b['input']}, template {b['template_vertices']} vertices cached, `label_dataset` "
                 "(the code of `pgse label`):", "", "| workers | meshes | wall time | meshes per hour | mean time per mesh in a worker |",
                 "| --- | --- | --- | --- | --- |"]

@@ -31,7 +31,7 @@ $B --dataset e5 --every 23 --offset 11 --dense-samples 0 --out results/e5_offset
 $B --dataset scape --every 3 --pyfm --dense-samples 0 --out results/e2_scape_pyfm_631fe0f.json  # pyFM beside PGSE, same run (631fe0f)
 $B --dataset scape --every 3 --polish "" --dense-samples 0 --out results/e2_scape_nopolish_0a0dd3c.json  # polish off (README cost section)
 $B --dataset e4 --polish "" --dense-samples 0 --out results/e4_nopolish_0a0dd3c.json                # polish off
-python scripts/bench_matcher.py --quick                           # cost           -> results/bench_matcher.json
+python scripts/bench_matcher.py --quick --out results/bench_matcher_a792cc2.json  # cost (a792cc2, the turn search did not exist)
 # --- the opt-in turn search (turn_search=True, session 6, commit 84ca21b: the default's matcher code
 #     plus the search); the first SCAPE third, the other mirrored pairs, E4 and every 6th TOSCA pair (about 75 min)
 $B --dataset scape --every 3 --turn-search --dense-samples 0 --out results/e2_scape_turn_84ca21b.json
@@ -65,6 +65,9 @@ $T8 --dataset scape --pairs mesh000:mesh037,mesh003:mesh050,mesh006:mesh057,mesh
     --out results/e2_scape_rest_turn_a1f3101.json
 $T8 --dataset tosca --pairs cat0:cat6,cat2:cat6,cat4:cat1,cat6:cat3,cat8:cat7,cat10:cat3,centaur1:centaur4,centaur3:centaur0,centaur5:centaur2,dog1:dog0,dog3:dog6,dog6:dog1,horse5:horse7,horse7:horse15,horse14:horse10,horse17:horse5,michael3:michael1,michael5:michael7,michael7:michael6,michael9:michael13,michael13:michael2,michael15:michael14,michael17:michael14,michael19:michael3,wolf1:wolf2,cat1:cat10,cat5:cat4,cat7:cat1,centaur0:centaur5,centaur2:centaur0,dog0:dog6,dog2:dog0,horse0:horse10,horse6:horse14,horse15:horse10,michael4:michael5,michael6:michael16,michael10:michael17,michael12:michael15,michael16:michael7,michael18:michael4,wolf2:wolf0 \
     --out results/e2_tosca_rest_turn_a1f3101.json
+python scripts/bench_matcher.py --quick            # cost, turn search on (f7d2612) -> results/bench_matcher.json
+python scripts/bench_labelling.py --meshes 12      # throughput, turn search on (f7d2612) -> results/bench_labelling.json
+# (the turn-off labelling figures of a792cc2: results/bench_labelling_a792cc2.json, same command then)
 # --- the paper's unary (commit 08b281b; `--descriptor none` reproduces it with the current code)
 $B --dataset scape --every 3 --descriptor none --out results/e2_scape_08b281b.json
 $B --dataset e4 --every 2 --descriptor none --out results/e4_f30900a.json   # 7 of its pairs ran at f30900a
@@ -88,9 +91,9 @@ $B0 --dataset e1 --every 3 --gmds --dense-samples 0 --no-features --out results/
 $B0 --dataset e4 --every 2 --gmds --out results/e4_gmds.json       # E4 with GMDS (0b3592b)
 $B0 --dataset e3 --every 23 --dense-samples 0 --out results/e3_0b3592b.json  # E3 resolution (0b3592b)
 $B0 --dataset e5 --every 23 --dense-samples 0 --out results/e5_0b3592b.json  # E5 holes (0b3592b)
-python scripts/bench_labelling.py --meshes 12                     # throughput     -> results/bench_labelling.json (ce3074e)
-python scripts/bench_labelling.py --meshes 12 --geodesics dijkstra --out results/bench_labelling_dijkstra.json
-python scripts/bench_labelling.py --meshes 12 --data-vertices 2000 --out results/bench_labelling_2000.json
+python scripts/bench_labelling.py --meshes 12 --out results/bench_labelling_ce3074e.json  # at ce3074e (not kept: its figures are quoted in the README)
+python scripts/bench_labelling.py --meshes 12 --geodesics dijkstra --out results/bench_labelling_dijkstra.json  # at ce3074e
+python scripts/bench_labelling.py --meshes 12 --data-vertices 2000 --out results/bench_labelling_2000.json    # at ce3074e
 python scripts/report.py results/e2_tosca_turn_mirrored_4163042.json+results/e2_tosca_every6_offset3_turn_4163042.json+results/e2_tosca_rest_turn_a1f3101.json~results/e2_tosca_turn_affected_c4cb9a6.json \
     results/e2_scape_turn_hard_4163042.json~results/e2_scape_offset2_turn_4163042.json+results/e2_scape_rest_turn_a1f3101.json~results/e2_scape_turn_affected_c4cb9a6.json \
     results/e4_turn_4163042.json \
