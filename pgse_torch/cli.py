@@ -62,7 +62,8 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"time: template {template_s:.2f}s, prepare {t['prepare']:.2f}s, geodesics {t['geodesics']:.2f}s, "
         f"LBP {t['lbp']:.2f}s (round 1 {i['round1_iterations']} sweeps, round 2 {i['round2_iterations']} sweeps), "
         f"descriptor {t.get('descriptor', 0.0):.2f}s, "
-        f"orientation check {t['orientation']:.2f}s{' (uncertain: searched again)' if i['orientation_searched'] else ''}, "
+        f"orientation check{' + turn search' if i.get('turn_searched') else ''} {t['orientation']:.2f}s"
+        f"{' (uncertain: searched again)' if i['orientation_searched'] else ''}, "
         f"dense {t['dense']:.2f}s, total {total_s:.2f}s",
         f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
         f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "
