@@ -947,12 +947,9 @@ class PGSEMatcher(nn.Module):
             seen = [v2[i]] + [x2[0, u] for u in keep]
             if all(float(G[x2[0, t], w].mean()) > 0.05 for w in seen):
                 keep.append(t)
-        def polish_all(p1, p2, pc):  # a batch of solutions of this mesh, in place
-            self._polish_rows(p1, p2, pc, prep, a[i], b[i], gz[i], _take(wz, i), lbp_kw)
-
         m = len(keep)
         c1, c2, cc = x1[0, keep].clone(), x2[0, keep].clone(), xc[0, keep].clone()
-        polish_all(c1, c2, cc)
+        self._polish_rows(c1, c2, cc, prep, a[i], b[i], gz[i], _take(wz, i), lbp_kw)  # one LBP batch, in place
         ori = [self._orientation(prep, c2[t]) for t in range(m)]
         cands = [(c1[t], c2[t], cc[t]) for t in range(m)]
         # mirrored solutions (a restart's, or the answer itself if it scores under 0.5) with the
@@ -967,7 +964,7 @@ class PGSEMatcher(nn.Module):
             m = len(flips)
             y1, y2, yc, _, _, _ = self._solve(expand(ai, m), expand(bi, m), expand(gi, m), expand(wi, m), lbp_kw,
                                               state_mask1=torch.stack(masks))
-            polish_all(y1, y2, yc)
+            self._polish_rows(y1, y2, yc, prep, a[i], b[i], gz[i], _take(wz, i), lbp_kw)
             for t in range(m):
                 cands.append((y1[t], y2[t], yc[t]))
                 ori.append(self._orientation(prep, y2[t]))
