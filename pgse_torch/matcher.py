@@ -224,9 +224,8 @@ class PGSEMatcher(nn.Module):
             carries over (:meth:`_turn_search`). ``info["turn_ratio"]``: the curvature discrepancy
             of the best orientation-preserving alternative in another basin over the answer's
             (above 1: the answer fits better; near 1: front/back uncertain; NaN: no alternative).
-        turn_margin: a candidate replaces an oriented answer only if its curvature discrepancy is
-            lower by this fraction (default 0.05), and an answer under ``orientation_min`` unless
-            it is higher by this fraction.
+        turn_margin: a candidate replaces the answer only if its curvature discrepancy is lower
+            by this fraction (default 0.05).
     """
 
     geodesics: torch.Tensor
@@ -922,8 +921,8 @@ class PGSEMatcher(nn.Module):
         candidates (and the answer) that score at least ``orientation_min``, the one whose
         dense map best carries the data's signed mean curvature over to the model
         (:func:`pgse_torch.orientation.curvature_discrepancy`: extrinsic, so it sees front from
-        back) wins if its discrepancy is under the answer's times ``1 - turn_margin``, or, when
-        the answer itself scores under ``orientation_min``, times ``1 + turn_margin``.
+        back) wins if its discrepancy is under the answer's times ``1 - turn_margin``
+        (:func:`_turn_choice`).
         Measured in BENCHMARKS.md.
         """
         if self.orientation_starts <= 0:
@@ -983,7 +982,7 @@ class PGSEMatcher(nn.Module):
         cd = {j: discrepancy(cands[j][1]) for j in ok}
         answer, answer_cd, oriented = v2[i].clone(), discrepancy(v2[i]), score_before >= self.orientation_min
         pool = [(answer, answer_cd, oriented)] + [(cands[j][1], cd[j], True) for j in ok]
-        j = _turn_choice(answer_cd, oriented, cd, self.turn_margin)
+        j = _turn_choice(answer_cd, cd, self.turn_margin)
         switched = j is not None
         if switched:
             v1[i], v2[i], conf[i] = cands[j]
@@ -1074,22 +1073,26 @@ def _flip_restart_mask(d: torch.Tensor, anchor: int, state: int, inner: float, o
     return _held_state_mask(K, L, anchor, state) & ~out
 
 
-def _turn_choice(answer: float, oriented: bool, candidates: dict, margin: float):
+def _turn_choice(answer: float, candidates: dict, margin: float):
     """The turn search's rule: the key of the candidate (curvature discrepancies ``candidates``,
     all orientation-preserving) that replaces the answer (discrepancy ``answer``), or None.
 
-    The margin leans towards the better-oriented side: an oriented answer stays unless the best
-    candidate fits the curvature clearly better (under ``(1 - margin) * answer``); an answer
-    under orientation_min gives way unless the best candidate fits clearly worse (over
-    ``(1 + margin) * answer``). The second case is a left/right mirror (which the curvature
-    cannot tell from the truth: a body is nearly mirror-symmetric in 3D too) against the truth,
-    or a low-scoring right answer against a turn (which fits the curvature worse).
+    A candidate replaces the answer only if it fits the curvature clearly better (under
+    ``(1 - margin) * answer``), whatever the answer's orientation score. When the curvature
+    cannot tell the two apart, the answer stays with its own orientation score, so an answer
+    that scores mirrored stays flagged instead of being replaced by a candidate the judge did
+    not prefer. (Session 7 let an answer under orientation_min give way to any candidate under
+    ``(1 + margin) * answer``, on the theory that a left/right mirror and the truth fit the
+    curvature alike; measured on the protocol, that side of the margin only ever replaced a
+    flagged front/back mirror by an unflagged turn, SCAPE mesh026 -> mesh008, and mesh005 ->
+    mesh059 by a worse answer; and on TOSCA michael0 -> michael2 the mirrored answer fits the
+    curvature 53% better than the truth's candidate, so the theory does not hold for the
+    candidates LBP finds.)
     """
     if not candidates:
         return None
     j = min(candidates, key=candidates.get)
-    limit = (1 - margin if oriented else 1 + margin) * answer
-    return j if candidates[j] < limit else None
+    return j if candidates[j] < (1 - margin) * answer else None
 
 
 def _take(x, i):

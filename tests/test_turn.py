@@ -84,16 +84,17 @@ def test_turn_margin_validated(hand_matcher):
         PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_margin=1.5)
 
 
-def test_turn_choice_leans_to_the_oriented_side():
+def test_turn_choice_needs_a_clearly_better_fit():
     from pgse_torch.matcher import _turn_choice
-    # an oriented answer stays unless a candidate fits the curvature clearly better
-    assert _turn_choice(1.0, True, {}, 0.05) is None
-    assert _turn_choice(1.0, True, {3: 0.97}, 0.05) is None
-    assert _turn_choice(1.0, True, {3: 0.97, 5: 0.9}, 0.05) == 5
-    # an answer under orientation_min gives way unless the candidate fits clearly worse (a turn)
-    assert _turn_choice(1.0, False, {2: 1.03}, 0.05) == 2
-    assert _turn_choice(1.0, False, {2: 1.2}, 0.05) is None
-    assert _turn_choice(1.0, False, {2: 1.2, 4: 0.5}, 0.0) == 4
+    # the answer stays unless a candidate fits the curvature clearly better
+    assert _turn_choice(1.0, {}, 0.05) is None
+    assert _turn_choice(1.0, {3: 0.97}, 0.05) is None
+    assert _turn_choice(1.0, {3: 0.97, 5: 0.9}, 0.05) == 5
+    # a tie, or a worse fit, never replaces it (an answer that scores mirrored stays flagged)
+    assert _turn_choice(1.0, {2: 1.0}, 0.05) is None
+    assert _turn_choice(1.0, {2: 1.03}, 0.05) is None
+    assert _turn_choice(1.0, {2: 1.2, 4: 0.5}, 0.0) == 4
+    assert _turn_choice(1.0, {2: 1.0}, 0.0) is None
 
 
 def test_flip_restart_mask_keeps_markers_in_the_annulus():
