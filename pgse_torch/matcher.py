@@ -33,7 +33,7 @@ from .errors import MeshError, PGSEError, ResourceError
 from .geodesics import BACKENDS, GeodesicSolver
 from .lbp import max_product_lbp, parse_memory
 from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh, vertex_areas
-from .orientation import curvature_discrepancy, mean_curvature, orientation_score, vertex_normals
+from .orientation import curvature_discrepancy, curvature_range, mean_curvature, orientation_score, vertex_normals
 from .descriptors import wave_kernel_signature
 from .potentials import descriptor_log_potential, pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
@@ -44,6 +44,12 @@ from .sampling import farthest_point_sampling
 # (inner, outer radius) the exclusion restart keeps each marker in around a mirrored solution
 TURN_CURVATURE_TIME = 0.001
 TURN_EXCLUSION = (0.05, 0.22)
+# ... and (session 9) the tolerance of that judge: each data vertex is compared with the range of
+# the model's curvature within this normalized geodesic radius of its image, which forgives the
+# imprecision of LBP's candidates (a right answer's markers are 0.02-0.04 off on average; two
+# nearby solutions of one basin differed by up to 20% untolerated) but not the front/back mirror,
+# which lies 0.06-0.07 away (a body's thickness). Chosen on the same 22 saved pairs (NOTES.md).
+TURN_CURVATURE_TOLERANCE = 0.03
 
 logger = logging.getLogger(__name__)
 
@@ -353,6 +359,7 @@ class PGSEMatcher(nn.Module):
         self.register_buffer("sample_geodesics", g[self.samples][:, self.samples].contiguous(), persistent=False)
         self._descriptor_cache = None
         self._curvature_cache = None
+        self._curvature_range_cache = None
 
     def _model_descriptor(self) -> torch.Tensor | None:
         """``(N_X, E)`` WKS of the model's working vertices (computed on first use; None without a descriptor)."""
@@ -921,7 +928,8 @@ class PGSEMatcher(nn.Module):
         candidates (and the answer) that score at least ``orientation_min``, the one whose
         dense map best carries the data's signed mean curvature over to the model
         (:func:`pgse_torch.orientation.curvature_discrepancy`: extrinsic, so it sees front from
-        back) wins if its discrepancy is under the answer's times ``1 - turn_margin``
+        back; against the model's range within ``TURN_CURVATURE_TOLERANCE``, which forgives
+        the candidates' imprecision) wins if its discrepancy is under the answer's times ``1 - turn_margin``
         (:func:`_turn_choice`).
         Measured in BENCHMARKS.md.
         """
@@ -971,12 +979,13 @@ class PGSEMatcher(nn.Module):
         pm = prep.prepared
         hz = mean_curvature(pm.vertices, pm.faces, time=TURN_CURVATURE_TIME)
         hx = self._model_curvature()
+        near = self._model_curvature_range()
         areas = vertex_areas(pm.vertices, pm.faces)
         fields = torch.from_numpy(prep.fields)
 
         def discrepancy(v):
             lab, _ = dense_labels(fields, G[v], tau=self.dense_tau)
-            return curvature_discrepancy(hz, hx, lab.numpy(), areas)
+            return curvature_discrepancy(hz, hx, lab.numpy(), areas, model_range=near)
 
         ok = [j for j in range(len(cands)) if ori[j] >= self.orientation_min]
         cd = {j: discrepancy(cands[j][1]) for j in ok}
@@ -993,6 +1002,9 @@ class PGSEMatcher(nn.Module):
         other = [c for v, c, good in pool if good and float(G[v, v2[i]].mean()) > 0.1]
         ratio = min(other) / c_answer if other and c_answer > 0 else float("nan")
         return {"turn_searched": True, "turn_switched": switched, "turn_candidates": len(cands),
+                "turn_choice": -1 if j is None else int(j),
+                "turn_orientations": [round(float(o), 4) for o in ori],
+                "turn_discrepancies": [round(cd[t], 5) if t in cd else float("nan") for t in range(len(cands))],
                 "turn_ratio": float(ratio), "curvature_discrepancy": float(c_answer),
                 "orientation_before_turn": score_before, "curvature_discrepancy_before_turn": float(answer_cd)}
 
@@ -1002,6 +1014,13 @@ class PGSEMatcher(nn.Module):
             self._curvature_cache = mean_curvature(self.model_vertices.double().numpy(), self.model_faces.numpy(),
                                                    time=TURN_CURVATURE_TIME)
         return self._curvature_cache
+
+    def _model_curvature_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """The model curvature's ``(lo, hi)`` within ``TURN_CURVATURE_TOLERANCE`` of each vertex (cached)."""
+        if self._curvature_range_cache is None:
+            self._curvature_range_cache = curvature_range(self._model_curvature(), self.geodesics,
+                                                          TURN_CURVATURE_TOLERANCE)
+        return self._curvature_range_cache
 
     def _lbp_kwargs(self, **overrides) -> dict:
         """The LBP schedule settings of this matcher, as keyword arguments of ``max_product_lbp``."""

@@ -24,7 +24,7 @@ from scipy.sparse.linalg import spsolve
 from .descriptors import cotangent_laplacian
 from .mesh import vertex_areas
 
-__all__ = ["vertex_normals", "orientation_score", "mean_curvature", "curvature_discrepancy"]
+__all__ = ["vertex_normals", "orientation_score", "mean_curvature", "curvature_range", "curvature_discrepancy"]
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -100,10 +100,37 @@ def mean_curvature(vertices: np.ndarray, faces: np.ndarray, time: float = 0.01) 
     return np.asarray(h, np.float64)
 
 
+def curvature_range(curvature: np.ndarray, geodesics, radius: float, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)``, each ``(N,) float64``: the least and greatest ``curvature`` within geodesic
+    ``radius`` of each vertex (``geodesics (N, N)``, array or tensor; rows taken ``chunk`` at a time,
+    so the working memory is ``chunk * N`` values)."""
+    h = np.asarray(curvature, np.float64)
+    n = len(h)
+    lo, hi = np.empty(n), np.empty(n)
+    for s in range(0, n, chunk):
+        rows = np.asarray(geodesics[s:s + chunk], np.float64)
+        near = rows <= radius
+        near[np.arange(len(rows)), np.arange(s, s + len(rows))] = True  # a vertex is in its own patch
+        lo[s:s + len(rows)] = np.where(near, h[None, :], np.inf).min(axis=1)
+        hi[s:s + len(rows)] = np.where(near, h[None, :], -np.inf).max(axis=1)
+    return lo, hi
+
+
 def curvature_discrepancy(data_curvature: np.ndarray, model_curvature: np.ndarray, labels: np.ndarray,
-                          areas: np.ndarray) -> float:
+                          areas: np.ndarray, model_range: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """Area-weighted mean squared difference between each data vertex's mean curvature and that of
-    its model vertex under a dense map ``labels`` (lower: the map puts bulges on bulges)."""
+    its model vertex under a dense map ``labels`` (lower: the map puts bulges on bulges).
+
+    With ``model_range = (lo, hi)`` (:func:`curvature_range`), a data vertex is compared with the
+    range of model curvature near its image instead (zero inside the range): the discrepancy then
+    forgives a map that is off by up to that radius, and still sees one that puts a chest on a back.
+    """
     a = np.asarray(areas, np.float64)
-    d = np.asarray(data_curvature, np.float64) - np.asarray(model_curvature, np.float64)[np.asarray(labels)]
+    hz = np.asarray(data_curvature, np.float64)
+    lab = np.asarray(labels)
+    if model_range is None:
+        d = hz - np.asarray(model_curvature, np.float64)[lab]
+    else:
+        lo, hi = (np.asarray(x, np.float64)[lab] for x in model_range)
+        d = np.maximum(np.maximum(lo - hz, hz - hi), 0.0)
     return float((a * d * d).sum() / max(float(a.sum()), 1e-300))

@@ -10,7 +10,7 @@ from pgse_torch import PGSEMatcher
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.mesh import vertex_areas
 from pgse_torch.metrics import geodesic_errors
-from pgse_torch.orientation import curvature_discrepancy, mean_curvature
+from pgse_torch.orientation import curvature_discrepancy, curvature_range, mean_curvature
 
 MEAN_BOUND = 0.05  # as in test_matcher: about one model edge
 
@@ -63,6 +63,28 @@ def test_curvature_discrepancy_sees_the_turn_that_geodesics_do_not():
     assert raw[top] > 0 > raw[bottom] and h[top] > h[bottom]  # the bump bulges out, the dent hollows in
 
 
+def test_tolerant_discrepancy_forgives_a_small_shift_not_the_turn():
+    v, f, base = _bump_and_dent()
+    h = mean_curvature(v, f)
+    a = vertex_areas(v, f)
+    g = GeodesicSolver(v, f, backend="dijkstra").all_pairs()
+    g = g / g.max()
+    lo, hi = curvature_range(h, g, 0.03, chunk=97)  # a chunk that does not divide N
+    assert np.all(lo <= h) and np.all(h <= hi) and np.all(lo < hi)
+    # the range is the min / max over the geodesic disc (checked on a few rows against a direct loop)
+    for i in (0, 5, 300):
+        near = g[i] <= 0.03
+        assert lo[i] == h[near].min() and hi[i] == h[near].max()
+    assert curvature_range(h, g, 0.0)[0].tolist() == h.tolist()  # radius 0: the curvature itself
+    # a map off by about one edge: the plain discrepancy counts it, the tolerant one barely
+    nb = np.array([np.argsort(np.where(g[i] > 0, g[i], np.inf))[0] for i in range(len(v))])
+    plain, tolerant = (curvature_discrepancy(h, h, nb, a, model_range=r) for r in (None, (lo, hi)))
+    assert tolerant < 0.2 * plain
+    turned = cKDTree(base).query(base * np.array([1.0, -1.0, -1.0]))[1]
+    assert curvature_discrepancy(h, h, turned, a, model_range=(lo, hi)) > 10 * max(plain, 1e-3)
+    assert curvature_discrepancy(h, h, np.arange(len(v)), a, model_range=(lo, hi)) == 0.0
+
+
 def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     model, data, truth = hand_pair
     m = hand_matcher
@@ -70,7 +92,10 @@ def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     res = m(data)
     assert res.info["turn_searched"] and res.info["turn_candidates"] >= 0
     assert set(res.info) >= {"turn_switched", "turn_ratio", "curvature_discrepancy", "orientation_before_turn",
-                             "curvature_discrepancy_before_turn"}
+                             "curvature_discrepancy_before_turn", "turn_choice", "turn_orientations", "turn_discrepancies"}
+    n = res.info["turn_candidates"]
+    assert len(res.info["turn_orientations"]) == len(res.info["turn_discrepancies"]) == n
+    assert (res.info["turn_choice"] >= 0) == res.info["turn_switched"] and res.info["turn_choice"] < n
     assert res.info["orientation_before_turn"] == pytest.approx(res.orientation) or res.info["turn_switched"]
     assert np.isnan(res.info["turn_ratio"]) or res.info["turn_ratio"] > 0
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
