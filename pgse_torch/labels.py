@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import matcher as _matcher
 from .errors import PGSEError
 from .matcher import MatchResult, PGSEMatcher, as_mesh
 from .mesh import Mesh, load_mesh
@@ -90,8 +91,9 @@ def read_vts(path) -> np.ndarray:
 
 
 def template_key(matcher: PGSEMatcher) -> str:
-    """Hash of the template tensors and the settings that change labels."""
-    h = hashlib.sha1()
+    """Hash of the template tensors, the settings that change labels and the algorithm's version
+    (:data:`pgse_torch.matcher.ALGORITHM_VERSION`)."""
+    h = hashlib.sha1(f"algorithm {_matcher.ALGORITHM_VERSION}\n".encode())
     for name in ("geodesics", "samples", "model_index", "model_faces"):
         h.update(getattr(matcher, name).numpy().tobytes())
     settings = {k: v for k, v in matcher.settings().items() if k not in ("max_memory", "kernel")}

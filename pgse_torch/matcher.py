@@ -51,6 +51,11 @@ TURN_EXCLUSION = (0.05, 0.22)
 # which lies 0.06-0.07 away (a body's thickness). Chosen on the same 22 saved pairs (NOTES.md).
 TURN_CURVATURE_TOLERANCE = 0.03
 
+#: Raised whenever a change of the algorithm changes the labels of the same mesh with the same
+#: settings; it is part of the labelling cache key (``labels.template_key``), so labels cached by
+#: an older version are not reused. 2: session 9's turn judge (tolerant curvature, 5% rule).
+ALGORITHM_VERSION = 2
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["PGSEMatcher", "MatchResult", "DataPrep", "match", "as_mesh"]

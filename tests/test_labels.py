@@ -69,6 +69,16 @@ class MeshDS(torch.utils.data.Dataset):
                 "labels": lab["labels"], "confidence": lab["confidence"], "valid": lab["valid"]}
 
 
+def test_cache_key_follows_the_algorithm_version(small_matcher, monkeypatch):
+    import pgse_torch.matcher as M
+    from pgse_torch.labels import template_key
+
+    key = template_key(small_matcher)
+    assert template_key(small_matcher) == key
+    monkeypatch.setattr(M, "ALGORITHM_VERSION", M.ALGORITHM_VERSION + 1)
+    assert template_key(small_matcher) != key  # labels cached by an older algorithm are not reused
+
+
 def test_labeller_in_dataloader_workers(tmp_path, small_matcher):
     meshes = []
     for i in range(4):
