@@ -43,7 +43,9 @@ def pair_list(dataset: str):
     if dataset == "e4":
         return [(f"michael{i}", "mesh000") for i in range(20)], "tosca", "scape"
     pub = json.loads((SHARED / "benchmarks" / f"published_bim_{dataset}.json").read_text())
-    return [(p["source"], p["target"]) for p in pub["pairs"]], dataset, dataset
+    d = SHARED / "data" / dataset  # as benchmark.py: the published pairs whose meshes are there
+    return [(p["source"], p["target"]) for p in pub["pairs"]
+            if (d / f"{p['source']}.off").exists() and (d / f"{p['target']}.off").exists()], dataset, dataset
 
 
 def main(argv=None):
