@@ -29,12 +29,12 @@ import torch
 from torch import nn
 
 from .dense import dense_labels
+from .descriptors import wave_kernel_signature
 from .errors import MeshError, PGSEError, ResourceError
 from .geodesics import BACKENDS, GeodesicSolver
 from .lbp import max_product_lbp, parse_memory
 from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh, vertex_areas
 from .orientation import curvature_discrepancy, curvature_range, mean_curvature, orientation_score, vertex_normals
-from .descriptors import wave_kernel_signature
 from .potentials import descriptor_log_potential, pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
 
@@ -934,14 +934,13 @@ class PGSEMatcher(nn.Module):
         dense map best carries the data's signed mean curvature over to the model
         (:func:`pgse_torch.orientation.curvature_discrepancy`: extrinsic, so it sees front from
         back; against the model's range within ``TURN_CURVATURE_TOLERANCE``, which forgives
-        the candidates' imprecision) wins if its discrepancy is under the answer's times ``1 - turn_margin``
-        (:func:`_turn_choice`).
+        the candidates' imprecision) wins if its discrepancy is under the answer's times
+        ``1 - turn_margin`` (:func:`_turn_choice`).
         Measured in BENCHMARKS.md.
         """
         if self.orientation_starts <= 0:
             return {"turn_searched": False}
-        K, S = self.num_markers, self.samples
-        L = len(S)
+        S = self.samples
         n = self.orientation_starts
         ai, bi, gi, wi = a[i:i + 1], b[i:i + 1], gz[i:i + 1], _take(wz, slice(i, i + 1))
 

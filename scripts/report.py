@@ -311,7 +311,8 @@ def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     out = ["## Cost", "", f"From `{_rel(bench)}` (`python scripts/bench_matcher.py`, commit {m['commit']}, {m['cores']} cores, "
            f"torch {m['torch']}, {d['when']}); pair: {d['pair']}, both simplified to 3,000 vertices, K=100, L=150, exact geodesics, "
            "template precomputed (cached).", "",
-           "| kernel | whole match | prepare (clean + simplify) | data geodesics | descriptor (WKS) | LBP (both rounds + polish) | orientation check / search | dense | sweeps (round 1 / 2) |",
+           "| kernel | whole match | prepare (clean + simplify) | data geodesics | descriptor (WKS) | LBP (both rounds + polish) "
+           "| orientation check / search | dense | sweeps (round 1 / 2) |",
            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in d["match"]:
         out.append(f"| {r['kernel']} | {r['total_s']:.1f} s | {r['prepare']:.1f} s | {r['geodesics']:.1f} s | {r.get('descriptor', 0.0):.2f} s | {r['lbp']:.2f} s | "
