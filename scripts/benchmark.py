@@ -105,6 +105,20 @@ def e1_pairs():
             for c, ids in sorted(by.items()) for i in sorted(ids) if i != min(ids)]
 
 
+def protocol_pairs(dataset: str):
+    """The protocol's pairs of ``dataset`` (tosca, scape, e3, e5: the published pairs whose meshes are
+    in ../shared; e4: each TOSCA michael onto SCAPE mesh000) as ``(pairs, source set, target set)``,
+    each pair a dict with "source" and "target" (and the published "algorithms")."""
+    if dataset == "e4":
+        src_dir = SHARED / "data" / "tosca"
+        return ([{"source": f"michael{i}", "target": "mesh000", "algorithms": {}} for i in range(20)
+                 if (src_dir / f"michael{i}.off").exists()], "tosca", "scape")
+    ds = "scape" if dataset in ("e3", "e5") else dataset
+    pub = json.loads((SHARED / "benchmarks" / f"published_bim_{ds}.json").read_text())
+    d = SHARED / "data" / ds
+    return [p for p in pub["pairs"] if (d / f"{p['source']}.off").exists() and (d / f"{p['target']}.off").exists()], ds, ds
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", choices=["tosca", "scape", "e1", "e3", "e4", "e5"], default="tosca",
@@ -142,22 +156,13 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if not (SHARED / "data").is_dir():
         sys.exit(f"../shared/data not found at {SHARED / 'data'}: nothing to benchmark")
-    if args.dataset == "e4":
-        src_dir, tgt_dir = SHARED / "data" / "tosca", SHARED / "data" / "scape"
-        pairs = [{"source": f"michael{i}", "target": "mesh000", "algorithms": {}} for i in range(20)
-                 if (src_dir / f"michael{i}.off").exists()]
-        src_set, tgt_set = "tosca", "scape"
-    elif args.dataset == "e1":
-        src_dir = tgt_dir = SHARED / "data" / "tosca"
+    if args.dataset == "e1":
         pairs = e1_pairs()
         src_set = tgt_set = "tosca"
         args.voronoi = True
     else:
-        ds = "scape" if args.dataset in ("e3", "e5") else args.dataset
-        pub = json.loads((SHARED / "benchmarks" / f"published_bim_{ds}.json").read_text())
-        src_dir = tgt_dir = SHARED / "data" / ds
-        pairs = [p for p in pub["pairs"] if (src_dir / f"{p['source']}.off").exists() and (tgt_dir / f"{p['target']}.off").exists()]
-        src_set = tgt_set = ds
+        pairs, src_set, tgt_set = protocol_pairs(args.dataset)
+    src_dir, tgt_dir = SHARED / "data" / src_set, SHARED / "data" / tgt_set
     if args.pairs:
         want = [tuple(x.split(":")) for x in args.pairs.split(",")]
         pairs = [p for p in pairs if (p["source"], p["target"]) in want]

@@ -37,15 +37,7 @@ from pgse_torch.orientation import curvature_discrepancy, mean_curvature  # noqa
 SHARED = ROOT.parent / "shared"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_matcher import machine  # noqa: E402
-
-
-def pair_list(dataset: str):
-    if dataset == "e4":
-        return [(f"michael{i}", "mesh000") for i in range(20)], "tosca", "scape"
-    pub = json.loads((SHARED / "benchmarks" / f"published_bim_{dataset}.json").read_text())
-    d = SHARED / "data" / dataset  # as benchmark.py: the published pairs whose meshes are there
-    return [(p["source"], p["target"]) for p in pub["pairs"]
-            if (d / f"{p['source']}.off").exists() and (d / f"{p['target']}.off").exists()], dataset, dataset
+from benchmark import protocol_pairs  # noqa: E402
 
 
 def main(argv=None):
@@ -59,14 +51,14 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if not (SHARED / "data").is_dir():
         sys.exit(f"../shared/data not found at {SHARED / 'data'}: nothing to compare")
-    pairs, src_set, tgt_set = pair_list(args.dataset)
+    pub, src_set, tgt_set = protocol_pairs(args.dataset)
+    pairs = [(p["source"], p["target"]) for p in pub]
     if args.pairs:
         want = [tuple(x.split(":")) for x in args.pairs.split(",")]
         pairs = [p for p in pairs if p in want]
     pairs = pairs[args.offset::args.every]
-    import subprocess
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    record = {"dataset": args.dataset, "commit": commit, "machine": machine(), "tolerance": M.TURN_CURVATURE_TOLERANCE,
+    mach = machine()
+    record = {"dataset": args.dataset, "commit": mach["commit"], "machine": mach, "tolerance": M.TURN_CURVATURE_TOLERANCE,
               "when": time.strftime("%Y-%m-%d %H:%M:%S"), "pairs": []}
     for src, tgt in pairs:
         X = load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off")
