@@ -935,7 +935,9 @@ class PGSEMatcher(nn.Module):
         (:func:`pgse_torch.orientation.curvature_discrepancy`: extrinsic, so it sees front from
         back; against the model's range within ``TURN_CURVATURE_TOLERANCE``, which forgives
         the candidates' imprecision) wins if its discrepancy is under the answer's times
-        ``1 - turn_margin`` (:func:`_turn_choice`).
+        ``1 - turn_margin`` (:func:`_turn_choice`). An answer that scores mirrored (under 0.5)
+        and is not replaced so may give way to a candidate scoring at least 0.5 whose front/back
+        the judge confirms (:func:`_mirror_exit`).
         Measured in BENCHMARKS.md.
         """
         if self.orientation_starts <= 0:
@@ -996,6 +998,14 @@ class PGSEMatcher(nn.Module):
         answer, answer_cd, oriented = v2[i].clone(), discrepancy(v2[i]), score_before >= self.orientation_min
         pool = [(answer, answer_cd, oriented)] + [(cands[j][1], cd[j], True) for j in ok]
         j = _turn_choice(answer_cd, cd, self.turn_margin)
+        if j is None and score_before < 0.5:
+            # a mirrored answer (no way out found by the orientation search): the curvature cannot
+            # tell it from the truth (a left/right mirror fits alike), so it is not the judge's
+            # to keep; a candidate that keeps the orientation more than not (at least 0.5) takes
+            # its place if the judge confirms its front/back (see _mirror_exit)
+            loose = [t for t in range(len(cands)) if t not in cd and ori[t] >= 0.5]
+            cd.update({t: discrepancy(cands[t][1]) for t in loose})
+            j = _mirror_exit(cd, lambda s, t: float(G[cands[s][1], cands[t][1]].mean()) > 0.1, self.turn_margin)
         switched = j is not None
         if switched:
             v1[i], v2[i], conf[i] = cands[j]
@@ -1116,6 +1126,27 @@ def _turn_choice(answer: float, candidates: dict, margin: float):
         return None
     j = min(candidates, key=candidates.get)
     return j if candidates[j] < (1 - margin) * answer else None
+
+
+def _mirror_exit(candidates: dict, apart, margin: float):
+    """The turn search's way out of a mirrored answer: the key of the candidate to take, or None.
+
+    ``candidates``: curvature discrepancies of the candidates that keep the orientation more than
+    not; ``apart(s, t)``: whether candidates ``s`` and ``t`` lie in different basins. The best
+    fitting candidate is taken only if a candidate of another basin fits clearly worse (its
+    discrepancy times ``1 - margin`` above the best's): the two orientation-preserving modes of
+    a body are the truth and the turn, which differ front/back, and the curvature, which sees
+    front from back, has then told them apart. With no such rival the best candidate may be the
+    turn itself (the answer a front/back mirror, the truth not found: SCAPE mesh026 -> mesh008),
+    and the flagged answer stays. TOSCA michael0 -> michael2: the answer a left/right mirror
+    (orientation 0.30), the truth's candidate at 0.68 with discrepancy 0.93, three turns at
+    0.69-0.72 from 5.4 up.
+    """
+    if not candidates:
+        return None
+    j = min(candidates, key=candidates.get)
+    rivals = [candidates[t] for t in candidates if t != j and apart(j, t)]
+    return j if any(candidates[j] < (1 - margin) * c for c in rivals) else None
 
 
 def _take(x, i):

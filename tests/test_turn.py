@@ -122,6 +122,22 @@ def test_turn_choice_needs_a_clearly_better_fit():
     assert _turn_choice(1.0, {2: 1.0}, 0.0) is None
 
 
+def test_mirror_exit_needs_a_rival_it_beats():
+    from pgse_torch.matcher import _mirror_exit
+    basin = {1: "T", 2: "T", 3: "turn", 4: "turn"}
+
+    def apart(s, t):
+        return basin[s] != basin[t]
+    assert _mirror_exit({}, apart, 0.05) is None
+    # the best fit beats a candidate of the other basin clearly: taken (michael0 -> michael2)
+    assert _mirror_exit({1: 0.93, 3: 5.4, 4: 6.0}, apart, 0.05) == 1
+    # only its own basin to compare with, or a rival it does not clearly beat: the answer stays
+    assert _mirror_exit({3: 1.05}, apart, 0.05) is None
+    assert _mirror_exit({1: 0.93, 2: 2.0}, apart, 0.05) is None
+    assert _mirror_exit({1: 1.0, 3: 1.03}, apart, 0.05) is None
+    assert _mirror_exit({1: 1.0, 3: 1.03}, apart, 0.0) == 1
+
+
 def test_flip_restart_mask_keeps_markers_in_the_annulus():
     import torch
 
