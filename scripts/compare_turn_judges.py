@@ -22,7 +22,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,6 +37,7 @@ SHARED = ROOT.parent / "shared"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_matcher import machine  # noqa: E402
 from benchmark import protocol_pairs  # noqa: E402
+from diagnose_pair import truth_markers  # noqa: E402
 
 
 def main(argv=None):
@@ -109,10 +109,7 @@ def main(argv=None):
                "previous_discrepancies": [round(old_cd[j], 5) if j in old_cd else float("nan") for j in range(len(cands))],
                "previous_answer_discrepancy": old_answer, "time_match_s": t_match}
         if src_set == tgt_set:  # vertex ids correspond: each candidate's mean marker error
-            to_w = {int(o): w for w, o in enumerate(m.model_index.tolist())}
-            W = m.model_vertices.numpy()
-            truth = torch.tensor([to_w[int(o)] if int(o) in to_w else int(np.argmin(((W - X.vertices[o]) ** 2).sum(1)))
-                                  for o in pm.index[prep.markers]])
+            truth = truth_markers(m, X, prep)
             row["answer_error"] = float(G[seen["answer"], truth].mean())
             row["errors"] = [round(float(G[c, truth].mean()), 4) for c in cands]
         record["pairs"].append(row)

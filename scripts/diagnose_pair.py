@@ -7,6 +7,12 @@ round 2) with the matcher's CRF.
 
 Prints, per pair, the CRF log-score (up to a constant), its unary (geodesic signature and
 descriptor parts) and pairwise parts, and the orientation score of each solution. Needs ../shared.
+
+``--trace`` also follows the search: every polish call's solutions before and after (mean
+marker error against the truth, orientation score, the turn search's tolerant curvature
+discrepancy, CRF log-score), the answer entering the turn search and the turn search's info.
+That is how session 10 saw SCAPE mesh026 -> mesh008's orientation-search pick (orientation
+0.72) polished into the front/back mirror (0.30).
 """
 
 from __future__ import annotations
@@ -21,11 +27,59 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import pgse_torch.matcher as M  # noqa: E402
+from pgse_torch.dense import dense_labels  # noqa: E402
 from pgse_torch.matcher import PGSEMatcher  # noqa: E402
-from pgse_torch.mesh import load_mesh  # noqa: E402
+from pgse_torch.mesh import load_mesh, vertex_areas  # noqa: E402
+from pgse_torch.orientation import curvature_discrepancy, mean_curvature  # noqa: E402
 from pgse_torch.potentials import pairwise_coefficients  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
+
+
+def truth_markers(m: PGSEMatcher, X, prep) -> torch.Tensor:
+    """``(K,)`` the true model working vertex of each data marker of ``prep``, for pairs whose vertex
+    ids correspond (the marker's own id on the model; the nearest working vertex to that id's
+    position where simplification dropped it)."""
+    to_working = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    working = m.model_vertices.numpy()
+    return torch.tensor([to_working[int(o)] if int(o) in to_working else int(np.argmin(((working - X.vertices[o]) ** 2).sum(1)))
+                         for o in prep.prepared.index[prep.markers]])
+
+
+def trace(m: PGSEMatcher, prep, truth: torch.Tensor) -> None:
+    """Wrap ``m``'s polish and turn search (this instance only) to print what they do on ``prep``."""
+    G, pm = m.geodesics, prep.prepared
+    hz = mean_curvature(pm.vertices, pm.faces, time=M.TURN_CURVATURE_TIME)
+    areas = vertex_areas(pm.vertices, pm.faces)
+    fields = torch.from_numpy(prep.fields)
+    polish_rows, turn_search = m._polish_rows, m._turn_search
+    where = {"phase": "first solution and orientation search"}
+
+    def describe(v, crf_terms, tag):
+        lab = dense_labels(fields, G[v], tau=m.dense_tau)[0].numpy()
+        cd = curvature_discrepancy(hz, m._model_curvature(), lab, areas, model_range=m._model_curvature_range())
+        print(f"  {tag}: error {float(G[v, truth].mean()):.4f}  orientation {m._orientation(prep, v):.3f}  "
+              f"discrepancy {cd:.3f}  crf {m._crf_score(v, *crf_terms):.1f}", flush=True)
+
+    def traced_polish(v1, v2, conf, p, ai, bi, gi, wi, lbp_kw):
+        before = v2.clone()
+        moves = polish_rows(v1, v2, conf, p, ai, bi, gi, wi, lbp_kw)
+        print(f"polish ({where['phase']}): {len(v2)} solution(s), moves {moves}")
+        for r in range(len(v2)):
+            describe(before[r], (ai, bi, gi, wi), f"{r} before")
+            describe(v2[r], (ai, bi, gi, wi), f"{r} after ")
+        return moves
+
+    def traced_turn_search(i, p, v1, v2, conf, scores, a, b, gz, wz, lbp_kw):
+        where["phase"] = "turn search"
+        print("answer entering the turn search:")
+        describe(v2[i], (a[i], b[i], gz[i], None if wz is None else wz[i]), "answer")
+        info = turn_search(i, p, v1, v2, conf, scores, a, b, gz, wz, lbp_kw)
+        print({k: info[k] for k in ("turn_choice", "turn_orientations", "turn_discrepancies") if k in info})
+        return info
+
+    m._polish_rows, m._turn_search = traced_polish, traced_turn_search
 
 
 def main(argv=None):
@@ -35,6 +89,7 @@ def main(argv=None):
     ap.add_argument("--target-vertices", type=int, default=2000)
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--descriptor", default="wks", choices=["wks", "none"])
+    ap.add_argument("--trace", action="store_true", help="follow the polish calls and the turn search")
     args = ap.parse_args(argv)
     if not SHARED.is_dir():
         sys.exit(f"{SHARED} is absent: this diagnostic needs the shared benchmark data")
@@ -45,15 +100,11 @@ def main(argv=None):
         m = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, num_model_samples=150, model_target_vertices=args.target_vertices,
                                   target_vertices=args.target_vertices, descriptor=args.descriptor)
         prep = m.prepare(Z)
+        truth = truth_markers(m, X, prep)
+        if args.trace:
+            trace(m, prep, truth)
         res = m.match_prepared([prep])[0]
-        model_index = m.model_index.numpy()
-        to_working = {int(o): w for w, o in enumerate(model_index)}
-        working = m.model_vertices.numpy()
-        truth = []
-        for o in prep.prepared.index[prep.markers]:  # the data marker's id = its true model vertex id
-            w = to_working.get(int(o))
-            truth.append(w if w is not None else int(np.argmin(((working - X.vertices[o]) ** 2).sum(1))))
-        truth = torch.tensor(truth)
+        to_working = {int(o): w for w, o in enumerate(m.model_index.numpy())}
         answer = torch.tensor([to_working[int(o)] for o in res.model_vertices])
         dz = torch.from_numpy(prep.dz[None]).to(m.geodesics.dtype)
         a, b = pairwise_coefficients(dz, m.sigma_ratio, m.sigma_floor)
