@@ -33,7 +33,7 @@ from .descriptors import wave_kernel_signature
 from .errors import MeshError, PGSEError, ResourceError
 from .geodesics import BACKENDS, GeodesicSolver
 from .lbp import max_product_lbp, parse_memory
-from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh, vertex_areas
+from .mesh import Mesh, PreparedMesh, load_mesh, nearly_closed, prepare_mesh, vertex_areas
 from .orientation import curvature_discrepancy, curvature_range, mean_curvature, orientation_score, vertex_normals
 from .potentials import descriptor_log_potential, pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
@@ -53,8 +53,9 @@ TURN_CURVATURE_TOLERANCE = 0.03
 
 #: Raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings; it is part of the labelling cache key (``labels.template_key``), so labels cached by
-#: an older version are not reused. 2: session 9's turn judge (tolerant curvature, 5% rule).
-ALGORITHM_VERSION = 2
+#: an older version are not reused. 2: session 9's turn judge (tolerant curvature, 5% rule);
+#: 3: session 10's way out for a mirrored answer on a nearly closed mesh (:func:`_mirror_exit`).
+ALGORITHM_VERSION = 3
 
 logger = logging.getLogger(__name__)
 
@@ -937,7 +938,8 @@ class PGSEMatcher(nn.Module):
         the candidates' imprecision) wins if its discrepancy is under the answer's times
         ``1 - turn_margin`` (:func:`_turn_choice`). An answer that scores mirrored (under 0.5)
         and is not replaced so may give way to a candidate scoring at least 0.5 whose front/back
-        the judge confirms (:func:`_mirror_exit`).
+        the judge confirms (:func:`_mirror_exit`), if the data mesh is nearly closed
+        (:func:`pgse_torch.mesh.nearly_closed`).
         Measured in BENCHMARKS.md.
         """
         if self.orientation_starts <= 0:
@@ -998,11 +1000,13 @@ class PGSEMatcher(nn.Module):
         answer, answer_cd, oriented = v2[i].clone(), discrepancy(v2[i]), score_before >= self.orientation_min
         pool = [(answer, answer_cd, oriented)] + [(cands[j][1], cd[j], True) for j in ok]
         j = _turn_choice(answer_cd, cd, self.turn_margin)
-        if j is None and score_before < 0.5:
+        if j is None and score_before < 0.5 and nearly_closed(pm.vertices, pm.faces):
             # a mirrored answer (no way out found by the orientation search): the curvature cannot
             # tell it from the truth (a left/right mirror fits alike), so it is not the judge's
             # to keep; a candidate that keeps the orientation more than not (at least 0.5) takes
-            # its place if the judge confirms its front/back (see _mirror_exit)
+            # its place if the judge confirms its front/back (see _mirror_exit). Only on a closed
+            # or nearly closed data mesh: cleaning vouches for the outward orientation there
+            # only, and on holed meshes (E5) the exit turned flagged answers into unflagged turns
             loose = [t for t in range(len(cands)) if t not in cd and ori[t] >= 0.5]
             cd.update({t: discrepancy(cands[t][1]) for t in loose})
             j = _mirror_exit(cd, lambda s, t: float(G[cands[s][1], cands[t][1]].mean()) > 0.1, self.turn_margin)

@@ -37,6 +37,7 @@ __all__ = [
     "prepare_mesh",
     "simplify_mesh",
     "check_manifold",
+    "nearly_closed",
     "mesh_topology",
 ]
 
@@ -469,6 +470,23 @@ def _original_to_working(v_norm, index, nw, rep, n0):
     return to_working
 
 
+#: A surface counts as nearly closed when its boundary is short against its area:
+#: (boundary length)^2 < NEARLY_CLOSED * area (a closed body with a few small holes, e.g. TOSCA's
+#: ~0.02; three holes of 1% of a body's area already give ~0.5).
+NEARLY_CLOSED = 0.05
+
+
+def nearly_closed(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """Whether the whole surface is closed or nearly so (see :data:`NEARLY_CLOSED`)."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    b = edges[counts == 1]
+    length = np.linalg.norm(v[b[:, 0]] - v[b[:, 1]], axis=1).sum()
+    return bool(length * length < NEARLY_CLOSED * float(face_areas(v, f).sum()))
+
+
 def _consistent(faces: np.ndarray, n: int) -> bool:
     """True if every edge between two faces runs in opposite directions in them."""
     sides = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
@@ -527,7 +545,7 @@ def orient_faces(vertices: np.ndarray, faces: np.ndarray):
     if not orientable:
         return faces, False, 0
     # outward on closed and nearly closed components (holes small against the surface:
-    # boundary length^2 < 0.05 area); an open sheet keeps the orientation it was given
+    # boundary length^2 < NEARLY_CLOSED area); an open sheet keeps the orientation it was given
     bnd = edges[counts == 1]
     for c in range(ncomp):
         sel = comp == c
@@ -536,7 +554,7 @@ def orient_faces(vertices: np.ndarray, faces: np.ndarray):
         cverts = np.unique(out[sel])
         cb = bnd[np.isin(bnd[:, 0], cverts)]
         blen = np.linalg.norm(vertices[cb[:, 0]] - vertices[cb[:, 1]], axis=1).sum()
-        if blen * blen >= 0.05 * area:
+        if blen * blen >= NEARLY_CLOSED * area:
             continue
         fv = fv - fv.reshape(-1, 3).mean(0)
         vol = np.einsum("ij,ij->i", fv[:, 0], np.cross(fv[:, 1], fv[:, 2])).sum()

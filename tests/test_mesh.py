@@ -3,7 +3,7 @@ import pytest
 import trimesh
 
 from pgse_torch import Mesh, MeshError, load_mesh, prepare_mesh, simplify_mesh
-from pgse_torch.mesh import check_manifold, face_areas, mesh_topology
+from pgse_torch.mesh import check_manifold, face_areas, mesh_topology, nearly_closed
 from pgse_torch.synthetic import hand
 
 
@@ -158,3 +158,14 @@ def test_open_sheet_keeps_its_orientation():
     for faces in (m.faces, m.faces[:, ::-1]):
         p = prepare_mesh(Mesh(m.vertices, faces, "sheet"))
         assert np.array_equal(p.faces, faces)
+
+
+def test_nearly_closed_tells_a_body_with_a_pinhole_from_a_holed_one():
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    v, f = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    assert nearly_closed(v, f)
+    assert nearly_closed(v, f[1:])  # one face missing: a pinhole
+    top = v[f].mean(axis=1)[:, 2] > 0.6  # a cap of ~20% of the area cut away
+    assert not nearly_closed(v, f[~top])
+    m, _ = hand(0.2)
+    assert not nearly_closed(m.vertices, m.faces)  # an open sheet
