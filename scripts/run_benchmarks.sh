@@ -96,6 +96,10 @@ OMP_NUM_THREADS=1 $T9 --dataset e3 --every 23 --out results/e3_default_e83e1fc.j
 OMP_NUM_THREADS=1 $T9 --dataset e3 --every 23 --offset 11 --out results/e3_offset11_default_e83e1fc.json
 OMP_NUM_THREADS=1 $T9 --dataset e5 --every 23 --out results/e5_default_e83e1fc.json
 OMP_NUM_THREADS=1 $T9 --dataset e5 --every 23 --offset 11 --out results/e5_offset11_default_e83e1fc.json
+#     b506da6: the way out only on nearly closed data meshes (the holed E5 rows it harmed); reruns of what it can touch:
+$T9 --dataset tosca --pairs michael0:michael2 --out results/e2_tosca_mirror_exit_closed_b506da6.json
+$T9 --dataset e5 --every 23 --offset 11 --out results/e5_offset11_closed_b506da6.json
+$T9 --dataset e1 --pairs michael15:michael0 --out results/e1_michael15_closed_b506da6.json
 # dense-label errors with the default (the E2 runs above skip them): every 6th SCAPE pair, at commit 551082c
 python scripts/benchmark.py --target-vertices 2000 --dataset scape --every 6 --dense-samples 1000 --out results/e2_scape_every6_dense_551082c.json
 python scripts/bench_matcher.py --quick --out results/bench_matcher_e82c359.json   # cost after the session-9 judge
@@ -135,7 +139,7 @@ python scripts/report.py results/e2_tosca_turn_mirrored_4163042.json+results/e2_
     results/e2_tosca.json+results/e2_tosca_offset1.json \
     results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json results/e4.json \
     results/e1_default_e16bee8_part0.json+results/e1_default_e16bee8_part1.json \
-    results/e3_default_e83e1fc.json+results/e3_offset11_default_e83e1fc.json results/e5_default_e83e1fc.json+results/e5_offset11_default_e83e1fc.json \
+    results/e3_default_e83e1fc.json+results/e3_offset11_default_e83e1fc.json results/e5_default_e83e1fc.json+results/e5_offset11_closed_b506da6.json results/e5_default_e83e1fc.json+results/e5_offset11_default_e83e1fc.json \
     results/e1.json+results/e1_offset1.json+results/e1_offset2.json results/e3.json+results/e3_offset11.json \
     results/e5.json+results/e5_offset11.json results/e2_scape_pyfm_631fe0f.json \
     results/e2_scape_turn_84ca21b.json results/e2_scape_turn_mirrored_84ca21b.json results/e2_tosca_turn_mirrored_84ca21b.json \
@@ -152,7 +156,8 @@ python scripts/report.py results/e2_tosca_turn_mirrored_4163042.json+results/e2_
     --note "results/e2_scape.json+results/e2_scape_offset1.json+results/e2_scape_offset2.json=All 69 pairs, in thirds (every 3rd pair from the 1st, 2nd and 3rd: commits a792cc2, 7b1ac61, ef9dd26, all the matcher code of a792cc2). New targets' templates were built during the runs (in the durations)." \
     --note "results/e1_default_e16bee8_part0.json+results/e1_default_e16bee8_part1.json=The current default (turn search, session-10 matcher e16bee8) on all 50 E1 pairs, with the feature-point errors too (E1's own runs below skip them), in two halves (every 2nd pair from the 1st and the 2nd) run side by side at 1 thread each, so the match times are not clean timings. 45 of the 50 pairs are not E2 pairs (centaur2, centaur3, dog1, dog2, wolf2 to their mesh 0 are), so they are held out for everything the turn search was tuned on. Feature points: 0.0368 flip allowed, 0.0368 no flip, 0 mirrored pairs. The old default (turn search off) on the same pairs: T_e 0.2025 +- 0.0463 (the table of results/e1.json + results/e1_offset1.json + results/e1_offset2.json below)." \
     --note "results/e3_default_e83e1fc.json+results/e3_offset11_default_e83e1fc.json=The default with session 10's way out for a mirrored answer (e83e1fc), the same 6 SCAPE pairs as E3's first runs below, run beside E5 at 1 thread (match times not clean). The way out decided 1 row (mesh059 -> mesh052 at 4,000: 0.2381; 0.2308 with it disabled, NOTES)." \
-    --note "results/e5_default_e83e1fc.json+results/e5_offset11_default_e83e1fc.json=The default with session 10's way out (e83e1fc), the same 6 SCAPE pairs, beside E3 at 1 thread. The way out decided 2 rows, both for the worse (mesh035 -> mesh047 with 1% holes: 0.2197 flagged -> a turn, 0.0928 / 0.4421 mirrored; with 5%: a flagged mirror 0.0360 / 0.4107 -> an unflagged turn 0.1008 / 0.4726; counterfactuals from runs with it disabled on the same holes, NOTES)." \
+    --note "results/e5_default_e83e1fc.json+results/e5_offset11_closed_b506da6.json=The default (b506da6: the way out for a mirrored answer only on nearly closed data meshes, so never on these holed ones), the same 6 SCAPE pairs: the first 3 at e83e1fc (the way out decided none of their rows, so they stand), the last 3 rerun at b506da6 at 2 threads. The first part ran beside E3 at 1 thread (match times not clean)." \
+    --note "results/e5_default_e83e1fc.json+results/e5_offset11_default_e83e1fc.json=Superseded (the table above is the default): session 10's way out on every mesh (e83e1fc), the same 6 SCAPE pairs, beside E3 at 1 thread. The way out decided 2 rows, both for the worse (mesh035 -> mesh047 with 1% holes: 0.2197 flagged -> a turn, 0.0928 / 0.4421 mirrored; with 5%: a flagged mirror 0.0360 / 0.4107 -> an unflagged turn 0.1008 / 0.4726; counterfactuals from runs with it disabled on the same holes, NOTES)." \
     --note "results/e1.json+results/e1_offset1.json+results/e1_offset2.json=All 50 pairs, in thirds (commits a792cc2, ef9dd26 twice: the same matcher code)." \
     --note "results/e3.json+results/e3_offset11.json=6 SCAPE pairs (every 23rd from the 1st and from the 12th; commits a792cc2 and ef9dd26, the same matcher code)." \
     --note "results/e2_scape_pyfm_631fe0f.json=pyFM (pyfmaps, the protocol's settings) run beside PGSE in the same run on the first SCAPE third, commit 631fe0f (the matcher code of a792cc2 plus a refactor: PGSE's errors equal those of results/e2_scape.json pair for pair)." \
