@@ -985,16 +985,7 @@ class PGSEMatcher(nn.Module):
                 ori.append(self._orientation(prep, y2[t]))
         # judge: the answer and the orientation-preserving candidates, by the curvature the dense map carries over
         pm = prep.prepared
-        hz = mean_curvature(pm.vertices, pm.faces, time=TURN_CURVATURE_TIME)
-        hx = self._model_curvature()
-        near = self._model_curvature_range()
-        areas = vertex_areas(pm.vertices, pm.faces)
-        fields = torch.from_numpy(prep.fields)
-
-        def discrepancy(v):
-            lab, _ = dense_labels(fields, G[v], tau=self.dense_tau)
-            return curvature_discrepancy(hz, hx, lab.numpy(), areas, model_range=near)
-
+        discrepancy = self._curvature_judge(prep)
         ok = [j for j in range(len(cands)) if ori[j] >= self.orientation_min]
         cd = {j: discrepancy(cands[j][1]) for j in ok}
         answer, answer_cd, oriented = v2[i].clone(), discrepancy(v2[i]), score_before >= self.orientation_min
@@ -1025,6 +1016,20 @@ class PGSEMatcher(nn.Module):
                 "turn_discrepancies": [round(cd[t], 5) if t in cd else float("nan") for t in range(len(cands))],
                 "turn_ratio": float(ratio), "curvature_discrepancy": float(c_answer),
                 "orientation_before_turn": score_before, "curvature_discrepancy_before_turn": float(answer_cd)}
+
+    def _curvature_judge(self, prep: DataPrep):
+        """The turn search's judge for data mesh ``prep``: a function of a solution ``v (K,)``
+        giving the tolerant curvature discrepancy of its dense map (lower: fits better)."""
+        pm = prep.prepared
+        hz = mean_curvature(pm.vertices, pm.faces, time=TURN_CURVATURE_TIME)
+        hx, near = self._model_curvature(), self._model_curvature_range()
+        areas = vertex_areas(pm.vertices, pm.faces)
+        fields = torch.from_numpy(prep.fields)
+
+        def discrepancy(v: torch.Tensor) -> float:
+            lab, _ = dense_labels(fields, self.geodesics[v], tau=self.dense_tau)
+            return curvature_discrepancy(hz, hx, lab.numpy(), areas, model_range=near)
+        return discrepancy
 
     def _model_curvature(self) -> np.ndarray:
         """``(N_X,)`` heat-smoothed signed mean curvature of the model (computed on first use)."""

@@ -476,15 +476,18 @@ def _original_to_working(v_norm, index, nw, rep, n0):
 NEARLY_CLOSED = 0.05
 
 
+def _closed_enough(vertices: np.ndarray, boundary: np.ndarray, area: float) -> bool:
+    """The :data:`NEARLY_CLOSED` test for a surface of ``area`` whose boundary edges are ``boundary (B, 2)``."""
+    length = float(np.linalg.norm(vertices[boundary[:, 0]] - vertices[boundary[:, 1]], axis=1).sum())
+    return length * length < NEARLY_CLOSED * area
+
+
 def nearly_closed(vertices: np.ndarray, faces: np.ndarray) -> bool:
     """Whether the whole surface is closed or nearly so (see :data:`NEARLY_CLOSED`)."""
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    edges, counts = np.unique(e, axis=0, return_counts=True)
-    b = edges[counts == 1]
-    length = np.linalg.norm(v[b[:, 0]] - v[b[:, 1]], axis=1).sum()
-    return bool(length * length < NEARLY_CLOSED * float(face_areas(v, f).sum()))
+    edges, _, counts = _edges(f, len(v))
+    return _closed_enough(v, edges[counts == 1], float(face_areas(v, f).sum()))
 
 
 def _consistent(faces: np.ndarray, n: int) -> bool:
@@ -553,8 +556,7 @@ def orient_faces(vertices: np.ndarray, faces: np.ndarray):
         area = 0.5 * np.linalg.norm(np.cross(fv[:, 1] - fv[:, 0], fv[:, 2] - fv[:, 0]), axis=1).sum()
         cverts = np.unique(out[sel])
         cb = bnd[np.isin(bnd[:, 0], cverts)]
-        blen = np.linalg.norm(vertices[cb[:, 0]] - vertices[cb[:, 1]], axis=1).sum()
-        if blen * blen >= NEARLY_CLOSED * area:
+        if not _closed_enough(vertices, cb, area):
             continue
         fv = fv - fv.reshape(-1, 3).mean(0)
         vol = np.einsum("ij,ij->i", fv[:, 0], np.cross(fv[:, 1], fv[:, 2])).sum()

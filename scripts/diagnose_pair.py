@@ -27,11 +27,8 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import pgse_torch.matcher as M  # noqa: E402
-from pgse_torch.dense import dense_labels  # noqa: E402
 from pgse_torch.matcher import PGSEMatcher  # noqa: E402
-from pgse_torch.mesh import load_mesh, vertex_areas  # noqa: E402
-from pgse_torch.orientation import curvature_discrepancy, mean_curvature  # noqa: E402
+from pgse_torch.mesh import load_mesh  # noqa: E402
 from pgse_torch.potentials import pairwise_coefficients  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
@@ -49,18 +46,14 @@ def truth_markers(m: PGSEMatcher, X, prep) -> torch.Tensor:
 
 def trace(m: PGSEMatcher, prep, truth: torch.Tensor) -> None:
     """Wrap ``m``'s polish and turn search (this instance only) to print what they do on ``prep``."""
-    G, pm = m.geodesics, prep.prepared
-    hz = mean_curvature(pm.vertices, pm.faces, time=M.TURN_CURVATURE_TIME)
-    areas = vertex_areas(pm.vertices, pm.faces)
-    fields = torch.from_numpy(prep.fields)
+    G = m.geodesics
+    discrepancy = m._curvature_judge(prep)
     polish_rows, turn_search = m._polish_rows, m._turn_search
     where = {"phase": "first solution and orientation search"}
 
     def describe(v, crf_terms, tag):
-        lab = dense_labels(fields, G[v], tau=m.dense_tau)[0].numpy()
-        cd = curvature_discrepancy(hz, m._model_curvature(), lab, areas, model_range=m._model_curvature_range())
         print(f"  {tag}: error {float(G[v, truth].mean()):.4f}  orientation {m._orientation(prep, v):.3f}  "
-              f"discrepancy {cd:.3f}  crf {m._crf_score(v, *crf_terms):.1f}", flush=True)
+              f"discrepancy {discrepancy(v):.3f}  crf {m._crf_score(v, *crf_terms):.1f}", flush=True)
 
     def traced_polish(v1, v2, conf, p, ai, bi, gi, wi, lbp_kw):
         before = v2.clone()
