@@ -29,7 +29,7 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--target-vertices", type=int, default=3000,
                    help="simplify meshes with more vertices to this count; 0 keeps them (default %(default)s)")
     p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
-    p.add_argument("--kernel", choices=["auto", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
+    p.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
     p.add_argument("--orientation", choices=["search", "symmetry", "report"], default="search",
                    help="handedness: search again when mirrored; also try the template's mirror symmetry; or only report "
                         "(default %(default)s)")
@@ -39,7 +39,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--cache-dir", default=None, help="reuse template geodesics from this folder")
+    p.add_argument("--cache-dir", default=None,
+                   help="template cache folder (default: $PGSE_CACHE_DIR, else ~/.cache/pgse_torch)")
+    p.add_argument("--no-cache", action="store_true", help="build the template afresh and do not store it")
     p.add_argument("-v", "--verbose", action="store_true")
 
 
@@ -51,6 +53,17 @@ def _matcher_kwargs(args) -> dict:
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search,
     )
+
+
+def _cache_dir(args):
+    """The template cache folder of a command: --cache-dir, else the user's cache folder; None with --no-cache."""
+    if args.no_cache:
+        return None
+    if args.cache_dir:
+        return args.cache_dir
+    from .template_cache import default_cache_dir
+
+    return str(default_cache_dir())
 
 
 def _summary(result, template_s: float, total_s: float) -> str:
@@ -83,7 +96,7 @@ def _cmd_match(args) -> int:
 
     t0 = time.perf_counter()
     kw = _matcher_kwargs(args)
-    matcher = PGSEMatcher.from_mesh(as_mesh(args.model), cache_dir=args.cache_dir, progress=sys.stderr.isatty(), **kw)
+    matcher = PGSEMatcher.from_mesh(as_mesh(args.model), cache_dir=_cache_dir(args), progress=sys.stderr.isatty(), **kw)
     t1 = time.perf_counter()
     result = matcher(as_mesh(args.data))
     t2 = time.perf_counter()
@@ -139,7 +152,7 @@ def _cmd_label(args) -> int:
     kw = _matcher_kwargs(args)
     tk = {k: kw.pop(k) for k in ("num_model_samples", "model_target_vertices", "template_backend")}
     summary = label_dataset(args.template, args.input, args.output, workers=args.workers, vts=args.vts,
-                            progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": args.cache_dir},
+                            progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": _cache_dir(args)},
                             backend=args.backend, ray_address=args.ray_address)
     print(f"done {summary['done']}, skipped {summary['skipped']}, failed {summary['failed']}, "
           f"{summary['time_s']:.1f}s; manifest {summary['manifest']}")
@@ -187,7 +200,7 @@ def main(argv=None) -> int:
     d.add_argument("--picture", default="pgse-demo.png", help="PNG of the correspondence ('' for none; default %(default)s)")
     d.add_argument("--markers", "-k", type=int, default=60)
     d.add_argument("--samples", "-l", type=int, default=120)
-    d.add_argument("--kernel", choices=["auto", "compiled", "eager"], default="auto")
+    d.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto")
     d.add_argument("-v", "--verbose", action="store_true")
     lp = sub.add_parser("label", help="label every mesh of a folder or manifest against a template (resumable)")
     lp.add_argument("--template", required=True, help="template mesh, or a matcher saved as .pt")

@@ -22,11 +22,12 @@ after ``max_iter`` sweeps; the result is the decoding with the best CRF score
 seen (the anytime answer for graphs where LBP oscillates). Meshes of a batch converge
 independently, so a batch gives the same result as one-by-one calls.
 
-Kernels: ``"eager"`` (plain PyTorch, in place), ``"compiled"`` (``torch.compile``
-of the same expression, fused: no ``(C, L, L)`` temporary), ``"auto"``
-(eager for small problems and for the first large call of a process, compiled
-afterwards where it works, else eager with a warning). Max is exact and the
-sums are element-wise, so results do not depend on the chunk size.
+Kernels: ``"native"`` (``_sweep.c``: a whole sequential sweep in one call, the receivers
+of each sender split over ``torch.get_num_threads()`` threads, no temporaries),
+``"eager"`` (plain PyTorch, one call per sender, in place, in chunks), ``"compiled"``
+(``torch.compile`` of the eager expression), ``"auto"`` (native where it was built,
+else eager). All compute the same float32 operations in the same order and take an
+exact max, so they give bit-identical results, independent of the chunk size.
 """
 
 from __future__ import annotations
@@ -36,8 +37,10 @@ import os
 import re
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
+from . import _sweep
 from .errors import ResourceError, ShapeError
 
 logger = logging.getLogger(__name__)
@@ -112,49 +115,54 @@ def _kernel_expr(cav, a, b, dist):
 
 
 _COMPILED = None
-_COMPILE_FAILED = False
+KERNELS = ("auto", "native", "compiled", "eager")
 
 
-def _get_kernel(kernel: str):
-    global _COMPILED, _COMPILE_FAILED
-    if kernel == "eager":
-        return _kernel_eager, False
-    if kernel not in ("auto", "compiled"):
-        raise ValueError(f"kernel must be 'auto', 'compiled' or 'eager', got {kernel!r}")
-    if kernel == "auto" and (os.environ.get("PGSE_KERNEL", "").lower() == "eager" or _COMPILE_FAILED):
-        return _kernel_eager, False
-    if _COMPILED is None:
-        _COMPILED = torch.compile(_kernel_expr, dynamic=True)
-    return _COMPILED, True
+def resolve_kernel(kernel: str, schedule: str = "sequential") -> str:
+    """The kernel that ``kernel`` stands for.
 
-
-#: "auto" compiles only when one sweep does at least this many elementary updates
-#: (small problems are faster eager) ...
-AUTO_COMPILE_MIN_WORK = 1e8
-#: ... and only after this many such calls in the process: compiling costs 4-17 s once
-#: per process, which a one-off match does not win back but a labelling run does.
-#: The two kernels give bit-identical results (tests/test_lbp.py), so the switch
-#: does not change any label.
-AUTO_COMPILE_AFTER = 1
-_LARGE_CALLS = 0
+    "auto" is the native sweep (``_sweep.c``, one call per sweep) where it was built and the
+    schedule is sequential, else eager; ``PGSE_KERNEL=eager`` (or ``compiled``) in the
+    environment overrides "auto". All kernels give bit-identical results (tests/test_lbp.py).
+    """
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+    if kernel == "native" and not _sweep.AVAILABLE:
+        raise RuntimeError("kernel='native': the native LBP sweep was not built (reinstall with a C compiler)")
+    if kernel == "native" and schedule != "sequential":
+        raise ValueError("kernel='native' runs the sequential schedule only")
+    if kernel == "auto":
+        forced = os.environ.get("PGSE_KERNEL", "").lower()
+        if forced in ("eager", "compiled"):
+            return forced
+        return "native" if _sweep.AVAILABLE and schedule == "sequential" else "eager"
+    return kernel
 
 
 def _run_kernel(kernel: str, cav, a, b, dist):
-    global _COMPILE_FAILED
-    fn, compiled = _get_kernel(kernel)
-    if not compiled:
-        return fn(cav, a, b, dist)
-    try:
-        return fn(cav, a, b, dist)
-    except Exception as exc:  # no compiler, unsupported platform, ...
-        if kernel == "compiled":
-            raise
-        _COMPILE_FAILED = True
-        logger.warning("torch.compile unavailable (%s: %s); using the eager LBP kernel", type(exc).__name__, exc)
+    """One sender's messages with the torch kernels ("eager", or "compiled": ``torch.compile``
+    of the same expression, which compiles once per process and raises where it cannot)."""
+    global _COMPILED
+    if kernel == "eager":
         return _kernel_eager(cav, a, b, dist)
+    if _COMPILED is None:
+        _COMPILED = torch.compile(_kernel_expr, dynamic=True)
+    return _COMPILED(cav, a, b, dist)
 
 
 # --------------------------------------------------------------------------- LBP
+
+
+def _gather_blocks(dist: torch.Tensor, domains: torch.Tensor) -> torch.Tensor:
+    """``(B, K, K, L, L)``: ``out[b, k, l, x, y] = dist[domains[b, k, x], domains[b, l, y]]``, one
+    sender row at a time (no temporary larger than ``(L, K * L)``)."""
+    B, K, L = domains.shape
+    out = torch.empty(B, K, K, L, L, dtype=dist.dtype)
+    for i in range(B):
+        cols = domains[i].reshape(K * L)
+        for k in range(K):
+            out[i, k] = dist[domains[i, k]][:, cols].reshape(L, K, L).transpose(0, 1)
+    return out
 
 
 def max_product_lbp(
@@ -206,7 +214,11 @@ def max_product_lbp(
         raise ValueError(f"schedule must be 'sequential' or 'synchronous', got {schedule!r}")
     if not 0.0 <= damping < 1.0:
         raise ValueError(f"damping must lie in [0, 1), got {damping}")
+    kernel = resolve_kernel(kernel, schedule)
     dtype = unary.dtype
+    if kernel == "native" and dtype != torch.float32:
+        kernel = "eager"  # the native sweep is float32 only
+    use_native = kernel == "native"
     budget = parse_memory(max_memory)
     if domains is None:
         if dist.shape != (L, L):
@@ -228,14 +240,14 @@ def max_product_lbp(
     per_row = 5 * L * esize  # cavity, new message, old, update, mask (per receiver row of a sender)
     per_row += L * L * esize  # the eager kernel's (C, L, L) temporary (counted for compiled too: fallback)
     blocks = None
+    if use_native:  # the native sweep has no temporaries but two rows per thread
+        per_row = 2 * L * esize
     if domains is not None:
         block_bytes = B * K * K * L * L * esize
         if fixed + block_bytes + K * (per_row + L * L * esize) <= budget:
             fixed += block_bytes  # round-2 distance blocks, gathered once for all sweeps
-            vb = domains.reshape(B, K * L)
-            blocks = torch.stack([flat_dist[(vb[i][:, None] * n_x + vb[i][None, :])].reshape(K, L, K, L)
-                                  .permute(0, 2, 1, 3).contiguous() for i in range(B)])  # (B, K, K, L, L)
-        else:
+            blocks = _gather_blocks(flat_dist.reshape(n_x, n_x), domains)
+        elif not use_native:
             per_row += L * L * (esize + 8)  # gathered distances and their linear index, per chunk
     if fixed + per_row > budget:
         raise ResourceError(
@@ -315,14 +327,14 @@ def max_product_lbp(
     best_beliefs = torch.zeros(B, K, L, dtype=dtype)
     stable = torch.zeros(B, dtype=torch.int64)
 
-    global _LARGE_CALLS
-    if kernel == "auto":
-        if B * K * K * L * L < AUTO_COMPILE_MIN_WORK:
-            kernel = "eager"
-        else:
-            _LARGE_CALLS += 1
-            if _LARGE_CALLS <= AUTO_COMPILE_AFTER:
-                kernel = "eager"
+    if use_native:
+        np_msg = messages.numpy()
+        np_a, np_b = a.to(dtype).contiguous().numpy(), b.to(dtype).contiguous().numpy()
+        np_dist = (dist if domains is None else flat_dist.reshape(n_x, n_x)).contiguous().numpy()
+        np_dom = None if domains is None else domains.to(torch.int64).contiguous().numpy()
+        np_blocks = None if blocks is None else blocks.numpy()
+        np_mask = state_mask.contiguous().numpy() if padded else None
+        threads = torch.get_num_threads()
     beliefs = unary + messages.sum(dim=1)  # (B, K, L): sum over senders
     for it in range(max_iter):
         act = torch.nonzero(active).reshape(-1)
@@ -336,6 +348,13 @@ def max_product_lbp(
             res = (upd - old).abs().amax(dim=(1, 2, 3))
             messages[act] = upd
             beliefs = unary + messages.sum(dim=1)
+        elif use_native:
+            # the same sequential schedule, one native call per sweep (bit-identical, see _sweep)
+            beliefs = beliefs.contiguous()
+            np_res = np.zeros(len(act), dtype=np.float32)
+            _sweep.sequential_sweep(np_msg, beliefs.numpy(), np_a, np_b, np_dist, np_dom, np_mask, damping,
+                                    act.numpy().astype(np.int64), np_res, threads, np_blocks)
+            res = torch.from_numpy(np_res)
         else:
             # sequential: one sender at a time, its receivers' beliefs updated at once
             all_active = len(act) == B

@@ -18,7 +18,6 @@ vertex ids.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 import time
@@ -37,6 +36,7 @@ from .mesh import Mesh, PreparedMesh, load_mesh, nearly_closed, prepare_mesh, ve
 from .orientation import curvature_discrepancy, curvature_range, mean_curvature, orientation_score, vertex_normals
 from .potentials import descriptor_log_potential, pairwise_coefficients, unary_log_potential
 from .sampling import farthest_point_sampling
+from .template_cache import CACHE_VERSION, template_path  # noqa: F401 (CACHE_VERSION re-exported)
 
 # the turn search (PGSEMatcher._turn_search), set on the 25 benchmark pairs of the session-7
 # study (NOTES.md): the heat time of the signed mean curvature that judges front from back
@@ -60,9 +60,6 @@ ALGORITHM_VERSION = 3
 logger = logging.getLogger(__name__)
 
 __all__ = ["PGSEMatcher", "MatchResult", "DataPrep", "match", "as_mesh"]
-
-#: bump when anything that changes cached template tensors changes
-CACHE_VERSION = 1
 
 #: exact all-pairs geodesics above this many template vertices are refused (N^2 float64)
 MAX_TEMPLATE_VERTICES = 12000
@@ -201,7 +198,8 @@ class PGSEMatcher(nn.Module):
         damping, tol, max_iter, schedule: LBP schedule (see :mod:`pgse_torch.lbp`;
             defaults: damping 0.5, tol 1e-3 log units, 100 sweeps, patience 5, sequential).
         max_memory: budget of an LBP step's working memory ("512MB").
-        kernel: "auto" (torch.compile where available), "compiled", "eager".
+        kernel: "auto" (the native sweep where it was built, else eager), "native", "compiled",
+            "eager": the LBP kernels, all bit-identical (:mod:`pgse_torch.lbp`).
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
         seed: farthest-point start on data meshes.
         refine: run round 2 (paper: yes).
@@ -479,9 +477,8 @@ class PGSEMatcher(nn.Module):
         mesh = as_mesh(model)
         key = None
         if cache_dir is not None:
-            h = hashlib.sha1(mesh.content_hash().encode())
-            h.update(repr((CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype))).encode())
-            key = os.path.join(os.fspath(cache_dir), f"template-{h.hexdigest()[:20]}.pt")
+            key = os.fspath(template_path(cache_dir, mesh.content_hash(), num_model_samples, model_target_vertices,
+                                          template_backend, template_seed, dtype))
             if os.path.exists(key):
                 try:
                     logger.info("template cache hit: %s", key)
@@ -760,7 +757,7 @@ class PGSEMatcher(nn.Module):
         wz = None if wx is None else wx[A][None]
         a, b = pairwise_coefficients(dz[None], self.sigma_ratio, self.sigma_floor)
         a, b = a.to(G.dtype), b.to(G.dtype)
-        kw = self._lbp_kwargs(kernel="eager")
+        kw = self._lbp_kwargs()
         verts = self.model_vertices.double().numpy()
         normals = self._model_normals()
         a_np = A.numpy()

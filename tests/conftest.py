@@ -1,11 +1,17 @@
-import os
 from pathlib import Path
 
 import pytest
 
-os.environ.setdefault("PGSE_KERNEL", "eager")  # "auto" stays eager in tests; one test compiles on purpose
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_template_cache(tmp_path_factory):
+    """The CLI caches templates in the user's cache folder by default: not the tests'."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PGSE_CACHE_DIR", str(tmp_path_factory.mktemp("pgse-cache")))
+        yield
 
 
 @pytest.fixture(scope="session")

@@ -38,6 +38,36 @@ def test_match_writes_npz(tmp_path, capsys):
     assert "do not fit" in capsys.readouterr().err
 
 
+def test_match_caches_the_template_by_default(tmp_path, monkeypatch, caplog):
+    import logging
+
+    from pgse_torch.template_cache import default_cache_dir
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("PGSE_CACHE_DIR", str(cache))
+    assert default_cache_dir() == cache
+    model, rx = hand(0.12)
+    d0, rz = hand(0.1, jitter=0.2, seed=3)
+    mp, dp = write(model, tmp_path / "model.ply"), write(bend(d0, rz), tmp_path / "data.ply")
+    args = ["match", mp, dp, "-k", "20", "-l", "40"]
+    assert main(args + ["-o", str(tmp_path / "a.npz")]) == 0
+    entries = list(cache.glob("template-*.pt"))
+    assert len(entries) == 1
+    stamp = entries[0].stat().st_mtime_ns
+    with caplog.at_level(logging.INFO, logger="pgse_torch.matcher"):
+        assert main(args + ["-o", str(tmp_path / "b.npz")]) == 0
+    assert "template cache hit" in caplog.text  # the second call did not rebuild it
+    assert entries[0].stat().st_mtime_ns == stamp
+    a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
+    assert np.array_equal(a["model_vertices"], b["model_vertices"]) and np.array_equal(a["dense"], b["dense"])
+    # --no-cache neither reads nor writes; --cache-dir overrides the default folder
+    other = tmp_path / "other"
+    assert main(args + ["-o", str(tmp_path / "c.npz"), "--no-cache", "--cache-dir", str(other)]) == 0
+    assert not other.exists() and len(list(cache.glob("template-*.pt"))) == 1
+    assert main(args + ["-o", str(tmp_path / "d.npz"), "--cache-dir", str(other)]) == 0
+    assert len(list(other.glob("template-*.pt"))) == 1
+
+
 def test_bad_input_exit_2(tmp_path, capsys):
     model, _ = hand(0.1)
     mp = write(model, tmp_path / "model.ply")
@@ -52,7 +82,7 @@ def test_bad_input_exit_2(tmp_path, capsys):
 
 def test_subprocess_demo(tmp_path):
     pic = tmp_path / "demo.png"
-    out = subprocess.run([sys.executable, "-m", "pgse_torch.cli", "demo", "-k", "30", "-l", "60", "--kernel", "eager",
+    out = subprocess.run([sys.executable, "-m", "pgse_torch.cli", "demo", "-k", "30", "-l", "60",
                           "--picture", str(pic)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "geodesic error at the 30 markers" in out.stdout

@@ -184,23 +184,74 @@ def test_compiled_kernel_matches_eager():
     assert torch.equal(comp.beliefs, eager.beliefs)
 
 
-def test_auto_falls_back_to_eager_when_compilation_fails(monkeypatch, caplog):
+def test_auto_falls_back_to_eager_without_the_native_sweep(monkeypatch):
+    import pgse_torch._sweep as native
     import pgse_torch.lbp as lbp
 
-    def broken(*args, **kwargs):
-        raise RuntimeError("no C++ compiler")
-
-    monkeypatch.setattr(lbp, "_COMPILED", broken)
-    monkeypatch.setattr(lbp, "_COMPILE_FAILED", False)
-    monkeypatch.setattr(lbp, "AUTO_COMPILE_MIN_WORK", 0)
-    monkeypatch.setattr(lbp, "AUTO_COMPILE_AFTER", 0)
     monkeypatch.delenv("PGSE_KERNEL", raising=False)
-    K, L = 5, 6
-    edges = [(k, l) for k in range(K) for l in range(k + 1, K)]
-    unary, a, b, D = random_problem(K, L, edges, seed=9)
-    res = max_product_lbp(unary, a, b, D, kernel="auto")
-    assert "eager LBP kernel" in caplog.text
-    ref = max_product_lbp(unary, a, b, D, kernel="eager")
-    assert torch.equal(res.labels, ref.labels) and torch.equal(res.beliefs, ref.beliefs)
-    with pytest.raises(RuntimeError, match="compiler"):
-        max_product_lbp(unary, a, b, D, kernel="compiled")
+    monkeypatch.setattr(native, "AVAILABLE", False)
+    assert lbp.resolve_kernel("auto") == "eager"
+    with pytest.raises(RuntimeError, match="not built"):
+        lbp.resolve_kernel("native")
+    monkeypatch.setattr(native, "AVAILABLE", True)
+    assert lbp.resolve_kernel("auto") == "native"
+    assert lbp.resolve_kernel("auto", schedule="synchronous") == "eager"
+    monkeypatch.setenv("PGSE_KERNEL", "eager")
+    assert lbp.resolve_kernel("auto") == "eager"
+    with pytest.raises(ValueError, match="kernel must be"):
+        lbp.resolve_kernel("fast")
+
+
+def _native_problem(B, K, L, seed, nx=None):
+    g = torch.Generator().manual_seed(seed)
+    unary = torch.randn(B, K, L, generator=g) * 3
+    a = -torch.rand(B, K, K, generator=g) * 50
+    b = torch.rand(B, K, K, generator=g) * 10
+    a, b = 0.5 * (a + a.transpose(1, 2)), 0.5 * (b + b.transpose(1, 2))
+    n = L if nx is None else nx
+    D = torch.rand(n, n, generator=g)
+    D = 0.5 * (D + D.T)
+    D.fill_diagonal_(0)
+    dom = None if nx is None else torch.randint(0, nx, (B, K, L), generator=g)
+    mask = torch.rand(B, K, L, generator=g) > 0.3
+    mask[..., 0] = True
+    return unary, a, b, D, dom, mask
+
+
+@pytest.mark.parametrize("B,K,L,nx,padded,damping,budget,threads", [
+    (1, 30, 40, None, False, 0.5, "1GB", 2),     # round 1
+    (3, 15, 25, None, True, 0.5, "1GB", 2),      # padded states, meshes converging apart
+    (2, 12, 16, 200, True, 0.3, "1GB", 1),       # round 2 (domains), another damping
+    (2, 12, 16, 200, False, 0.0, "2MB", 3),      # no damping; a budget that makes eager chunk
+])
+def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, budget, threads):
+    import pgse_torch._sweep as native
+
+    if not native.AVAILABLE:
+        pytest.skip("the native LBP sweep was not built")
+    unary, a, b, D, dom, mask = _native_problem(B, K, L, seed=B * K + L, nx=nx)
+    mask = mask if padded else None
+    kw = dict(damping=damping, max_memory=budget, max_iter=40)
+    ref = max_product_lbp(unary, a, b, D, dom, mask, kernel="eager", **kw)
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        res = max_product_lbp(unary, a, b, D, dom, mask, kernel="native", **kw)
+    finally:
+        torch.set_num_threads(before)
+    for field in ("beliefs", "last_beliefs", "labels", "score", "iterations", "residual", "converged"):
+        assert torch.equal(getattr(res, field), getattr(ref, field)), field
+    assert int(ref.iterations.min()) > 1  # several sweeps really ran
+
+
+def test_native_sweep_checks_its_arrays():
+    import numpy as np
+
+    import pgse_torch._sweep as native
+
+    if not native.AVAILABLE:
+        pytest.skip("the native LBP sweep was not built")
+    m = np.zeros((1, 2, 2, 3), np.float64)  # wrong dtype: refused before any native code runs
+    bel, ab, d = np.zeros((1, 2, 3), np.float32), np.zeros((1, 2, 2), np.float32), np.zeros((3, 3), np.float32)
+    with pytest.raises(TypeError, match="float32"):
+        native.sequential_sweep(m, bel, ab, ab, d, None, None, 0.5, np.zeros(1, np.int64), np.zeros(1, np.float32), 1)

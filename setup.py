@@ -1,0 +1,18 @@
+"""Build the native LBP sweep (pgse_torch/_sweep.c); everything else is in pyproject.toml.
+
+The extension is optional: without a C compiler the install still succeeds and the
+matcher runs the (bit-identical, slower) torch kernels.
+"""
+
+import sys
+
+from setuptools import Extension, setup
+
+if sys.platform == "win32":
+    args, link = ["/O2", "/fp:precise"], []
+else:
+    # no floating-point contraction: the sweep must round exactly like torch's eager kernel
+    args, link = ["-O3", "-ffp-contract=off", "-fno-trapping-math", "-pthread"], ["-pthread"]
+
+setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c"], extra_compile_args=args,
+                             extra_link_args=link, optional=True)])
