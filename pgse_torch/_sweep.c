@@ -11,32 +11,37 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <pthread.h>
+#include <sched.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define NEG (-1e30f)
 
-/* A barrier whose party count is set after the threads are started (a thread that could not
- * be created is then simply not waited for). */
+/* A spinning barrier whose party count is set after the threads are started (a thread that
+ * could not be created is then simply not waited for). A sender's work is 30 us to 1 ms, so a
+ * sleeping barrier (futex wake-up) would cost as much as the work; waiters spin, then yield. */
 typedef struct {
-    pthread_mutex_t lock;
-    pthread_cond_t cond;
     int parties, waiting;
     unsigned generation;
 } barrier_t;
 
 static void barrier_wait(barrier_t *b) {
-    pthread_mutex_lock(&b->lock);
-    unsigned gen = b->generation;
-    if (++b->waiting >= b->parties) {
-        b->waiting = 0;
-        b->generation++;
-        pthread_cond_broadcast(&b->cond);
-    } else {
-        while (gen == b->generation) pthread_cond_wait(&b->cond, &b->lock);
+    unsigned gen = __atomic_load_n(&b->generation, __ATOMIC_ACQUIRE);
+    if (__atomic_add_fetch(&b->waiting, 1, __ATOMIC_ACQ_REL) == __atomic_load_n(&b->parties, __ATOMIC_ACQUIRE)) {
+        __atomic_store_n(&b->waiting, 0, __ATOMIC_RELAXED);
+        __atomic_add_fetch(&b->generation, 1, __ATOMIC_RELEASE);
+        return;
     }
-    pthread_mutex_unlock(&b->lock);
+    for (long spins = 0; __atomic_load_n(&b->generation, __ATOMIC_ACQUIRE) == gen; spins++) {
+        if (spins < 200000) {
+#if defined(__x86_64__) || defined(__i386__)
+            __builtin_ia32_pause();
+#endif
+        } else {
+            sched_yield();
+        }
+    }
 }
 
 typedef struct {
@@ -94,7 +99,7 @@ CLONES static void max_plus_gather(const float *cav, float ak, float bk, const f
     }
 }
 
-static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out) {
+static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *tbuf) {
     const int64_t K = j->K, L = j->L;
     for (int64_t r = j->r0; r < j->r1; r++) {
         const int64_t jj = r / K, l = r % K;
@@ -104,9 +109,19 @@ static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out) {
         const float *msg_lk = j->messages + ((bi * K + l) * K + k) * L;
         for (int64_t x = 0; x < L; x++) cav[x] = bel_k[x] - msg_lk[x];
         const float ak = j->a[(bi * K + k) * K + l], bk = j->b[(bi * K + k) * K + l];
-        if (j->blocks)
-            max_plus(cav, ak, bk, j->blocks + ((bi * K + k) * K + l) * L * L, L, out);
-        else if (j->domains)
+        if (j->blocks) {
+            /* blocks hold each unordered pair once (k < l, rows: k's states); the other
+             * direction reads the transpose, made here in a buffer that stays in cache */
+            const int64_t lo = k < l ? k : l, hi = k < l ? l : k;
+            const float *blk = j->blocks + (bi * (K * (K - 1) / 2) + lo * K - lo * (lo + 1) / 2 + (hi - lo - 1)) * L * L;
+            if (k < l) {
+                max_plus(cav, ak, bk, blk, L, out);
+            } else {
+                for (int64_t x = 0; x < L; x++)
+                    for (int64_t y = 0; y < L; y++) tbuf[x * L + y] = blk[y * L + x];
+                max_plus(cav, ak, bk, tbuf, L, out);
+            }
+        } else if (j->domains)
             max_plus_gather(cav, ak, bk, j->dist, j->nx, j->domains + (bi * K + k) * L, j->domains + (bi * K + l) * L, L, out);
         else
             max_plus(cav, ak, bk, j->dist, L, out);
@@ -139,11 +154,13 @@ static void *run_job(void *arg) {
     job_t *j = (job_t *)arg;
     barrier_wait(j->barrier); /* start gate: the thread count is known after it */
     const int64_t rows = j->A * j->K;
-    j->r0 = rows * j->index / j->barrier->parties;
-    j->r1 = rows * (j->index + 1) / j->barrier->parties;
-    float *buf = (float *)malloc(2 * (size_t)j->L * sizeof(float));
+    const int parties = __atomic_load_n(&j->barrier->parties, __ATOMIC_ACQUIRE);
+    j->r0 = rows * j->index / parties;
+    j->r1 = rows * (j->index + 1) / parties;
+    const size_t tl = j->blocks ? (size_t)j->L * (size_t)j->L : 0;
+    float *buf = (float *)malloc((2 * (size_t)j->L + tl) * sizeof(float));
     for (int64_t k = 0; k < j->K; k++) {
-        if (buf) rows_of_sender(j, k, buf, buf + j->L);
+        if (buf) rows_of_sender(j, k, buf, buf + j->L, buf + 2 * j->L);
         barrier_wait(j->barrier);
     }
     free(buf);
@@ -167,8 +184,6 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
         return -1;
     }
     barrier_t barrier;
-    pthread_mutex_init(&barrier.lock, NULL);
-    pthread_cond_init(&barrier.cond, NULL);
     barrier.parties = 1 << 30; /* nobody passes the start gate before the count is set */
     barrier.waiting = 0;
     barrier.generation = 0;
@@ -185,13 +200,9 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
         if (pthread_create(&threads[t], NULL, run_job, &jobs[t]) != 0) break;
         started++;
     }
-    pthread_mutex_lock(&barrier.lock);
-    barrier.parties = started;
-    pthread_mutex_unlock(&barrier.lock);
+    __atomic_store_n(&barrier.parties, started, __ATOMIC_RELEASE);
     run_job(&jobs[0]);
     for (int t = 1; t < started; t++) pthread_join(threads[t], NULL);
-    pthread_cond_destroy(&barrier.cond);
-    pthread_mutex_destroy(&barrier.lock);
     for (int64_t jj = 0; jj < A; jj++) {
         float m = 0.0f;
         for (int64_t l = 0; l < K; l++)
@@ -200,6 +211,24 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
     }
     free(row_res); free(jobs); free(threads);
     return 0;
+}
+
+/* Round 2's distance blocks, each unordered marker pair once: for k < l (pairs in row-major
+ * order of the upper triangle) out[b, pair, x, y] = dist[domains[b, k, x], domains[b, l, y]]. */
+void pgse_gather_blocks(const float *dist, int64_t nx, const int64_t *domains, int64_t B, int64_t K, int64_t L, float *out) {
+    float *o = out;
+    for (int64_t b = 0; b < B; b++)
+        for (int64_t k = 0; k < K; k++) {
+            const int64_t *rows = domains + (b * K + k) * L;
+            for (int64_t l = k + 1; l < K; l++) {
+                const int64_t *cols = domains + (b * K + l) * L;
+                for (int64_t x = 0; x < L; x++) {
+                    const float *dr = dist + rows[x] * nx;
+                    for (int64_t y = 0; y < L; y++) o[x * L + y] = dr[cols[y]];
+                }
+                o += L * L;
+            }
+        }
 }
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sweep_native", "native LBP sweep (called through ctypes)", -1, NULL};

@@ -27,7 +27,7 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["AVAILABLE", "sequential_sweep"]
+__all__ = ["AVAILABLE", "sequential_sweep", "gather_blocks"]
 
 _P = ctypes.c_void_p
 _I = ctypes.c_int64
@@ -43,10 +43,13 @@ def _load():
     fn = lib.pgse_sequential_sweep
     fn.restype = ctypes.c_int
     fn.argtypes = [_P, _P, _P, _P, _P, _P, _P, _I, _P, ctypes.c_double, _P, _I, _I, _I, _P, ctypes.c_int]
-    return fn
+    gather = lib.pgse_gather_blocks
+    gather.restype = None
+    gather.argtypes = [_P, _I, _P, _I, _I, _I, _P]
+    return fn, gather
 
 
-_FN = _load()
+_FN, _GATHER = _load() or (None, None)
 AVAILABLE = _FN is not None
 
 
@@ -65,9 +68,9 @@ def sequential_sweep(messages: np.ndarray, beliefs: np.ndarray, a: np.ndarray, b
         a, b: ``(B, K, K) float32`` pairwise coefficients.
         dist: ``(L, L) float32`` (round 1) or ``(N_X, N_X) float32`` read through
             ``domains (B, K, L) int64`` (round 2).
-        blocks: round 2 only, ``(B, K, K, L, L) float32``: the distances of each marker
-            pair's states, gathered once (fast); without it ``dist`` is read through
-            ``domains`` (no extra memory, but random access into the whole matrix).
+        blocks: round 2 only, ``(B, K (K - 1) / 2, L, L) float32`` from :func:`gather_blocks`:
+            the distances of each marker pair's states, gathered once (fast); without it
+            ``dist`` is read through ``domains`` (no extra memory, but random access).
         mask: ``(B, K, L) bool`` valid states, or None when none is padded.
         act: ``(A,) int64`` meshes to update; ``res (A,) float32`` receives each one's
             largest message change.
@@ -83,11 +86,29 @@ def sequential_sweep(messages: np.ndarray, beliefs: np.ndarray, a: np.ndarray, b
         if domains.dtype != np.int64 or not domains.flags.c_contiguous:
             raise TypeError("domains must be C-contiguous int64")
         nx = dist.shape[0]
-    if blocks is not None and (blocks.dtype != np.float32 or not blocks.flags.c_contiguous or blocks.shape != (B, K, K, L, L)):
-        raise TypeError("blocks must be C-contiguous float32 (B, K, K, L, L)")
+    if blocks is not None and (blocks.dtype != np.float32 or not blocks.flags.c_contiguous
+                               or blocks.shape != (B, K * (K - 1) // 2, L, L)):
+        raise TypeError("blocks must be C-contiguous float32 (B, K (K - 1) / 2, L, L)")
     if mask is not None and (mask.dtype != np.bool_ or not mask.flags.c_contiguous):
         raise TypeError("mask must be C-contiguous bool")
     rc = _FN(_ptr(messages), _ptr(beliefs), _ptr(a), _ptr(b), _ptr(dist), _ptr(blocks), _ptr(domains), nx, _ptr(mask),
              float(damping), _ptr(act), len(act), K, L, _ptr(res), int(threads))
     if rc != 0:
         raise MemoryError("the native LBP sweep could not allocate its working memory")
+
+
+def gather_blocks(dist: np.ndarray, domains: np.ndarray) -> np.ndarray:
+    """Round 2's distance blocks, each unordered marker pair once: ``(B, K (K - 1) / 2, L, L) float32``
+    with ``out[b, p, x, y] = dist[domains[b, k, x], domains[b, l, y]]`` for the p-th pair ``k < l``
+    (row-major order of the upper triangle). Half the memory of all ordered pairs, so that a
+    round-2 sweep at K = 100, L = 32 (20 MB per mesh) can stay in the cache."""
+    if dist.dtype != np.float32 or not dist.flags.c_contiguous or dist.ndim != 2:
+        raise TypeError("dist must be a C-contiguous float32 matrix")
+    if domains.dtype != np.int64 or not domains.flags.c_contiguous or domains.ndim != 3:
+        raise TypeError("domains must be C-contiguous int64 (B, K, L)")
+    if domains.size and (domains.min() < 0 or domains.max() >= dist.shape[0]):
+        raise IndexError("domains index outside dist")
+    B, K, L = domains.shape
+    out = np.empty((B, K * (K - 1) // 2, L, L), np.float32)
+    _GATHER(_ptr(dist), dist.shape[0], _ptr(domains), B, K, L, _ptr(out))
+    return out

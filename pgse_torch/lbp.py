@@ -243,10 +243,16 @@ def max_product_lbp(
     if use_native:  # the native sweep has no temporaries but two rows per thread
         per_row = 2 * L * esize
     if domains is not None:
-        block_bytes = B * K * K * L * L * esize
+        # round-2 distance blocks, gathered once for all sweeps (the native sweep keeps each
+        # unordered pair once and transposes in a per-thread buffer)
+        block_bytes = B * (K * (K - 1) // 2 if use_native else K * K) * L * L * esize
         if fixed + block_bytes + K * (per_row + L * L * esize) <= budget:
-            fixed += block_bytes  # round-2 distance blocks, gathered once for all sweeps
-            blocks = _gather_blocks(flat_dist.reshape(n_x, n_x), domains)
+            fixed += block_bytes
+            if use_native:
+                blocks = torch.from_numpy(_sweep.gather_blocks(flat_dist.reshape(n_x, n_x).contiguous().numpy(),
+                                                               domains.to(torch.int64).contiguous().numpy()))
+            else:
+                blocks = _gather_blocks(flat_dist.reshape(n_x, n_x), domains)
         elif not use_native:
             per_row += L * L * (esize + 8)  # gathered distances and their linear index, per chunk
     if fixed + per_row > budget:
@@ -336,55 +342,63 @@ def max_product_lbp(
         np_mask = state_mask.contiguous().numpy() if padded else None
         threads = torch.get_num_threads()
     beliefs = unary + messages.sum(dim=1)  # (B, K, L): sum over senders
-    for it in range(max_iter):
-        act = torch.nonzero(active).reshape(-1)
-        if len(act) == 0:
-            break
-        res = torch.zeros(len(act), dtype=dtype)
-        if schedule == "synchronous":
-            nxt = torch.stack([sender_messages(beliefs, act, k) for k in range(K)], dim=1)  # (A, K, K, L)
-            old = messages[act]
-            upd = damping * old + (1.0 - damping) * nxt if damping > 0 else nxt
-            res = (upd - old).abs().amax(dim=(1, 2, 3))
-            messages[act] = upd
-            beliefs = unary + messages.sum(dim=1)
-        elif use_native:
-            # the same sequential schedule, one native call per sweep (bit-identical, see _sweep)
-            beliefs = beliefs.contiguous()
-            np_res = np.zeros(len(act), dtype=np.float32)
-            _sweep.sequential_sweep(np_msg, beliefs.numpy(), np_a, np_b, np_dist, np_dom, np_mask, damping,
-                                    act.numpy().astype(np.int64), np_res, threads, np_blocks)
-            res = torch.from_numpy(np_res)
-        else:
-            # sequential: one sender at a time, its receivers' beliefs updated at once
-            all_active = len(act) == B
-            for k in range(K):
-                new = sender_messages(beliefs, act, k)
-                old = messages[:, k] if all_active else messages[act, k]
-                upd = damping * old + (1.0 - damping) * new if damping > 0 else new
-                delta = upd - old
-                if all_active:
-                    messages[:, k] = upd
-                    beliefs += delta
-                else:
-                    messages[act, k] = upd
-                    beliefs[act] += delta
-                res = torch.maximum(res, delta.abs().amax(dim=(1, 2)))
-        residual[act] = res
-        iterations[act] += 1
-        dec = beliefs[act].argmax(dim=2)
-        sc = _score(act, dec)
-        better = sc > best_score[act]
-        upd_b = act[better]
-        best_score[upd_b] = sc[better]
-        best_labels[upd_b] = dec[better]
-        best_beliefs[upd_b] = beliefs[upd_b]
-        # sweeps since the best decoding last improved (oscillating LBP stops here)
-        stable[act] = torch.where(better, torch.zeros_like(stable[act]), stable[act] + 1)
-        done = act[(res < tol) | (stable[act] >= patience)]
-        converged[act[res < tol]] = True
-        active[done] = False
-        logger.debug("LBP sweep %d: residual %s", it + 1, residual.tolist())
+    # the native sweep's threads do the parallel work: torch's own (OpenMP) threads, which spin
+    # between the small per-sweep operations, would take their cores; restored after
+    torch_threads = torch.get_num_threads()
+    if use_native and torch_threads > 1:
+        torch.set_num_threads(1)
+    try:
+        for it in range(max_iter):
+            act = torch.nonzero(active).reshape(-1)
+            if len(act) == 0:
+                break
+            res = torch.zeros(len(act), dtype=dtype)
+            if schedule == "synchronous":
+                nxt = torch.stack([sender_messages(beliefs, act, k) for k in range(K)], dim=1)  # (A, K, K, L)
+                old = messages[act]
+                upd = damping * old + (1.0 - damping) * nxt if damping > 0 else nxt
+                res = (upd - old).abs().amax(dim=(1, 2, 3))
+                messages[act] = upd
+                beliefs = unary + messages.sum(dim=1)
+            elif use_native:
+                # the same sequential schedule, one native call per sweep (bit-identical, see _sweep)
+                beliefs = beliefs.contiguous()
+                np_res = np.zeros(len(act), dtype=np.float32)
+                _sweep.sequential_sweep(np_msg, beliefs.numpy(), np_a, np_b, np_dist, np_dom, np_mask, damping,
+                                        act.numpy().astype(np.int64), np_res, threads, np_blocks)
+                res = torch.from_numpy(np_res)
+            else:
+                # sequential: one sender at a time, its receivers' beliefs updated at once
+                all_active = len(act) == B
+                for k in range(K):
+                    new = sender_messages(beliefs, act, k)
+                    old = messages[:, k] if all_active else messages[act, k]
+                    upd = damping * old + (1.0 - damping) * new if damping > 0 else new
+                    delta = upd - old
+                    if all_active:
+                        messages[:, k] = upd
+                        beliefs += delta
+                    else:
+                        messages[act, k] = upd
+                        beliefs[act] += delta
+                    res = torch.maximum(res, delta.abs().amax(dim=(1, 2)))
+            residual[act] = res
+            iterations[act] += 1
+            dec = beliefs[act].argmax(dim=2)
+            sc = _score(act, dec)
+            better = sc > best_score[act]
+            upd_b = act[better]
+            best_score[upd_b] = sc[better]
+            best_labels[upd_b] = dec[better]
+            best_beliefs[upd_b] = beliefs[upd_b]
+            # sweeps since the best decoding last improved (oscillating LBP stops here)
+            stable[act] = torch.where(better, torch.zeros_like(stable[act]), stable[act] + 1)
+            done = act[(res < tol) | (stable[act] >= patience)]
+            converged[act[res < tol]] = True
+            active[done] = False
+            logger.debug("LBP sweep %d: residual %s", it + 1, residual.tolist())
+    finally:
+        torch.set_num_threads(torch_threads)
 
     last = torch.where(state_mask, unary + messages.sum(dim=1), torch.full_like(unary, NEG))
     beliefs = torch.where(state_mask, best_beliefs, torch.full_like(best_beliefs, NEG))

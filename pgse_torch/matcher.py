@@ -618,6 +618,7 @@ class PGSEMatcher(nn.Module):
         searched = np.zeros(B, bool)
         flipped = np.zeros(B, bool)
         redo = [i for i in range(B) if scores[i] < self.orientation_min]
+        anchored: dict = {}  # mesh -> its anchored starts (v1, v2, conf, False), each (1, starts, K)
         if self.orientation in ("search", "symmetry") and redo:
             ri = torch.tensor(redo)
             searched[redo] = True
@@ -634,7 +635,11 @@ class PGSEMatcher(nn.Module):
             w1, w2, wconf, _, _, _ = self._solve(a[ri], b[ri], gz[ri], _take(wz, ri), lbp_kw, state_mask1=allowed, radius_scale=2.0)
             alternatives.append((w1[:, None], w2[:, None], wconf[:, None], False))
             if self.orientation_starts > 0:
-                alternatives.append(self._anchored_starts(preps, redo, a, b, gz, wz, lbp_kw))
+                starts = self._anchored_starts(preps, redo, a, b, gz, wz, lbp_kw)
+                alternatives.append(starts)
+                # the turn search solves the very same anchored problems of these meshes: keep them
+                for j, i in enumerate(redo):
+                    anchored[i] = (starts[0][j:j + 1], starts[1][j:j + 1], starts[2][j:j + 1], False)
             for j, i in enumerate(redo):
                 cands = [(v1[i], v2[i], conf[i], False)]
                 cands += [(x1[j, t], x2[j, t], xc[j, t], f) for x1, x2, xc, f in alternatives for t in range(x1.shape[1])]
@@ -648,7 +653,7 @@ class PGSEMatcher(nn.Module):
         turn = [{} for _ in range(B)]
         if self.turn_search:
             for i in range(B):
-                turn[i] = self._turn_search(i, preps[i], v1, v2, conf, scores, a, b, gz, wz, lbp_kw)
+                turn[i] = self._turn_search(i, preps[i], v1, v2, conf, scores, a, b, gz, wz, lbp_kw, anchored.get(i))
         t2 = time.perf_counter()
 
         out = []
@@ -915,7 +920,7 @@ class PGSEMatcher(nn.Module):
         R = len(redo)
         return x1.reshape(R, n, K), x2.reshape(R, n, K), xc.reshape(R, n, K), False
 
-    def _turn_search(self, i, prep, v1, v2, conf, scores, a, b, gz, wz, lbp_kw) -> dict:
+    def _turn_search(self, i, prep, v1, v2, conf, scores, a, b, gz, wz, lbp_kw, starts=None) -> dict:
         """Look for the 180-degree turn on mesh ``i`` and undo it (in place); returns info entries.
 
         A human body has four near-isometric modes: the truth, its left/right mirror, its
@@ -950,7 +955,8 @@ class PGSEMatcher(nn.Module):
 
         score_before = float(scores[i])
         anchor, picks = self._anchor_picks(prep, gz[i], _take(wz, i))
-        x1, x2, xc, _ = self._anchored_starts([prep], [0], ai, bi, gi, wi, lbp_kw, picks=[(anchor, picks)])
+        # the orientation search may have solved these already (``starts``: the same problems, same results)
+        x1, x2, xc, _ = starts or self._anchored_starts([prep], [0], ai, bi, gi, wi, lbp_kw, picks=[(anchor, picks)])
         # restarts that came back to the answer's basin (markers within 0.05 on average) or to an
         # earlier restart's add nothing: only the others are polished
         G = self.geodesics

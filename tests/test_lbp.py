@@ -255,3 +255,23 @@ def test_native_sweep_checks_its_arrays():
     bel, ab, d = np.zeros((1, 2, 3), np.float32), np.zeros((1, 2, 2), np.float32), np.zeros((3, 3), np.float32)
     with pytest.raises(TypeError, match="float32"):
         native.sequential_sweep(m, bel, ab, ab, d, None, None, 0.5, np.zeros(1, np.int64), np.zeros(1, np.float32), 1)
+
+
+def test_round2_half_blocks_hold_each_pair_once():
+    import pgse_torch._sweep as native
+    import pgse_torch.lbp as lbp
+
+    if not native.AVAILABLE:
+        pytest.skip("the native LBP sweep was not built")
+    g = torch.Generator().manual_seed(3)
+    D = torch.rand(50, 50, generator=g)
+    dom = torch.randint(0, 50, (2, 5, 7), generator=g)
+    full = lbp._gather_blocks(D, dom)  # (B, K, K, L, L), what the torch kernels read
+    half = torch.from_numpy(native.gather_blocks(D.numpy(), dom.numpy()))
+    pairs = [(k, l) for k in range(5) for l in range(k + 1, 5)]
+    assert half.shape == (2, len(pairs), 7, 7)
+    for p, (k, l) in enumerate(pairs):
+        assert torch.equal(half[:, p], full[:, k, l])
+    assert float(full[1, 2, 3, 4, 5]) == float(D[dom[1, 2, 4], dom[1, 3, 5]])
+    with pytest.raises(IndexError):
+        native.gather_blocks(D.numpy(), (dom + 50).numpy())
