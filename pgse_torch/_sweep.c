@@ -34,7 +34,7 @@ static void barrier_wait(barrier_t *b) {
         return;
     }
     for (long spins = 0; __atomic_load_n(&b->generation, __ATOMIC_ACQUIRE) == gen; spins++) {
-        if (spins < 200000) {
+        if (spins < 20000) {
 #if defined(__x86_64__) || defined(__i386__)
             __builtin_ia32_pause();
 #endif

@@ -1,0 +1,221 @@
+"""Cost of a match, in one run: this checkout against a baseline commit, the LBP sweep against a
+fused-kernel ceiling, the demo in a fresh process, and the pyFM peer on the same pairs.
+
+    python scripts/bench_speed.py --baseline 7a526a7 --out results/bench_speed.json
+
+Run by hand on a quiet machine (never a test): it records wall times.
+
+* Per pair (template cached, data simplified to 3,000 vertices, default settings): each code
+  version runs in its own fresh process, as a user's labelling script would: load the cached
+  template, then prepare and match every pair once (whatever that process pays for its first
+  call, compilation included, is in its figures). The baseline runs from a temporary git
+  worktree at ``--baseline`` (its own code, its own default kernel). Pairs: TOSCA cat1 -> cat0,
+  michael2 -> michael0, SCAPE mesh010 -> mesh000 (``../shared``), else the built-in hand pair.
+* The fast mode: the same pairs with ``geodesic_backend="dijkstra"`` (data geodesics along edges).
+* One round-1 sweep (K = 100, L = 150) of the native sequential sweep and of the eager kernel,
+  against the ceiling: every message of a sweep as one fused max-plus expression under
+  ``torch.compile`` (the arithmetic alone, no schedule), measured here after its compilation.
+* ``pgse demo`` wall time in a fresh process, template building included, for both versions.
+* pyFM (``pip install pyfmaps``; ``scripts/peer_pyfm.py``) on the same pairs, if installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+PAIRS = [("tosca", "cat1", "cat0"), ("tosca", "michael2", "michael0"), ("scape", "mesh010", "mesh000")]
+
+# run in a fresh process with the code under test first on sys.path
+WORKER = r"""
+import json, sys, time
+args = json.loads(sys.argv[1])
+sys.path.insert(0, args["root"])
+import torch
+from pgse_torch import PGSEMatcher, load_mesh
+out = []
+for model_path, data_path in args["pairs"]:
+    t0 = time.perf_counter()
+    matcher = PGSEMatcher.from_mesh(load_mesh(model_path), cache_dir=args["cache_dir"], **args["settings"])
+    t1 = time.perf_counter()
+    r = matcher(load_mesh(data_path))
+    t2 = time.perf_counter()
+    out.append({"model": model_path, "data": data_path, "template_load_s": t1 - t0, "match_s": t2 - t1,
+                "timings": {k: float(v) for k, v in r.timings.items()}, "orientation": float(r.orientation),
+                "model_vertices": r.model_vertices.tolist()})
+print("RESULT " + json.dumps(out))
+"""
+
+
+def machine() -> dict:
+    import platform
+
+    import torch
+
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    dirty = bool(subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True).stdout.strip())
+    return {"cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+            "torch": torch.__version__, "torch_threads": torch.get_num_threads(), "commit": commit, "dirty": dirty}
+
+
+def pair_files():
+    if (SHARED / "tosca" / "cat0.off").exists():
+        return [(str(SHARED / ds / f"{m}.off"), str(SHARED / ds / f"{d}.off"), f"{ds} {d} -> {m}") for ds, d, m in PAIRS]
+    return []
+
+
+def run_worker(root: Path, pairs, cache_dir: str, settings: dict, env=None) -> list:
+    arg = json.dumps({"root": str(root), "pairs": [(m, d) for m, d, _ in pairs], "cache_dir": cache_dir, "settings": settings})
+    p = subprocess.run([sys.executable, "-c", WORKER, arg], capture_output=True, text=True, cwd=str(root), env=env)
+    if p.returncode != 0:
+        raise RuntimeError(f"worker in {root} failed:\n{p.stderr[-3000:]}")
+    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")][-1]
+    return json.loads(line[len("RESULT "):])
+
+
+def demo_wall(root: Path, env=None) -> float:
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "pgse_torch.cli", "demo", "--picture", ""], capture_output=True, text=True,
+                       cwd=str(root), env=env)
+    if p.returncode != 0:
+        raise RuntimeError(f"demo in {root} failed:\n{p.stderr[-3000:]}")
+    return time.perf_counter() - t
+
+
+def sweep_times(K: int = 100, L: int = 150, reps: int = 5) -> dict:
+    import torch
+
+    from pgse_torch.lbp import max_product_lbp
+
+    g = torch.Generator().manual_seed(0)
+    unary = torch.randn(1, K, L, generator=g)
+    a = -torch.rand(1, K, K, generator=g) * 50
+    b = torch.rand(1, K, K, generator=g) * 10
+    a, b = 0.5 * (a + a.transpose(1, 2)), 0.5 * (b + b.transpose(1, 2))
+    D = torch.rand(L, L, generator=g)
+    D = 0.5 * (D + D.T)
+    out = {"K": K, "L": L, "threads": torch.get_num_threads()}
+
+    def best(fn):
+        fn()
+        ts = []
+        for _ in range(reps):
+            t = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t)
+        return min(ts)
+
+    # one sweep inside max_product_lbp (setup and scoring included), per kernel
+    for kernel in ("native", "eager"):
+        one = best(lambda: max_product_lbp(unary, a, b, D, max_iter=1, kernel=kernel))
+        out[f"{kernel}_sweep_s"] = one
+    # the ceiling: all K*K messages of a sweep from fixed cavities, one fused expression
+    cav = torch.randn(K * K, L, generator=g)
+    av, bv = a.reshape(-1), b.reshape(-1)
+
+    def fused(cav, av, bv, D):
+        return (((D[None] * av[:, None, None]) + bv[:, None, None]) * D[None] + cav[:, :, None]).amax(dim=1)
+
+    try:
+        comp = torch.compile(fused)
+        t = time.perf_counter()
+        comp(cav, av, bv, D)
+        out["ceiling_compile_s"] = time.perf_counter() - t
+        out["ceiling_sweep_s"] = best(lambda: comp(cav, av, bv, D))
+    except Exception as exc:  # no compiler: no ceiling
+        out["ceiling_error"] = f"{type(exc).__name__}: {exc}"
+    if "ceiling_sweep_s" in out:
+        out["native_over_ceiling"] = out["native_sweep_s"] / out["ceiling_sweep_s"]
+    return out
+
+
+def pyfm_times(pairs) -> list:
+    try:
+        import pyFM  # noqa: F401
+    except ImportError:
+        return []
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from peer_pyfm import pyfm_dense_map
+
+    from pgse_torch import load_mesh
+
+    rows = []
+    for m, d, name in pairs:
+        _, s = pyfm_dense_map(load_mesh(m), load_mesh(d))
+        rows.append({"pair": name, "pyfm_s": s})
+        print(f"pyFM {name}: {s:.1f} s", flush=True)
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", default=None, help="git revision to time beside this checkout (e.g. 7a526a7)")
+    ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
+    ap.add_argument("--out", default=str(ROOT / "results" / "bench_speed.json"))
+    ap.add_argument("--no-pyfm", action="store_true")
+    args = ap.parse_args(argv)
+    pairs = pair_files()
+    if not pairs:
+        print("../shared/data absent: only the sweep and the demo are timed")
+    rec = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S"), "pairs": [p[2] for p in pairs]}
+    versions = [("current", ROOT)]
+    tmp = None
+    if args.baseline:
+        tmp = Path(tempfile.mkdtemp(prefix="pgse-baseline-"))
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tmp / "wt"), args.baseline],
+                       check=True, capture_output=True)
+        versions.append((f"baseline {args.baseline}", tmp / "wt"))
+    try:
+        if pairs:
+            # build (or find) the templates once, outside the timed runs
+            from pgse_torch import PGSEMatcher, load_mesh
+
+            for m, _, _ in pairs:
+                PGSEMatcher.from_mesh(load_mesh(m), cache_dir=args.cache_dir)
+        for label, root in versions:
+            env = dict(os.environ, PYTHONPATH=str(root))
+            entry = {"root": str(root)}
+            if pairs:
+                entry["default"] = run_worker(root, pairs, args.cache_dir, {}, env)
+                for r in entry["default"]:
+                    print(f"{label}: {Path(r['data']).stem} -> {Path(r['model']).stem}: match {r['match_s']:.1f} s "
+                          f"(template load {r['template_load_s']:.1f} s)", flush=True)
+                if label == "current":
+                    entry["fast"] = run_worker(root, pairs, args.cache_dir, {"geodesic_backend": "dijkstra"}, env)
+                    for r in entry["fast"]:
+                        print(f"{label} fast mode: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
+            entry["demo_wall_s"] = demo_wall(root, env)
+            print(f"{label}: pgse demo {entry['demo_wall_s']:.1f} s wall", flush=True)
+            rec[label] = entry
+        if pairs and args.baseline:
+            cur, base = rec["current"]["default"], rec[versions[1][0]]["default"]
+            rec["same_labels_as_baseline"] = [c["model_vertices"] == b["model_vertices"] for c, b in zip(cur, base)]
+            rec["speedup_median"] = statistics.median(b["match_s"] / c["match_s"] for c, b in zip(cur, base))
+        rec["sweep"] = sweep_times()
+        print(f"sweep: {rec['sweep']}", flush=True)
+        if pairs and not args.no_pyfm:
+            rec["pyfm"] = pyfm_times(pairs)
+            if rec["pyfm"]:
+                rec["median_match_s"] = statistics.median(r["match_s"] for r in rec["current"]["default"])
+                rec["median_pyfm_s"] = statistics.median(r["pyfm_s"] for r in rec["pyfm"])
+    finally:
+        if tmp is not None:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "wt")], capture_output=True)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(rec, indent=1))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
