@@ -39,7 +39,7 @@ from .sampling import farthest_point_sampling
 from .template_cache import CACHE_VERSION, template_path  # noqa: F401 (CACHE_VERSION re-exported)
 
 # the turn search (PGSEMatcher._turn_search), set on the 25 benchmark pairs of the session-7
-# study (NOTES.md): the heat time of the signed mean curvature that judges front from back
+# study (session notes, in git history): the heat time of the signed mean curvature that judges front from back
 # (unit-area units; 0.001 is a patch of radius about 0.03, a few working edges), and the annulus
 # (inner, outer radius) the exclusion restart keeps each marker in around a mirrored solution
 TURN_CURVATURE_TIME = 0.001
@@ -48,7 +48,7 @@ TURN_EXCLUSION = (0.05, 0.22)
 # the model's curvature within this normalized geodesic radius of its image, which forgives the
 # imprecision of LBP's candidates (a right answer's markers are 0.02-0.04 off on average; two
 # nearby solutions of one basin differed by up to 20% untolerated) but not the front/back mirror,
-# which lies 0.06-0.07 away (a body's thickness). Chosen on the same 22 saved pairs (NOTES.md).
+# which lies 0.06-0.07 away (a body's thickness). Chosen on the same 22 saved pairs.
 TURN_CURVATURE_TOLERANCE = 0.03
 
 #: Raised whenever a change of the algorithm changes the labels of the same mesh with the same
