@@ -107,12 +107,17 @@ def e1_pairs():
 
 def protocol_pairs(dataset: str):
     """The protocol's pairs of ``dataset`` (tosca, scape, e3, e5: the published pairs whose meshes are
-    in ../shared; e4: each TOSCA michael onto SCAPE mesh000) as ``(pairs, source set, target set)``,
+    in ../shared; e4 and e7: each TOSCA michael onto SCAPE mesh000; e6: every SCAPE mesh onto TOSCA
+    michael0, the 36 human feature points shared by both sets giving the truth) as ``(pairs, source set, target set)``,
     each pair a dict with "source" and "target" (and the published "algorithms")."""
-    if dataset == "e4":
+    if dataset in ("e4", "e7"):
         src_dir = SHARED / "data" / "tosca"
         return ([{"source": f"michael{i}", "target": "mesh000", "algorithms": {}} for i in range(20)
                  if (src_dir / f"michael{i}.off").exists()], "tosca", "scape")
+    if dataset == "e6":
+        src_dir = SHARED / "data" / "scape"
+        return ([{"source": f"mesh{i:03d}", "target": "michael0", "algorithms": {}} for i in range(71)
+                 if (src_dir / f"mesh{i:03d}.off").exists()], "scape", "tosca")
     ds = "scape" if dataset in ("e3", "e5") else dataset
     pub = json.loads((SHARED / "benchmarks" / f"published_bim_{ds}.json").read_text())
     d = SHARED / "data" / ds
@@ -121,11 +126,15 @@ def protocol_pairs(dataset: str):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", choices=["tosca", "scape", "e1", "e3", "e4", "e5"], default="tosca",
+    ap.add_argument("--dataset", choices=["tosca", "scape", "e1", "e3", "e4", "e5", "e6", "e7"], default="tosca",
                     help="tosca / scape: E2 pairs; e1: TOSCA class meshes to the class's mesh 0 with T_e (PROTOCOL E1); "
                          "e3: SCAPE E2 pairs with the data at --resolutions vertices; "
                          "e4: SCAPE mesh000 as the model, each TOSCA michael as the data (PROTOCOL E4); "
-                         "e5: SCAPE E2 pairs with --holes of the data's area cut out")
+                         "e5: SCAPE E2 pairs with --holes of the data's area cut out; "
+                         "e6: TOSCA michael0 as the model, every SCAPE mesh as the data (the reverse of E4); "
+                         "e7: SCAPE mesh000 as the model, each TOSCA michael as the data at --resolutions vertices and "
+                         "at the default resolution with --e7-holes of its area cut out")
+    ap.add_argument("--e7-holes", type=float, default=0.03, help="e7: fraction of the data's area removed in its holed variant")
     ap.add_argument("--resolutions", default="4000,2000,1000", help="e3: data-mesh vertex counts")
     ap.add_argument("--holes", default="0,0.01,0.03,0.05", help="e5: fractions of the data's area removed (3 holes)")
     ap.add_argument("--limit", type=int, default=0, help="first N pairs (0: all)")
@@ -169,9 +178,11 @@ def main(argv=None):
     pairs = pairs[args.offset::args.every]
     if args.limit:
         pairs = pairs[:args.limit]
-    experiment = {"e1": "E1", "e3": "E3", "e4": "E4", "e5": "E5"}.get(args.dataset, "E2")
+    experiment = {"e1": "E1", "e3": "E3", "e4": "E4", "e5": "E5", "e6": "E6", "e7": "E7"}.get(args.dataset, "E2")
     if args.dataset == "e3":
         variants = [("data_vertices", int(x)) for x in args.resolutions.split(",")]
+    elif args.dataset == "e7":
+        variants = [("data_vertices", int(x)) for x in args.resolutions.split(",")] + [("holes", args.e7_holes)]
     elif args.dataset == "e5":
         variants = [("holes", float(x)) for x in args.holes.split(",")]
     else:

@@ -76,8 +76,13 @@ def e2_table(d: dict, label: str) -> list[str]:
     ours = np.array([r["feature_flip_allowed"]["mean"] for r in rows])
     ours_nf = np.array([r["feature_no_flip"]["mean"] for r in rows])
     pooled = np.concatenate([r["errors_flip_allowed"] for r in rows])
-    title = (f"### E4: SCAPE mesh000 as the template, {len(rows)} TOSCA michael meshes as the data (36 shared human feature points)"
-             if d["dataset"] == "e4" else f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs") + _run_tag(d)
+    if d["dataset"] == "e4":
+        title = f"### E4: SCAPE mesh000 as the template, {len(rows)} TOSCA michael meshes as the data (36 shared human feature points)"
+    elif d["dataset"] == "e6":
+        title = f"### E6: TOSCA michael0 as the template, {len(rows)} SCAPE meshes as the data (36 shared human feature points)"
+    else:
+        title = f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs"
+    title += _run_tag(d)
     out = [title,
            "",
            f"{_source(d, label)}. Feature points, geodesic error / sqrt(area), mean of per-pair means.",
@@ -201,18 +206,20 @@ def e1_table(d: dict, label: str) -> list[str]:
 
 def variant_table(d: dict, label: str, key: str, title: str, column: str) -> list[str]:
     rows = d["pairs"]
-    out = [title, "", f"{_source(d, label)}; {len({(r['source'], r['target']) for r in rows})} SCAPE pairs. "
+    out = [title, "", f"{_source(d, label)}; {len({(r['source'], r['target']) for r in rows})} pairs. "
            "Feature points, mean of per-pair means.", "",
            f"| {column} | pairs | flip allowed | median (flip allowed) | pairs < 0.10 | no flip | mirrored | dense no flip |",
            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     by = defaultdict(list)
     for r in rows:
-        by[r[key]].append(r)
+        # E7 mixes variants: its rows carry either data_vertices or holes
+        v = r[key] if key != "variant" else (f"{r['data_vertices']} vertices" if "data_vertices" in r else f"{r['holes']:.0%} holes")
+        by[v].append(r)
     for v, rs in sorted(by.items(), reverse=key == "data_vertices"):
-        extra = f" (measured {np.mean([r['removed_area'] for r in rs]):.1%})" if key == "holes" and v else ""
+        extra = f" (measured {np.mean([r['removed_area'] for r in rs]):.1%})" if key in ("holes", "variant") and "removed_area" in rs[0] else ""
         dn = [r["dense_no_flip"]["mean"] for r in rs if r.get("dense_no_flip")]
         fa = np.array([r["feature_flip_allowed"]["mean"] for r in rs])
-        out.append(f"| {v:g}{extra} | {len(rs)} | {fa.mean():.4f} | {np.median(fa):.4f} | {int(np.sum(fa < 0.1))} | "
+        out.append(f"| {v if isinstance(v, str) else format(v, 'g')}{extra} | {len(rs)} | {fa.mean():.4f} | {np.median(fa):.4f} | {int(np.sum(fa < 0.1))} | "
                    f"{np.mean([r['feature_no_flip']['mean'] for r in rs]):.4f} | {sum(r['flipped'] for r in rs)} | "
                    f"{(f'{np.mean(dn):.4f}') if dn else '-'} |")
     out.append("")
@@ -239,7 +246,7 @@ def plots(results: list[tuple[dict, str, str]], outdir: Path, rel: str = "docs/p
     for d, _, stem in results:
         rows = d["pairs"]
         exp, ds = d["experiment"], d["dataset"]
-        if exp == "E2" or exp == "E4":
+        if exp in ("E2", "E4", "E6"):
             pub = {}
             if ds in ("tosca", "scape"):
                 pj = json.loads((ROOT.parent / "shared" / "benchmarks" / f"published_bim_{ds}.json").read_text())
@@ -345,14 +352,117 @@ def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     return out
 
 
+def _fnm(rows) -> str:
+    """``flip allowed / no flip / mirrored`` of benchmark rows (mean of per-pair means)."""
+    fa = np.mean([r["feature_flip_allowed"]["mean"] for r in rows])
+    nf = np.mean([r["feature_no_flip"]["mean"] for r in rows])
+    return f"{fa:.4f} / {nf:.4f} / {sum(bool(r['flipped']) for r in rows)}"
+
+
+def ablation_table(entries: list[str]) -> list[str]:
+    """One table of earlier variants: each entry ``SETTING=VARIANT_SPEC|REFERENCE_SPEC``; the
+    reference is restricted to the variant's pairs, so each row compares like with like."""
+    out = ["## Ablations", "", "Each row: a variant that differs from its reference in the one setting named, both run with "
+           "`scripts/benchmark.py` at 2,000 working vertices, compared on the same pairs (feature points, flip allowed / no "
+           "flip / mirrored pairs, mean of per-pair means). A reference is today's default (the protocol run) or, where the "
+           "variant is older than a later default change, the default of its time: the last column says which.", "",
+           "| setting that differs | experiment | pairs | variant | reference, same pairs | variant from | reference from |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for e in entries:
+        setting, specs = e.split("=", 1)
+        vspec, rspec = specs.split("|")
+        v, vlabel, _ = load_run(vspec)
+        r, rlabel, _ = load_run(rspec)
+        keys = {(x["source"], x["target"]) for x in v["pairs"]}
+        rrows = [x for x in r["pairs"] if (x["source"], x["target"]) in keys]
+        if len(rrows) != len(v["pairs"]):
+            raise SystemExit(f"{e}: the reference has {len(rrows)} of the variant's {len(v['pairs'])} pairs")
+        exp = "E4" if v["dataset"] == "e4" else (f"E2 {v['dataset'].upper()}" if v["experiment"] == "E2" else v["experiment"])
+        out.append(f"| {setting} | {exp} | {len(v['pairs'])} | {_fnm(v['pairs'])} | {_fnm(rrows)} | "
+                   f"{vlabel} ({v['machine']['commit']}) | {rlabel} ({r['machine']['commit']}) |")
+    return out + [""]
+
+
+def speed_section(bench: Path, labelling: Path | None) -> list[str]:
+    """The cost tables of ``scripts/bench_speed.py`` (this checkout against a baseline, one run)."""
+    d = json.loads(bench.read_text())
+    m = d["machine"]
+    base = next((k for k in d if k.startswith("baseline ")), None)
+    out = ["## Cost", "", f"From `{_rel(bench)}` (`python scripts/bench_speed.py{' --baseline ' + base.split()[1] if base else ''}`, "
+           f"commit {m['commit']}, {m['cores']} cores, torch {m['torch']}, {d['when']}): each code version in a fresh process, "
+           "template cached, data simplified to 3,000 vertices, default settings, each pair matched once."
+           + (f" Same labels as the baseline: {sum(d['same_labels_as_baseline'])} of {len(d['same_labels_as_baseline'])} pairs."
+              if "same_labels_as_baseline" in d else ""), "",
+           "| pair | match | clean + simplify | data geodesics | WKS | LBP (rounds + polish) | handedness | dense |"
+           + (" baseline match |" if base else "") + (" pyFM |" if d.get("pyfm") else ""),
+           "| --- | --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if base else "") + (" --- |" if d.get("pyfm") else "")]
+    for i, r in enumerate(d["current"].get("default", [])):
+        t = r["timings"]
+        row = (f"| {d['pairs'][i]} | {r['match_s']:.1f} s | {t['prepare']:.1f} s | {t['geodesics']:.1f} s | {t.get('descriptor', 0):.2f} s "
+               f"| {t['lbp']:.2f} s | {t['orientation']:.2f} s | {t['dense']:.2f} s |")
+        if base:
+            row += f" {d[base]['default'][i]['match_s']:.1f} s |"
+        if d.get("pyfm"):
+            row += f" {d['pyfm'][i]['pyfm_s']:.1f} s |"
+        out.append(row)
+    fast = d["current"].get("fast", [])
+    if fast:
+        out += ["", "Fast mode (`geodesic_backend=\"dijkstra\"`), the same pairs: "
+                + ", ".join(f"{r['match_s']:.1f} s" for r in fast) + "."]
+    out += ["", f"`pgse demo` in a fresh process, template built: {d['current']['demo_wall_s']:.1f} s"
+            + (f" ({base}: {d[base]['demo_wall_s']:.1f} s)." if base else ".")]
+    sw = d.get("sweep", {})
+    if sw:
+        out += ["", f"One round-1 LBP sweep at K = {sw['K']}, L = {sw['L']}, {sw['threads']} threads: native {sw['native_sweep_s']:.4f} s, "
+                f"eager {sw['eager_sweep_s']:.4f} s"
+                + (f"; the ceiling, every message of a sweep as one fused max-plus expression under torch.compile (no schedule), "
+                   f"{sw['ceiling_sweep_s']:.4f} s: native / ceiling {sw['native_over_ceiling']:.2f}." if "ceiling_sweep_s" in sw else ".")]
+    out.append("")
+    if labelling is not None and labelling.exists():
+        b = json.loads(labelling.read_text())
+        mm = b["machine"]
+        out += [f"Labelling throughput (`python scripts/bench_labelling.py --meshes {b['meshes']}`, `{_rel(labelling)}`, commit {mm['commit']}, "
+                f"{mm['cores']} cores): {b['input']}, template {b['template_vertices']} vertices cached, `label_dataset` "
+                "(the code of `pgse label`):", "", "| workers | meshes | wall time | meshes per hour | mean time per mesh in a worker |",
+                "| --- | --- | --- | --- | --- |"]
+        for r in b["runs"]:
+            out.append(f"| {r['workers']} | {r['done']} | {r['wall_s']:.0f} s | {r['meshes_per_hour']:.0f} | {r['mean_time_per_mesh_s']:.1f} s |")
+        out.append("")
+    return out
+
+
+def summary_table(runs: list[tuple[dict, str, str]]) -> list[str]:
+    """One compact row per experiment (for the README): flip allowed / no flip / mirrored, and
+    the published systems on the same pairs where the experiment has them."""
+    out = ["| experiment | pairs | PGSE flip allowed | PGSE no flip | mirrored | points < 0.05 | BIM | GMDS |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for d, _, _ in runs:
+        rows = [r for r in d["pairs"] if "feature_flip_allowed" in r]
+        if not rows:
+            continue
+        name = {"E2": f"E2 {d['dataset'].upper()}", "E4": "E4 (SCAPE template, TOSCA michael)",
+                "E6": "E6 (TOSCA michael0 template, SCAPE)"}.get(d["experiment"], d["experiment"])
+        pooled = np.concatenate([r["errors_flip_allowed"] for r in rows])
+        pub = {k: np.mean([r["published"][k] for r in rows]) if all(k in r.get("published", {}) for r in rows) else None
+               for k in ("BlendedMap", "BronsteinGMDS")}
+        fmt = lambda v: f"{v:.4f}" if v is not None else "-"  # noqa: E731
+        out.append(f"| {name} | {len(rows)} | {np.mean([r['feature_flip_allowed']['mean'] for r in rows]):.4f} | "
+                   f"{np.mean([r['feature_no_flip']['mean'] for r in rows]):.4f} | {sum(bool(r['flipped']) for r in rows)} | "
+                   f"{np.mean(pooled < 0.05):.1%} | {fmt(pub['BlendedMap'])} | {fmt(pub['BronsteinGMDS'])} |")
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+")
     ap.add_argument("--out", default="BENCHMARKS.md")
     ap.add_argument("--keep-from", default="## Geodesic backends", help="keep the existing file's sections from this heading on")
-    ap.add_argument("--cost", default=str(ROOT / "results" / "bench_matcher.json"))
+    ap.add_argument("--cost", default="", help="a bench_matcher.py JSON for the cost section (older format)")
+    ap.add_argument("--speed", default=str(ROOT / "results" / "bench_speed.json"), help="a bench_speed.py JSON for the cost section")
     ap.add_argument("--labelling", default=str(ROOT / "results" / "bench_labelling.json"))
     ap.add_argument("--note", action="append", default=[], help="FILE=TEXT: a line printed under that file's table")
+    ap.add_argument("--summary", action="store_true", help="print the README's compact accuracy table and stop")
+    ap.add_argument("--ablation", action="append", default=[], help="SETTING=VARIANT_SPEC|REFERENCE_SPEC: a row of the ablation table")
     args = ap.parse_args(argv)
     out = Path(args.out)
     tail = ""
@@ -362,6 +472,9 @@ def main(argv=None):
     lines = ["# Benchmarks", "", "Generated by `scripts/report.py` from the results JSON named above each table; "
              "protocol: `../shared/benchmarks/PROTOCOL.md`.", ""]
     runs = [load_run(spec) for spec in args.results]
+    if args.summary:
+        print("\n".join(summary_table(runs)))
+        return
     notes = dict(n.split("=", 1) for n in args.note)
     for spec, (d, label, _) in zip(args.results, runs):
         exp = d["experiment"]
@@ -373,10 +486,17 @@ def main(argv=None):
             lines += variant_table(d, label, "data_vertices", "### E3: resolution of the data mesh (model at its working resolution)" + _run_tag(d), "data vertices")
         elif exp == "E5":
             lines += variant_table(d, label, "holes", "### E5: missing data (3 holes cut into the data mesh)" + _run_tag(d), "area removed")
+        elif exp == "E7":
+            lines += variant_table(d, label, "variant", "### E7: SCAPE mesh000 as the template, TOSCA michael as the data, "
+                                   "by data resolution and with holes" + _run_tag(d), "data")
         else:
             lines += e2_table(d, label)
+    if args.ablation:
+        lines += ablation_table(args.ablation)
     lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]
-    if Path(args.cost).exists():
+    if args.speed and Path(args.speed).exists():
+        lines += speed_section(Path(args.speed), Path(args.labelling))
+    elif args.cost and Path(args.cost).exists():
         lines += cost_section(Path(args.cost), Path(args.labelling))
     out.write_text("\n".join(lines) + "\n" + (("\n" + tail) if tail else ""))
     print(f"wrote {args.out}")

@@ -32,3 +32,33 @@ def test_pooling_joins_and_replaces(tmp_path):
     other.write_text(Path(b).read_text().replace('"k": 1', '"k": 2'))
     with pytest.raises(SystemExit, match="other settings"):
         report.load_run(f"{a}~{other}")
+
+
+def _full(path, pairs, commit, dataset="scape", experiment="E2"):
+    """A run whose rows carry what the tables read: per-pair means, point errors, flips, published."""
+    rows = [{"source": s, "target": t, "feature_flip_allowed": {"mean": fa}, "feature_no_flip": {"mean": nf},
+             "errors_flip_allowed": [fa, fa], "flipped": nf > fa, "published": {"BlendedMap": 0.05, "BronsteinGMDS": 0.1}}
+            for s, t, fa, nf in pairs]
+    path.write_text(json.dumps({"experiment": experiment, "dataset": dataset, "settings": {"k": 1}, "when": commit,
+                                "machine": {"commit": commit, "cores": 2}, "total_s": 1.0, "pairs": rows}))
+    return str(path)
+
+
+def test_ablation_compares_on_the_variants_pairs(tmp_path):
+    ref = _full(tmp_path / "ref.json", [("a", "b", 0.02, 0.02), ("c", "d", 0.04, 0.04), ("e", "f", 0.5, 0.5)], "r1")
+    var = _full(tmp_path / "var.json", [("a", "b", 0.03, 0.03), ("c", "d", 0.05, 0.45)], "v1")
+    lines = report.ablation_table([f"turn search off={var}|{ref}"])
+    row = [x for x in lines if x.startswith("| turn search off")][0]
+    # the reference restricted to the variant's two pairs: (0.02 + 0.04) / 2, not the 3-pair mean
+    assert "| 2 | 0.0400 / 0.2400 / 1 | 0.0300 / 0.0300 / 0 |" in row and "(v1)" in row and "(r1)" in row
+    short = _full(tmp_path / "short.json", [("a", "b", 0.02, 0.02)], "r2")
+    with pytest.raises(SystemExit, match="1 of the variant's 2 pairs"):
+        report.ablation_table([f"x={var}|{short}"])
+
+
+def test_summary_row_per_experiment(tmp_path):
+    e2 = _full(tmp_path / "e2.json", [("a", "b", 0.02, 0.02), ("c", "d", 0.04, 0.08)], "c1")
+    e4 = _full(tmp_path / "e4.json", [("m", "s", 0.03, 0.03)], "c1", dataset="e4", experiment="E4")
+    lines = report.summary_table([report.load_run(e2), report.load_run(e4)])
+    assert lines[2] == "| E2 SCAPE | 2 | 0.0300 | 0.0500 | 1 | 100.0% | 0.0500 | 0.1000 |"
+    assert lines[3].startswith("| E4 (SCAPE template, TOSCA michael) | 1 | 0.0300 | 0.0300 | 0 |")
