@@ -50,16 +50,15 @@ def vertex_gradients(v: np.ndarray, f: np.ndarray, F: np.ndarray) -> np.ndarray:
     return out / weight[:, None, None]
 
 
-def pseudo_scalars(mesh, smooth: float):
-    """``(N, len(CHANNELS))`` sine of the angle from grad f_i to grad f_j about the normal, and the prepared mesh."""
-    p = prepare_mesh(mesh, 2000)
-    W = wave_kernel_signature(p.vertices, p.faces).astype(np.float64)
-    G = vertex_gradients(p.vertices, p.faces, W)
-    n = vertex_normals(p.vertices, p.faces)
+def pseudo_scalar_fields(v: np.ndarray, f: np.ndarray, W: np.ndarray, smooth: float = 0.0) -> np.ndarray:
+    """``(N, len(CHANNELS))``: for each channel pair (i, j) of ``W (N, E)``, the sine of the angle from
+    grad W_i to grad W_j about the outward normal (flips sign under a mirror)."""
+    G = vertex_gradients(v, f, W)
+    n = vertex_normals(v, f)
     G = G - np.einsum("nd,ndc->nc", n, G)[:, None, :] * n[:, :, None]  # tangential part
     solve = None
     if smooth > 0:
-        lap, mass = cotangent_laplacian(p.vertices, p.faces)
+        lap, mass = cotangent_laplacian(v, f)
         mass = mass / mass.diagonal().sum()
         solve = splu((mass + smooth * lap).tocsc())
     out = []
@@ -67,7 +66,14 @@ def pseudo_scalars(mesh, smooth: float):
         s = np.einsum("nd,nd->n", n, np.cross(G[:, :, i], G[:, :, j]))
         s /= np.linalg.norm(G[:, :, i], axis=1) * np.linalg.norm(G[:, :, j], axis=1) + 1e-12
         out.append(solve.solve(mass @ s) if solve is not None else s)
-    return np.stack(out, 1), p
+    return np.stack(out, 1)
+
+
+def pseudo_scalars(mesh, smooth: float):
+    """:func:`pseudo_scalar_fields` on ``mesh`` simplified to 2,000 vertices, and the prepared mesh."""
+    p = prepare_mesh(mesh, 2000)
+    W = wave_kernel_signature(p.vertices, p.faces).astype(np.float64)
+    return pseudo_scalar_fields(p.vertices, p.faces, W, smooth), p
 
 
 def main() -> int:
