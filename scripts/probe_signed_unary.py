@@ -5,7 +5,7 @@
 
 E4 pairs (TOSCA michael as the data, SCAPE mesh000 as the template, 2,000 working vertices, the
 protocol's other settings). The term, added to every unary: ``-weight * mean_c (s_X(x)_c - s_Z(k)_c)^2``
-over the channel pairs of ``probe_signed_wks.CHANNELS`` (s in [-1, 1]). Weight 0 is today's
+over the channel pairs of ``probe_signed_wks.CHANNELS`` or ``--channels`` (s in [-1, 1]). Weight 0 is today's
 default (a check: its rows must equal the protocol run's). Reports per pair the orientation
 score of LBP's first answer (``info["orientation_first"]``: under 0.7 the orientation search runs),
 the final score, the feature-point error (flip allowed / no flip) and the match time. A subclass
@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from probe_signed_wks import CHANNELS, pseudo_scalar_fields  # noqa: E402
+import probe_signed_wks  # noqa: E402
+from probe_signed_wks import pseudo_scalar_fields  # noqa: E402
 
 from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
 from pgse_torch.descriptors import wave_kernel_signature  # noqa: E402
@@ -66,7 +67,7 @@ class SignedMatcher(PGSEMatcher):
         if self.signed_weight <= 0 or wz is None:
             return super()._unary(idx, gz, wz)
         wx = self._model_descriptor()[idx]
-        E = wx.shape[-1] - len(CHANNELS)
+        E = wx.shape[-1] - len(probe_signed_wks.CHANNELS)
         un = unary_log_potential(self.signature[idx], gz, self.sigma_k)
         un = un + descriptor_log_potential(wx[..., :E], wz[..., :E], self.sigma_d, self.descriptor_cap)
         d2 = ((wx[..., E:] - wz[..., None, E:]) ** 2).mean(-1)
@@ -78,8 +79,11 @@ def main(argv=None) -> int:
     ap.add_argument("--weights", default="0,2,5")
     ap.add_argument("--pairs", default="michael2,michael5,michael6,michael8,michael13")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
+    ap.add_argument("--channels", default="", help="WKS channel pairs, e.g. 0:2,0:4 (default: probe_signed_wks.CHANNELS)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    if args.channels:
+        probe_signed_wks.CHANNELS = [tuple(int(c) for c in x.split(":")) for x in args.channels.split(",")]
     X = load_mesh(SHARED / "scape" / "mesh000.off")
     Xp = prepare_mesh(X)
     solver = GeodesicSolver(Xp.vertices, Xp.faces, name="mesh000")
@@ -96,7 +100,7 @@ def main(argv=None) -> int:
             r = matcher(load_mesh(SHARED / "tosca" / f"{src}.off"))
             dt = time.perf_counter() - t
             fe = feature_point_errors(solver, Xp.to_working[r.dense[pid_s]], Xp.to_working[pid_t], sym, area)
-            row = {"weight": w, "source": src, "orientation_first": r.info["orientation_first"], "orientation": r.orientation,
+            row = {"weight": w, "channels": probe_signed_wks.CHANNELS, "source": src, "orientation_first": r.info["orientation_first"], "orientation": r.orientation,
                    "searched": r.info["orientation_searched"], "flip_allowed": float(fe.errors.mean()),
                    "no_flip": float(fe.direct.mean()), "mirrored": fe.flipped, "match_s": dt}
             rows.append(row)
