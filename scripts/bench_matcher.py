@@ -52,14 +52,19 @@ def pair():
     return m, bend(d, rz), "synthetic hand"
 
 
-def lbp_sweep_time(K, L, kernel, budget="1GB", reps=3):
-    g = torch.Generator().manual_seed(0)
+def random_lbp_problem(K, L, seed=0):
+    """A round-1 LBP problem of the matcher's shape: ``unary (1, K, L)``, symmetric ``a, b (1, K, K)``, ``D (L, L)``."""
+    g = torch.Generator().manual_seed(seed)
     unary = torch.randn(1, K, L, generator=g)
     a = -torch.rand(1, K, K, generator=g) * 50
     b = torch.rand(1, K, K, generator=g) * 10
     a, b = 0.5 * (a + a.transpose(1, 2)), 0.5 * (b + b.transpose(1, 2))
     D = torch.rand(L, L, generator=g)
-    D = 0.5 * (D + D.T)
+    return unary, a, b, 0.5 * (D + D.T)
+
+
+def lbp_sweep_time(K, L, kernel, budget="1GB", reps=3):
+    unary, a, b, D = random_lbp_problem(K, L)
     max_product_lbp(unary, a, b, D, max_iter=1, kernel=kernel, max_memory=budget)  # warm-up / compile
     t = time.perf_counter()
     for _ in range(reps):

@@ -95,15 +95,13 @@ def demo_wall(root: Path, env=None) -> float:
 def sweep_times(K: int = 100, L: int = 150, reps: int = 5) -> dict:
     import torch
 
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench_matcher import random_lbp_problem
+
     from pgse_torch.lbp import max_product_lbp
 
-    g = torch.Generator().manual_seed(0)
-    unary = torch.randn(1, K, L, generator=g)
-    a = -torch.rand(1, K, K, generator=g) * 50
-    b = torch.rand(1, K, K, generator=g) * 10
-    a, b = 0.5 * (a + a.transpose(1, 2)), 0.5 * (b + b.transpose(1, 2))
-    D = torch.rand(L, L, generator=g)
-    D = 0.5 * (D + D.T)
+    unary, a, b, D = random_lbp_problem(K, L)
+    g = torch.Generator().manual_seed(1)
     out = {"K": K, "L": L, "threads": torch.get_num_threads()}
 
     def best(fn):

@@ -312,6 +312,21 @@ def _rel(p: Path) -> str:
         return p.as_posix()
 
 
+def labelling_table(labelling: Path | None) -> list[str]:
+    """The throughput table of ``scripts/bench_labelling.py`` (empty where the file is absent)."""
+    if labelling is None or not labelling.exists():
+        return []
+    b = json.loads(labelling.read_text())
+    mm = b["machine"]
+    out = [f"Labelling throughput (`python scripts/bench_labelling.py --meshes {b['meshes']}`, `{_rel(labelling)}`, commit {mm['commit']}, "
+           f"{mm['cores']} cores): {b['input']}, template {b['template_vertices']} vertices cached, `label_dataset` "
+           "(the code of `pgse label`):", "", "| workers | meshes | wall time | meshes per hour | mean time per mesh in a worker |",
+           "| --- | --- | --- | --- | --- |"]
+    for r in b["runs"]:
+        out.append(f"| {r['workers']} | {r['done']} | {r['wall_s']:.0f} s | {r['meshes_per_hour']:.0f} | {r['mean_time_per_mesh_s']:.1f} s |")
+    return out + [""]
+
+
 def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     d = json.loads(bench.read_text())
     m = d["machine"]
@@ -339,17 +354,7 @@ def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     for r in d["data_prep"]:
         out.append(f"| {r['target_vertices']} | {r['prepare_s']:.1f} s | {r['geodesics_s']:.1f} s |")
     out.append("")
-    if labelling is not None and labelling.exists():
-        b = json.loads(labelling.read_text())
-        mm = b["machine"]
-        out += [f"Labelling throughput (`python scripts/bench_labelling.py`, `{_rel(labelling)}`, commit {mm['commit']}, "
-                f"{mm['cores']} cores): {b['meshes']} {b['input']}, template {b['template_vertices']} vertices cached, `label_dataset` "
-                "(the code of `pgse label`):", "", "| workers | meshes | wall time | meshes per hour | mean time per mesh in a worker |",
-                "| --- | --- | --- | --- | --- |"]
-        for r in b["runs"]:
-            out.append(f"| {r['workers']} | {r['done']} | {r['wall_s']:.0f} s | {r['meshes_per_hour']:.0f} | {r['mean_time_per_mesh_s']:.1f} s |")
-        out.append("")
-    return out
+    return out + labelling_table(labelling)
 
 
 def _fnm(rows) -> str:
@@ -418,17 +423,7 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
                 + (f"; the ceiling, every message of a sweep as one fused max-plus expression under torch.compile (no schedule), "
                    f"{sw['ceiling_sweep_s']:.4f} s: native / ceiling {sw['native_over_ceiling']:.2f}." if "ceiling_sweep_s" in sw else ".")]
     out.append("")
-    if labelling is not None and labelling.exists():
-        b = json.loads(labelling.read_text())
-        mm = b["machine"]
-        out += [f"Labelling throughput (`python scripts/bench_labelling.py --meshes {b['meshes']}`, `{_rel(labelling)}`, commit {mm['commit']}, "
-                f"{mm['cores']} cores): {b['input']}, template {b['template_vertices']} vertices cached, `label_dataset` "
-                "(the code of `pgse label`):", "", "| workers | meshes | wall time | meshes per hour | mean time per mesh in a worker |",
-                "| --- | --- | --- | --- | --- |"]
-        for r in b["runs"]:
-            out.append(f"| {r['workers']} | {r['done']} | {r['wall_s']:.0f} s | {r['meshes_per_hour']:.0f} | {r['mean_time_per_mesh_s']:.1f} s |")
-        out.append("")
-    return out
+    return out + labelling_table(labelling)
 
 
 def summary_table(runs: list[tuple[dict, str, str]]) -> list[str]:
