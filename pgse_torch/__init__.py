@@ -2,14 +2,18 @@
 
 from .errors import MeshError, PGSEError, ResourceError, ShapeError
 from .lbp import max_product_lbp
-from .matcher import DataPrep, MatchResult, PGSEMatcher, match
+from .markers import DataPrep
+from .matcher import PGSEMatcher, match
 from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh, simplify_mesh
+from .result import MatchResult
+from .settings import MatcherSettings
 
 __version__ = "0.1.0"
 
 __all__ = [
     "DataPrep",
     "MatchResult",
+    "MatcherSettings",
     "Mesh",
     "MeshError",
     "PGSEError",

@@ -92,7 +92,8 @@ def _summary(result, template_s: float, total_s: float) -> str:
 def _cmd_match(args) -> int:
     import numpy as np
 
-    from .matcher import PGSEMatcher, as_mesh
+    from .matcher import PGSEMatcher
+    from .mesh import as_mesh
 
     t0 = time.perf_counter()
     kw = _matcher_kwargs(args)
@@ -165,7 +166,7 @@ def _cmd_render(args) -> int:
     import numpy as np
 
     from .errors import PGSEError
-    from .matcher import as_mesh
+    from .mesh import as_mesh
     from .viz import export_colored, render_pair
 
     model, data = as_mesh(args.model), as_mesh(args.data)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["dense_labels"]
+__all__ = ["dense_labels", "solution_labels"]
 
 
 def dense_labels(fields: torch.Tensor, model_rows: torch.Tensor, tau: float = 0.15, confidence_scale: float = 0.02,
@@ -52,3 +52,9 @@ def dense_labels(fields: torch.Tensor, model_rows: torch.Tensor, tau: float = 0.
         r2 = best.values.clamp(min=0)
         conf[s:s + chunk] = torch.exp(-r2 / (2 * confidence_scale**2)).to(torch.float32)
     return labels, conf
+
+
+def solution_labels(fields: torch.Tensor, geodesics: torch.Tensor, v: torch.Tensor, tau: float = 0.15):
+    """The dense map of a solution: :func:`dense_labels` with the model rows of the matched
+    vertices ``v (K,)`` (working ids) taken from the model's ``geodesics (N_X, N_X)``."""
+    return dense_labels(fields, geodesics[v], tau=tau)

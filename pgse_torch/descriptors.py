@@ -32,7 +32,7 @@ __all__ = ["cotangent_laplacian", "laplacian_eigenpairs", "wave_kernel_signature
 
 
 def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray):
-    """``(W, M)``: the positive semi-definite cotangent stiffness matrix and the lumped mass (diagonal)."""
+    """``(W, A)``: the positive semi-definite cotangent stiffness matrix and the lumped mass (diagonal)."""
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
     n = len(v)
@@ -48,19 +48,19 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray):
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     off = sparse.coo_matrix((-vals, (rows, cols)), shape=(n, n)).tocsr()
     W = off - sparse.diags(np.asarray(off.sum(axis=1)).ravel())
-    M = sparse.diags(vertex_areas(v, f))
-    return W.tocsr(), M.tocsr()
+    A = sparse.diags(vertex_areas(v, f))
+    return W.tocsr(), A.tocsr()
 
 
 def laplacian_eigenpairs(vertices: np.ndarray, faces: np.ndarray, num_eigen: int = 100, name: str = "<mesh>"):
-    """Smallest ``num_eigen`` eigenpairs of ``W phi = lambda M phi`` (eigenvectors M-orthonormal)."""
-    W, M = cotangent_laplacian(vertices, faces)
+    """Smallest ``num_eigen`` eigenpairs of ``W phi = lambda A phi`` (eigenvectors A-orthonormal)."""
+    W, A = cotangent_laplacian(vertices, faces)
     n = W.shape[0]
     k = min(num_eigen, n - 2)
     if k < 2:
         raise MeshError(name, f"too few vertices ({n}) for a Laplacian spectrum")
     try:
-        lam, phi = splinalg.eigsh(W, k=k, M=M, sigma=-1e-8, which="LM")
+        lam, phi = splinalg.eigsh(W, k=k, M=A, sigma=-1e-8, which="LM")
     except (RuntimeError, splinalg.ArpackError) as exc:  # singular factor: degenerate mesh
         raise MeshError(name, f"Laplacian eigenproblem failed ({exc})") from exc
     order = np.argsort(lam)

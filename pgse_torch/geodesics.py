@@ -74,6 +74,11 @@ class GeodesicSolver:
             g = sparse.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(self.n, self.n)).tocsr()
             self._graph = g.maximum(g.T).tocsr()
 
+    @property
+    def edge_graph(self):
+        """``(N, N)`` CSR matrix of edge lengths (the "dijkstra" backend's graph)."""
+        return self._graph
+
     def distances(self, source: int) -> np.ndarray:
         """``(N,) float64`` geodesic distance from vertex ``source`` to every vertex."""
         source = int(source)

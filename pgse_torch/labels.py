@@ -28,10 +28,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import matcher as _matcher
 from .errors import PGSEError
-from .matcher import MatchResult, PGSEMatcher, as_mesh
-from .mesh import Mesh, load_mesh
+from .matcher import PGSEMatcher
+from .mesh import Mesh, as_mesh, load_mesh
+from .result import MatchResult
+from .template_cache import label_key
 
 logger = logging.getLogger(__name__)
 
@@ -90,15 +91,8 @@ def read_vts(path) -> np.ndarray:
     return np.loadtxt(path, dtype=np.int64, ndmin=1) - 1
 
 
-def template_key(matcher: PGSEMatcher) -> str:
-    """Hash of the template tensors, the settings that change labels and the algorithm's version
-    (:data:`pgse_torch.matcher.ALGORITHM_VERSION`)."""
-    h = hashlib.sha1(f"algorithm {_matcher.ALGORITHM_VERSION}\n".encode())
-    for name in ("geodesics", "samples", "model_index", "model_faces"):
-        h.update(getattr(matcher, name).numpy().tobytes())
-    settings = {k: v for k, v in matcher.settings().items() if k not in ("max_memory", "kernel")}
-    h.update(json.dumps(settings, sort_keys=True, default=str).encode())
-    return h.hexdigest()
+#: the label cache's key of a matcher (:func:`pgse_torch.template_cache.label_key`)
+template_key = label_key
 
 
 class CorrespondenceLabeller:
@@ -315,25 +309,9 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
     for stale in out_dir.rglob(".*.tmp*"):
         if stale.is_file():
             stale.unlink()
-    template_path = out_dir / "template.pt"
-    if isinstance(template, PGSEMatcher):
-        matcher = template
-    elif isinstance(template, (str, os.PathLike)) and str(template).endswith(".pt"):
-        matcher = PGSEMatcher.load(template)
-    else:
-        matcher = PGSEMatcher.from_mesh(template, progress=progress, **(matcher_kwargs or {}))
-    if not template_path.exists() or template_key(PGSEMatcher.load(template_path)) != template_key(matcher):
-        matcher.save(template_path)
-    srcs = _list_inputs(inputs)
-    root = Path(inputs) if Path(inputs).is_dir() else None
+    template_path = _saved_template(template, out_dir / "template.pt", progress, matcher_kwargs)
+    todo, records = _plan(inputs, out_dir)
     manifest = out_dir / manifest_name
-    todo, records = [], []
-    for s in srcs:
-        o = _output_for(s, root, out_dir)
-        if o.exists():
-            records.append({"input": str(s), "output": str(o), "status": "skipped"})
-        else:
-            todo.append((str(s), str(o)))
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -355,22 +333,11 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
 
         if backend == "ray":
             _run_ray(todo, vts, template_path, workers, ray_address, record)
-        elif workers <= 1:
-            _init_label_worker(str(template_path), torch.get_num_threads())
-            for s, o in todo:
-                record(_label_one(s, o, vts))
         else:
-            import multiprocessing as mp
-
-            threads = max(1, (os.cpu_count() or 1) // workers)
-            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_label_worker,
-                                     initargs=(str(template_path), threads)) as pool:
-                futures = [pool.submit(_label_one, s, o, vts) for s, o in todo]
-                for fut in as_completed(futures):
-                    record(fut.result())
+            _run_local(todo, vts, template_path, workers, record)
     if bar is not None:
         bar.close()
-    summary = {
+    return {
         "done": sum(r["status"] == "done" for r in records),
         "skipped": sum(r["status"] == "skipped" for r in records),
         "failed": sum(r["status"] == "failed" for r in records),
@@ -378,4 +345,49 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
         "time_s": time.perf_counter() - t0,
         "manifest": str(manifest),
     }
-    return summary
+
+
+def _saved_template(template, template_path: Path, progress: bool, matcher_kwargs) -> Path:
+    """The matcher of ``template`` (a matcher, a saved ``.pt`` or a mesh), saved at ``template_path``
+    for the workers (rewritten only if its label key changed)."""
+    if isinstance(template, PGSEMatcher):
+        matcher = template
+    elif isinstance(template, (str, os.PathLike)) and str(template).endswith(".pt"):
+        matcher = PGSEMatcher.load(template)
+    else:
+        matcher = PGSEMatcher.from_mesh(template, progress=progress, **(matcher_kwargs or {}))
+    if not template_path.exists() or template_key(PGSEMatcher.load(template_path)) != template_key(matcher):
+        matcher.save(template_path)
+    return template_path
+
+
+def _plan(inputs, out_dir: Path):
+    """``(todo [(input, output)], records of the inputs whose output exists: skipped)``."""
+    srcs = _list_inputs(inputs)
+    root = Path(inputs) if Path(inputs).is_dir() else None
+    todo, records = [], []
+    for s in srcs:
+        o = _output_for(s, root, out_dir)
+        if o.exists():
+            records.append({"input": str(s), "output": str(o), "status": "skipped"})
+        else:
+            todo.append((str(s), str(o)))
+    return todo, records
+
+
+def _run_local(todo, vts: bool, template_path: Path, workers: int, record) -> None:
+    """Label ``todo`` in this process (one worker) or in ``workers`` spawned processes, each with
+    its share of the cores as torch threads."""
+    if workers <= 1:
+        _init_label_worker(str(template_path), torch.get_num_threads())
+        for s, o in todo:
+            record(_label_one(s, o, vts))
+        return
+    import multiprocessing as mp
+
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_label_worker,
+                             initargs=(str(template_path), threads)) as pool:
+        futures = [pool.submit(_label_one, s, o, vts) for s, o in todo]
+        for fut in as_completed(futures):
+            record(fut.result())

@@ -200,109 +200,129 @@ def max_product_lbp(
         max_iter: iteration (sweep) cap.
         patience: also stop once the best decoding has not improved for this many sweeps.
         max_memory: budget for the step's working memory ("512MB", bytes, ...).
-        kernel: "auto", "compiled" or "eager".
+        kernel: "auto", "native", "compiled" or "eager".
 
     Raises:
         ResourceError: the messages alone exceed ``max_memory``.
     """
-    if unary.dim() != 3:
-        raise ShapeError(f"unary must be (B, K, L), got {tuple(unary.shape)}")
-    B, K, L = unary.shape
-    if a.shape != (B, K, K) or b.shape != (B, K, K):
-        raise ShapeError(f"a and b must be (B, K, K) = {(B, K, K)}, got {tuple(a.shape)} and {tuple(b.shape)}")
-    if schedule not in ("sequential", "synchronous"):
-        raise ValueError(f"schedule must be 'sequential' or 'synchronous', got {schedule!r}")
-    if not 0.0 <= damping < 1.0:
-        raise ValueError(f"damping must lie in [0, 1), got {damping}")
-    kernel = resolve_kernel(kernel, schedule)
-    dtype = unary.dtype
-    if kernel == "native" and dtype != torch.float32:
-        kernel = "eager"  # the native sweep is float32 only
-    use_native = kernel == "native"
-    budget = parse_memory(max_memory)
-    if domains is None:
-        if dist.shape != (L, L):
-            raise ShapeError(f"dist must be (L, L) = {(L, L)} without domains, got {tuple(dist.shape)}")
-        dist = dist.to(dtype).contiguous()
-    else:
-        if domains.shape != (B, K, L):
-            raise ShapeError(f"domains must be (B, K, L) = {(B, K, L)}, got {tuple(domains.shape)}")
-        n_x = dist.shape[0]
-        flat_dist = dist.to(dtype).reshape(-1)
-    if state_mask is None:
-        state_mask = torch.ones(B, K, L, dtype=torch.bool)
-    unary = torch.where(state_mask, unary, torch.full_like(unary, NEG))
+    problem = _Problem(unary, a, b, dist, domains, state_mask, damping, max_memory, kernel, schedule)
+    # the native sweep's threads do the parallel work: torch's own (OpenMP) threads, which spin
+    # between the small per-sweep operations, would take their cores; restored after
+    torch_threads = torch.get_num_threads()
+    if problem.use_native and torch_threads > 1:
+        torch.set_num_threads(1)
+    try:
+        return problem.run(max_iter, tol, patience, torch_threads)
+    finally:
+        torch.set_num_threads(torch_threads)
 
-    esize = torch.finfo(dtype).bits // 8
-    msg_bytes = B * K * K * L * esize
-    # messages (+ the synchronous schedule's next messages), beliefs, unary, coefficients
-    fixed = (2 if schedule == "synchronous" else 1) * msg_bytes + 3 * B * K * L * esize + 2 * B * K * K * esize
-    per_row = 5 * L * esize  # cavity, new message, old, update, mask (per receiver row of a sender)
-    per_row += L * L * esize  # the eager kernel's (C, L, L) temporary (counted for compiled too: fallback)
-    blocks = None
-    if use_native:  # the native sweep has no temporaries but two rows per thread
-        per_row = 2 * L * esize
-    if domains is not None:
-        # round-2 distance blocks, gathered once for all sweeps (the native sweep keeps each
-        # unordered pair once and transposes in a per-thread buffer)
-        block_bytes = B * (K * (K - 1) // 2 if use_native else K * K) * L * L * esize
-        if fixed + block_bytes + K * (per_row + L * L * esize) <= budget:
-            fixed += block_bytes
-            if use_native:
-                blocks = torch.from_numpy(_sweep.gather_blocks(flat_dist.reshape(n_x, n_x).contiguous().numpy(),
-                                                               domains.to(torch.int64).contiguous().numpy()))
-            else:
-                blocks = _gather_blocks(flat_dist.reshape(n_x, n_x), domains)
-        elif not use_native:
-            per_row += L * L * (esize + 8)  # gathered distances and their linear index, per chunk
-    if fixed + per_row > budget:
-        raise ResourceError(
-            f"LBP messages for B={B}, K={K}, L={L} need {(fixed + per_row) / 2**20:.0f} MiB, over the budget of "
-            f"{budget / 2**20:.0f} MiB: raise max_memory, or use fewer markers, samples or meshes per batch"
-        )
-    chunk = int(max(1, min((budget - fixed) // per_row, B * K)))
-    work_bytes = int(fixed + chunk * per_row)
 
-    messages = torch.zeros(B, K, K, L, dtype=dtype)
-    iterations = torch.zeros(B, dtype=torch.int64)
-    converged = torch.zeros(B, dtype=torch.bool)
-    residual = torch.full((B,), float("inf"), dtype=dtype)
-    active = torch.ones(B, dtype=torch.bool)
-    offdiag = ~torch.eye(K, dtype=torch.bool)
+class _Problem:
+    """One :func:`max_product_lbp` call: the checked inputs, the memory plan, the messages."""
 
-    padded = not bool(state_mask.all())
+    def __init__(self, unary, a, b, dist, domains, state_mask, damping, max_memory, kernel, schedule):
+        if unary.dim() != 3:
+            raise ShapeError(f"unary must be (B, K, L), got {tuple(unary.shape)}")
+        B, K, L = self.shape = unary.shape
+        if a.shape != (B, K, K) or b.shape != (B, K, K):
+            raise ShapeError(f"a and b must be (B, K, K) = {(B, K, K)}, got {tuple(a.shape)} and {tuple(b.shape)}")
+        if schedule not in ("sequential", "synchronous"):
+            raise ValueError(f"schedule must be 'sequential' or 'synchronous', got {schedule!r}")
+        if not 0.0 <= damping < 1.0:
+            raise ValueError(f"damping must lie in [0, 1), got {damping}")
+        kernel = resolve_kernel(kernel, schedule)
+        self.dtype = dtype = unary.dtype
+        if kernel == "native" and dtype != torch.float32:
+            kernel = "eager"  # the native sweep is float32 only
+        self.kernel, self.schedule, self.damping = kernel, schedule, damping
+        self.use_native = kernel == "native"
+        self.a, self.b, self.domains = a, b, domains
+        if domains is None:
+            if dist.shape != (L, L):
+                raise ShapeError(f"dist must be (L, L) = {(L, L)} without domains, got {tuple(dist.shape)}")
+            self.dist = dist.to(dtype).contiguous()
+        else:
+            if domains.shape != (B, K, L):
+                raise ShapeError(f"domains must be (B, K, L) = {(B, K, L)}, got {tuple(domains.shape)}")
+            self.n_x = dist.shape[0]
+            self.flat_dist = dist.to(dtype).reshape(-1)
+        if state_mask is None:
+            state_mask = torch.ones(B, K, L, dtype=torch.bool)
+        self.state_mask = state_mask
+        self.unary = torch.where(state_mask, unary, torch.full_like(unary, NEG))
+        self.padded = not bool(state_mask.all())
+        self.offdiag = ~torch.eye(K, dtype=torch.bool)
+        self._plan(parse_memory(max_memory))
+        self.messages = torch.zeros(B, K, K, L, dtype=dtype)
 
-    def sender_messages(beliefs, act, k):
+    def _plan(self, budget: int) -> None:
+        """Chunk size and round-2 distance blocks within ``budget`` bytes (or a ResourceError)."""
+        B, K, L = self.shape
+        esize = torch.finfo(self.dtype).bits // 8
+        msg_bytes = B * K * K * L * esize
+        # messages (+ the synchronous schedule's next messages), beliefs, unary, coefficients
+        fixed = (2 if self.schedule == "synchronous" else 1) * msg_bytes + 3 * B * K * L * esize + 2 * B * K * K * esize
+        per_row = 5 * L * esize  # cavity, new message, old, update, mask (per receiver row of a sender)
+        per_row += L * L * esize  # the eager kernel's (C, L, L) temporary (counted for compiled too: fallback)
+        self.blocks = None
+        if self.use_native:  # the native sweep has no temporaries but two rows per thread
+            per_row = 2 * L * esize
+        if self.domains is not None:
+            # round-2 distance blocks, gathered once for all sweeps (the native sweep keeps each
+            # unordered pair once and transposes in a per-thread buffer)
+            block_bytes = B * (K * (K - 1) // 2 if self.use_native else K * K) * L * L * esize
+            if fixed + block_bytes + K * (per_row + L * L * esize) <= budget:
+                fixed += block_bytes
+                square = self.flat_dist.reshape(self.n_x, self.n_x)
+                if self.use_native:
+                    self.blocks = torch.from_numpy(_sweep.gather_blocks(square.contiguous().numpy(),
+                                                                        self.domains.to(torch.int64).contiguous().numpy()))
+                else:
+                    self.blocks = _gather_blocks(square, self.domains)
+            elif not self.use_native:
+                per_row += L * L * (esize + 8)  # gathered distances and their linear index, per chunk
+        if fixed + per_row > budget:
+            raise ResourceError(
+                f"LBP messages for B={B}, K={K}, L={L} need {(fixed + per_row) / 2**20:.0f} MiB, over the budget of "
+                f"{budget / 2**20:.0f} MiB: raise max_memory, or use fewer markers, samples or meshes per batch"
+            )
+        self.chunk = int(max(1, min((budget - fixed) // per_row, B * K)))
+        self.work_bytes = int(fixed + self.chunk * per_row)
+
+    def _distances(self, k: int, act, all_active: bool, s: int, e: int, dk):
+        """The distances a chunk of receiver rows ``s:e`` of sender ``k`` reads."""
+        if self.domains is None:
+            return self.dist
+        if self.blocks is not None:
+            return dk[s:e]
+        K = self.shape[1]
+        rows = torch.arange(s, e)
+        cb, cl = act[rows // K], rows % K
+        lin = self.domains[cb, k][:, :, None] * self.n_x + self.domains[cb, cl][:, None, :]
+        return self.flat_dist[lin]
+
+    def sender_messages(self, beliefs, act, k):
         """Normalized messages from marker k to every marker of meshes ``act``: ``(len(act), K, L)``.
 
         The row l = k is zero (no self-message). Rows are computed in chunks of ``chunk``.
         With all meshes active, slices stand in for the index gathers (same values, fewer copies).
         """
+        B, K, L = self.shape
         A = len(act)
         all_active = A == B
+        pick = (lambda t: t[:, k]) if all_active else (lambda t: t[act, k])
         if all_active:
-            cav = (beliefs[:, k][:, None, :] - messages[:, :, k]).reshape(A * K, L)
+            cav = (beliefs[:, k][:, None, :] - self.messages[:, :, k]).reshape(A * K, L)
         else:
-            cav = (beliefs[act, k][:, None, :] - messages[act, :, k]).reshape(A * K, L)
-        ak = (a[:, k] if all_active else a[act, k]).reshape(A * K)
-        bk = (b[:, k] if all_active else b[act, k]).reshape(A * K)
-        valid = (state_mask if all_active else state_mask[act]).reshape(A * K, L)
-        if blocks is not None:
-            dk = (blocks[:, k] if all_active else blocks[act, k]).reshape(A * K, L, L)
-        new = None if chunk >= A * K else torch.empty(A * K, L, dtype=dtype)
-        for s in range(0, A * K, chunk):
-            e = min(s + chunk, A * K)
-            if domains is None:
-                d = dist
-            elif blocks is not None:
-                d = dk[s:e]
-            else:
-                rows = torch.arange(s, e)
-                cb, cl = act[rows // K], rows % K
-                lin = domains[cb, k][:, :, None] * n_x + domains[cb, cl][:, None, :]
-                d = flat_dist[lin]
-            out = _run_kernel(kernel, cav[s:e], ak[s:e], bk[s:e], d)
-            if padded:
+            cav = (beliefs[act, k][:, None, :] - self.messages[act, :, k]).reshape(A * K, L)
+        ak, bk = pick(self.a).reshape(A * K), pick(self.b).reshape(A * K)
+        valid = (self.state_mask if all_active else self.state_mask[act]).reshape(A * K, L)
+        dk = pick(self.blocks).reshape(A * K, L, L) if self.blocks is not None else None
+        new = None if self.chunk >= A * K else torch.empty(A * K, L, dtype=self.dtype)
+        for s in range(0, A * K, self.chunk):
+            e = min(s + self.chunk, A * K)
+            out = _run_kernel(self.kernel, cav[s:e], ak[s:e], bk[s:e], self._distances(k, act, all_active, s, e, dk))
+            if self.padded:
                 v = valid[s:e]
                 out = torch.where(v, out, NEG)
                 out = out - out.amax(dim=1, keepdim=True)
@@ -317,93 +337,119 @@ def max_product_lbp(
         new[:, k] = 0.0
         return new
 
-    def _score(bs, labels):
+    def score(self, bs, labels):
         """CRF log-score (up to a constant) of ``labels (len(bs), K)`` for meshes ``bs``."""
-        un = unary[bs].gather(2, labels[..., None])[..., 0].sum(1)
-        if domains is None:
-            d = dist[labels[:, :, None], labels[:, None, :]]
+        un = self.unary[bs].gather(2, labels[..., None])[..., 0].sum(1)
+        if self.domains is None:
+            d = self.dist[labels[:, :, None], labels[:, None, :]]
         else:
-            v = domains[bs].gather(2, labels[..., None])[..., 0]
-            d = flat_dist[v[:, :, None] * n_x + v[:, None, :]]
-        pw = ((a[bs] * d + b[bs]) * d).masked_fill(~offdiag, 0.0).sum((1, 2)) * 0.5
+            v = self.domains[bs].gather(2, labels[..., None])[..., 0]
+            d = self.flat_dist[v[:, :, None] * self.n_x + v[:, None, :]]
+        pw = ((self.a[bs] * d + self.b[bs]) * d).masked_fill(~self.offdiag, 0.0).sum((1, 2)) * 0.5
         return un.double() + pw.double()
 
-    best_score = torch.full((B,), -float("inf"), dtype=torch.float64)
-    best_labels = torch.zeros(B, K, dtype=torch.int64)
-    best_beliefs = torch.zeros(B, K, L, dtype=dtype)
-    stable = torch.zeros(B, dtype=torch.int64)
+    def sweep_synchronous(self, beliefs, act):
+        """All messages from the previous beliefs; returns ``(beliefs, residual per active mesh)``."""
+        K = self.shape[1]
+        nxt = torch.stack([self.sender_messages(beliefs, act, k) for k in range(K)], dim=1)  # (A, K, K, L)
+        old = self.messages[act]
+        damping = self.damping
+        upd = damping * old + (1.0 - damping) * nxt if damping > 0 else nxt
+        res = (upd - old).abs().amax(dim=(1, 2, 3))
+        self.messages[act] = upd
+        return self.unary + self.messages.sum(dim=1), res
 
-    if use_native:
-        np_msg = messages.numpy()
-        np_a, np_b = a.to(dtype).contiguous().numpy(), b.to(dtype).contiguous().numpy()
-        np_dist = (dist if domains is None else flat_dist.reshape(n_x, n_x)).contiguous().numpy()
-        np_dom = None if domains is None else domains.to(torch.int64).contiguous().numpy()
-        np_blocks = None if blocks is None else blocks.numpy()
-        np_mask = state_mask.contiguous().numpy() if padded else None
-        threads = torch.get_num_threads()
-    beliefs = unary + messages.sum(dim=1)  # (B, K, L): sum over senders
-    # the native sweep's threads do the parallel work: torch's own (OpenMP) threads, which spin
-    # between the small per-sweep operations, would take their cores; restored after
-    torch_threads = torch.get_num_threads()
-    if use_native and torch_threads > 1:
-        torch.set_num_threads(1)
-    try:
+    def sweep_sequential(self, beliefs, act):
+        """One sender at a time, its receivers' beliefs updated at once (in place); returns the residuals."""
+        B, K, _ = self.shape
+        res = torch.zeros(len(act), dtype=self.dtype)
+        all_active = len(act) == B
+        damping = self.damping
+        for k in range(K):
+            new = self.sender_messages(beliefs, act, k)
+            old = self.messages[:, k] if all_active else self.messages[act, k]
+            upd = damping * old + (1.0 - damping) * new if damping > 0 else new
+            delta = upd - old
+            if all_active:
+                self.messages[:, k] = upd
+                beliefs += delta
+            else:
+                self.messages[act, k] = upd
+                beliefs[act] += delta
+            res = torch.maximum(res, delta.abs().amax(dim=(1, 2)))
+        return res
+
+    def native_arrays(self, threads: int) -> dict:
+        """The numpy views the native sweep reads and writes (the messages in place)."""
+        dist = self.dist if self.domains is None else self.flat_dist.reshape(self.n_x, self.n_x)
+        return dict(msg=self.messages.numpy(), a=self.a.to(self.dtype).contiguous().numpy(),
+                    b=self.b.to(self.dtype).contiguous().numpy(), dist=dist.contiguous().numpy(),
+                    dom=None if self.domains is None else self.domains.to(torch.int64).contiguous().numpy(),
+                    blocks=None if self.blocks is None else self.blocks.numpy(),
+                    mask=self.state_mask.contiguous().numpy() if self.padded else None, threads=threads)
+
+    def sweep_native(self, beliefs, act, arrays: dict):
+        """The sequential schedule in one native call (bit-identical, see ``_sweep``); returns the residuals."""
+        res = np.zeros(len(act), dtype=np.float32)
+        _sweep.sequential_sweep(arrays["msg"], beliefs.numpy(), arrays["a"], arrays["b"], arrays["dist"], arrays["dom"],
+                                arrays["mask"], self.damping, act.numpy().astype(np.int64), res, arrays["threads"],
+                                arrays["blocks"])
+        return torch.from_numpy(res)
+
+    def run(self, max_iter: int, tol: float, patience: int, threads: int) -> LBPResult:
+        """Sweeps until each mesh converges, stalls for ``patience`` sweeps, or ``max_iter``."""
+        B, K, L = self.shape
+        iterations = torch.zeros(B, dtype=torch.int64)
+        converged = torch.zeros(B, dtype=torch.bool)
+        residual = torch.full((B,), float("inf"), dtype=self.dtype)
+        active = torch.ones(B, dtype=torch.bool)
+        best = _Best(B, K, L, self.dtype)
+        arrays = self.native_arrays(threads) if self.use_native else None
+        beliefs = self.unary + self.messages.sum(dim=1)  # (B, K, L): sum over senders
         for it in range(max_iter):
             act = torch.nonzero(active).reshape(-1)
             if len(act) == 0:
                 break
-            res = torch.zeros(len(act), dtype=dtype)
-            if schedule == "synchronous":
-                nxt = torch.stack([sender_messages(beliefs, act, k) for k in range(K)], dim=1)  # (A, K, K, L)
-                old = messages[act]
-                upd = damping * old + (1.0 - damping) * nxt if damping > 0 else nxt
-                res = (upd - old).abs().amax(dim=(1, 2, 3))
-                messages[act] = upd
-                beliefs = unary + messages.sum(dim=1)
-            elif use_native:
-                # the same sequential schedule, one native call per sweep (bit-identical, see _sweep)
+            if self.schedule == "synchronous":
+                beliefs, res = self.sweep_synchronous(beliefs, act)
+            elif self.use_native:
                 beliefs = beliefs.contiguous()
-                np_res = np.zeros(len(act), dtype=np.float32)
-                _sweep.sequential_sweep(np_msg, beliefs.numpy(), np_a, np_b, np_dist, np_dom, np_mask, damping,
-                                        act.numpy().astype(np.int64), np_res, threads, np_blocks)
-                res = torch.from_numpy(np_res)
+                res = self.sweep_native(beliefs, act, arrays)
             else:
-                # sequential: one sender at a time, its receivers' beliefs updated at once
-                all_active = len(act) == B
-                for k in range(K):
-                    new = sender_messages(beliefs, act, k)
-                    old = messages[:, k] if all_active else messages[act, k]
-                    upd = damping * old + (1.0 - damping) * new if damping > 0 else new
-                    delta = upd - old
-                    if all_active:
-                        messages[:, k] = upd
-                        beliefs += delta
-                    else:
-                        messages[act, k] = upd
-                        beliefs[act] += delta
-                    res = torch.maximum(res, delta.abs().amax(dim=(1, 2)))
+                res = self.sweep_sequential(beliefs, act)
             residual[act] = res
             iterations[act] += 1
             dec = beliefs[act].argmax(dim=2)
-            sc = _score(act, dec)
-            better = sc > best_score[act]
-            upd_b = act[better]
-            best_score[upd_b] = sc[better]
-            best_labels[upd_b] = dec[better]
-            best_beliefs[upd_b] = beliefs[upd_b]
-            # sweeps since the best decoding last improved (oscillating LBP stops here)
-            stable[act] = torch.where(better, torch.zeros_like(stable[act]), stable[act] + 1)
-            done = act[(res < tol) | (stable[act] >= patience)]
+            stable = best.update(act, dec, self.score(act, dec), beliefs)
+            done = act[(res < tol) | (stable >= patience)]
             converged[act[res < tol]] = True
             active[done] = False
             logger.debug("LBP sweep %d: residual %s", it + 1, residual.tolist())
-    finally:
-        torch.set_num_threads(torch_threads)
+        mask = self.state_mask
+        last = torch.where(mask, self.unary + self.messages.sum(dim=1), torch.full_like(self.unary, NEG))
+        beliefs = torch.where(mask, best.beliefs, torch.full_like(best.beliefs, NEG))
+        return LBPResult(beliefs=beliefs, last_beliefs=last, labels=best.labels, score=best.score, iterations=iterations,
+                         converged=converged, residual=residual, chunk_size=self.chunk, work_bytes=self.work_bytes)
 
-    last = torch.where(state_mask, unary + messages.sum(dim=1), torch.full_like(unary, NEG))
-    beliefs = torch.where(state_mask, best_beliefs, torch.full_like(best_beliefs, NEG))
-    return LBPResult(beliefs=beliefs, last_beliefs=last, labels=best_labels, score=best_score, iterations=iterations,
-                     converged=converged, residual=residual, chunk_size=chunk, work_bytes=work_bytes)
+
+class _Best:
+    """The best-scoring decoding of each mesh so far (the anytime answer), and sweeps since it improved."""
+
+    def __init__(self, B: int, K: int, L: int, dtype):
+        self.score = torch.full((B,), -float("inf"), dtype=torch.float64)
+        self.labels = torch.zeros(B, K, dtype=torch.int64)
+        self.beliefs = torch.zeros(B, K, L, dtype=dtype)
+        self.stable = torch.zeros(B, dtype=torch.int64)
+
+    def update(self, act, dec, sc, beliefs):
+        """Keep decodings ``dec`` of meshes ``act`` that score better; returns their sweeps without improvement."""
+        better = sc > self.score[act]
+        upd = act[better]
+        self.score[upd] = sc[better]
+        self.labels[upd] = dec[better]
+        self.beliefs[upd] = beliefs[upd]
+        self.stable[act] = torch.where(better, torch.zeros_like(self.stable[act]), self.stable[act] + 1)
+        return self.stable[act]
 
 
 # --------------------------------------------------------------------------- references (tests)

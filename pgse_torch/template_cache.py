@@ -1,4 +1,4 @@
-"""Where templates are cached on disk, and under which key.
+"""Where templates (and labels) are cached on disk, and under which keys.
 
 Building a template (all-pairs exact geodesics, samples, symmetry) costs about a minute at
 3,000 vertices; matching against a cached one costs seconds. ``pgse match`` and ``pgse label``
@@ -9,18 +9,32 @@ A cache entry is a matcher's ``state_dict`` (tensors only; settings are the call
 named by the SHA-1 of the template mesh's content and of every setting that changes the
 tensors (:func:`template_path`). Entries are written atomically, so concurrent writers
 (labelling workers) cannot leave a torn file; an unreadable entry is rebuilt.
+
+The labels of a data mesh (:class:`pgse_torch.labels.CorrespondenceLabeller`) are cached under
+:func:`label_key`: the template's tensors, the settings that change labels, and
+:data:`ALGORITHM_VERSION`.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+import logging
 import os
 from pathlib import Path
 
-__all__ = ["CACHE_VERSION", "CACHE_ENV", "default_cache_dir", "template_path"]
+import torch
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir", "template_path", "read_state",
+           "write_state", "label_key"]
 
 #: bump when anything that changes cached template tensors changes
 CACHE_VERSION = 1
+#: raised whenever a change of the algorithm changes the labels of the same mesh with the same
+#: settings, so labels cached by an older version are not reused (:func:`label_key`)
+ALGORITHM_VERSION = 3
 #: environment variable that overrides :func:`default_cache_dir`
 CACHE_ENV = "PGSE_CACHE_DIR"
 
@@ -41,3 +55,36 @@ def template_path(cache_dir, content_hash: str, num_model_samples: int, model_ta
     h = hashlib.sha1(content_hash.encode())
     h.update(repr((CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype))).encode())
     return Path(os.fspath(cache_dir)) / f"template-{h.hexdigest()[:20]}.pt"
+
+
+def read_state(path) -> dict | None:
+    """The tensors of a cached template (its settings dropped: they are the caller's), or None if
+    the entry is missing or unreadable (then it is rebuilt)."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        return None
+    try:
+        logger.info("template cache hit: %s", path)
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        state.pop("_extra_state", None)
+        return state
+    except Exception as exc:  # a corrupt cache file is rebuilt, not fatal
+        logger.warning("ignoring unreadable template cache %s (%s)", path, exc)
+        return None
+
+
+def write_state(state: dict, path) -> None:
+    """Write a state dict atomically (a temporary file, then a rename)."""
+    tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def label_key(matcher) -> str:
+    """Hash of the template tensors, the settings that change labels and :data:`ALGORITHM_VERSION`."""
+    h = hashlib.sha1(f"algorithm {ALGORITHM_VERSION}\n".encode())
+    for name in ("geodesics", "samples", "model_index", "model_faces"):
+        h.update(getattr(matcher, name).numpy().tobytes())
+    settings = {k: v for k, v in matcher.settings().items() if k not in ("max_memory", "kernel")}
+    h.update(json.dumps(settings, sort_keys=True, default=str).encode())
+    return h.hexdigest()

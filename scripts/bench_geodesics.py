@@ -9,20 +9,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from benchmarks import machine
+
+from pgse_torch import load_mesh, prepare_mesh
+from pgse_torch.geodesics import GeodesicSolver
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_matcher import machine  # noqa: E402
-
-from pgse_torch import load_mesh, prepare_mesh  # noqa: E402
-from pgse_torch.geodesics import GeodesicSolver  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
 

@@ -14,21 +14,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+from benchmarks import machine
+
+from pgse_torch import PGSEMatcher, load_mesh
+from pgse_torch.labels import label_dataset
+from pgse_torch.mesh import prepare_mesh
+from pgse_torch.synthetic import bend, hand
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_matcher import machine  # noqa: E402
-
-from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
-from pgse_torch.labels import label_dataset  # noqa: E402
-from pgse_torch.mesh import prepare_mesh  # noqa: E402
-from pgse_torch.synthetic import bend, hand  # noqa: E402
 
 SHARED = ROOT.parent / "shared"
 

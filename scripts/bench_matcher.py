@@ -13,33 +13,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import resource
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-import torch
+from benchmarks import machine, random_lbp_problem, rss_mb
+
+from pgse_torch import PGSEMatcher, load_mesh
+from pgse_torch.lbp import max_product_lbp
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
-from pgse_torch.lbp import max_product_lbp  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
-
-
-def machine() -> dict:
-    return {"cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-            "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
-            "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()}
-
-
-def rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def pair():
@@ -50,17 +34,6 @@ def pair():
     m, _ = hand(0.035)
     d, rz = hand(0.033, jitter=0.3, seed=1)
     return m, bend(d, rz), "synthetic hand"
-
-
-def random_lbp_problem(K, L, seed=0):
-    """A round-1 LBP problem of the matcher's shape: ``unary (1, K, L)``, symmetric ``a, b (1, K, K)``, ``D (L, L)``."""
-    g = torch.Generator().manual_seed(seed)
-    unary = torch.randn(1, K, L, generator=g)
-    a = -torch.rand(1, K, K, generator=g) * 50
-    b = torch.rand(1, K, K, generator=g) * 10
-    a, b = 0.5 * (a + a.transpose(1, 2)), 0.5 * (b + b.transpose(1, 2))
-    D = torch.rand(L, L, generator=g)
-    return unary, a, b, 0.5 * (D + D.T)
 
 
 def lbp_sweep_time(K, L, kernel, budget="1GB", reps=3):

@@ -31,6 +31,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks import machine
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
 PAIRS = [("tosca", "cat1", "cat0"), ("tosca", "michael2", "michael0"), ("scape", "mesh010", "mesh000")]
@@ -54,18 +56,6 @@ for model_path, data_path in args["pairs"]:
                 "model_vertices": r.model_vertices.tolist()})
 print("RESULT " + json.dumps(out))
 """
-
-
-def machine() -> dict:
-    import platform
-
-    import torch
-
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True).stdout.strip())
-    return {"cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-            "torch": torch.__version__, "torch_threads": torch.get_num_threads(), "commit": commit, "dirty": dirty}
 
 
 def pair_files():
@@ -94,9 +84,7 @@ def demo_wall(root: Path, env=None) -> float:
 
 def sweep_times(K: int = 100, L: int = 150, reps: int = 5) -> dict:
     import torch
-
-    sys.path.insert(0, str(ROOT / "scripts"))
-    from bench_matcher import random_lbp_problem
+    from benchmarks import random_lbp_problem
 
     from pgse_torch.lbp import max_product_lbp
 
@@ -142,7 +130,6 @@ def pyfm_times(pairs) -> list:
         import pyFM  # noqa: F401
     except ImportError:
         return []
-    sys.path.insert(0, str(ROOT / "scripts"))
     from peer_pyfm import pyfm_dense_map
 
     from pgse_torch import load_mesh

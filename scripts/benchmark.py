@@ -21,107 +21,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+from benchmarks import SHARED, corrs, cut_holes, dense_errors, e1_pairs, machine, protocol_pairs
+
+from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
+from pgse_torch.baselines import GMDSMatcher
+from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.mesh import face_areas
+from pgse_torch.metrics import feature_point_errors, summarize, voronoi_error
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh  # noqa: E402
-from pgse_torch.baselines import GMDSMatcher  # noqa: E402
-from pgse_torch.geodesics import GeodesicSolver  # noqa: E402
-from pgse_torch.mesh import face_areas  # noqa: E402
-from pgse_torch.metrics import feature_point_errors, read_sym_info, summarize, symmetry_permutation, voronoi_error  # noqa: E402
-
-SHARED = ROOT.parent / "shared"
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_matcher import machine  # noqa: E402
-
-
-def corrs(dataset: str, name: str):
-    d = SHARED / "data" / dataset / "corrs"
-    cls = "1" if dataset == "scape" else "".join(c for c in name if c.isalpha())
-    pid = np.loadtxt(d / f"{cls}.pid", ndmin=2)[:, 0].astype(np.int64)
-    pairs, _ = read_sym_info(d / f"{cls}.sym.info")
-    return cls, pid, symmetry_permutation(len(pid), pairs)
-
-
-def dense_errors(Xp, Z, dense, area, n, to_working):
-    """Dense no-flip error at ``n`` farthest-point samples of the source (ids correspond within a class).
-
-    The samples are Euclidean farthest points (seeded); distances on the full-resolution target
-    are edge-graph Dijkstra (exact geodesics from 1,000 sources would take ~30 min per pair here;
-    the "dijkstra" backend's overestimate is reported in the README).
-    """
-    from scipy.sparse import csgraph
-
-    v = Z.vertices
-    rng = np.random.default_rng(0)
-    pick = [int(rng.integers(len(v)))]
-    d = np.linalg.norm(v - v[pick[0]], axis=1)
-    for _ in range(n - 1):
-        pick.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(v - v[pick[-1]], axis=1))
-    pick = np.asarray(pick)
-    g = GeodesicSolver(Xp.vertices, Xp.faces, "dijkstra")._graph
-    dist = csgraph.dijkstra(g, directed=False, indices=to_working[pick])
-    return dist[np.arange(len(pick)), dense[pick]] / np.sqrt(area)
-
-
-def cut_holes(Z, fraction: float, holes: int = 3, seed: int = 0):
-    """E5: ``Z`` with ``holes`` geodesic (edge-graph) disks removed, totalling ``fraction`` of its area.
-
-    Returns the cut mesh (all vertices kept, so ids still correspond; vertices left without a
-    face are dropped by cleaning) and ``(N,) bool``: the vertices that still lie on a face.
-    """
-    from scipy.sparse import csgraph
-
-    from pgse_torch.mesh import Mesh, vertex_areas
-
-    v, f = Z.vertices, Z.faces
-    va = vertex_areas(v, f)
-    pm = prepare_mesh(Z)  # cleaned (bow-ties split), so the edge graph is manifold
-    g = GeodesicSolver(pm.vertices, pm.faces, "dijkstra")._graph
-    area_w = np.bincount(pm.to_working, weights=va, minlength=len(pm.vertices))
-    rng = np.random.default_rng(seed)
-    removed = np.zeros(len(v), bool)
-    for _ in range(holes):
-        d = csgraph.dijkstra(g, directed=False, indices=pm.to_working[int(rng.integers(len(v)))])
-        order = np.argsort(d)
-        take = order[: int(np.searchsorted(np.cumsum(area_w[order]), fraction / holes * va.sum())) + 1]
-        removed |= np.isin(pm.to_working, take)
-    keep_faces = ~removed[f].any(1)
-    kept = np.zeros(len(v), bool)
-    kept[f[keep_faces].reshape(-1)] = True
-    return Mesh(v, f[keep_faces], f"{Z.name}-holes{fraction:g}"), kept
-
-
-def e1_pairs():
-    """E1: within each TOSCA class, every mesh to the class's lowest-numbered mesh."""
-    d = SHARED / "data" / "tosca"
-    by = {}
-    for f in d.glob("*.off"):
-        cls = "".join(c for c in f.stem if c.isalpha())
-        by.setdefault(cls, []).append(int(f.stem[len(cls):]))
-    return [{"source": f"{c}{i}", "target": f"{c}{min(ids)}", "algorithms": {}}
-            for c, ids in sorted(by.items()) for i in sorted(ids) if i != min(ids)]
-
-
-def protocol_pairs(dataset: str):
-    """The protocol's pairs of ``dataset`` (tosca, scape, e3, e5: the published pairs whose meshes are
-    in ../shared; e4 and e7: each TOSCA michael onto SCAPE mesh000; e6: every SCAPE mesh onto TOSCA
-    michael0, the 36 human feature points shared by both sets giving the truth) as ``(pairs, source set, target set)``,
-    each pair a dict with "source" and "target" (and the published "algorithms")."""
-    if dataset in ("e4", "e7"):
-        src_dir = SHARED / "data" / "tosca"
-        return ([{"source": f"michael{i}", "target": "mesh000", "algorithms": {}} for i in range(20)
-                 if (src_dir / f"michael{i}.off").exists()], "tosca", "scape")
-    if dataset == "e6":
-        src_dir = SHARED / "data" / "scape"
-        return ([{"source": f"mesh{i:03d}", "target": "michael0", "algorithms": {}} for i in range(71)
-                 if (src_dir / f"mesh{i:03d}.off").exists()], "scape", "tosca")
-    ds = "scape" if dataset in ("e3", "e5") else dataset
-    pub = json.loads((SHARED / "benchmarks" / f"published_bim_{ds}.json").read_text())
-    d = SHARED / "data" / ds
-    return [p for p in pub["pairs"] if (d / f"{p['source']}.off").exists() and (d / f"{p['target']}.off").exists()], ds, ds
 
 
 def main(argv=None):

@@ -4,11 +4,8 @@
 """
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from pgse_torch.cli import main  # noqa: E402
+from pgse_torch.cli import main
 
 if __name__ == "__main__":
     sys.exit(main(["label", *sys.argv[1:]]))

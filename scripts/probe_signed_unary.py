@@ -15,29 +15,44 @@ of the matcher, not a package setting: nothing here is part of the product.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import probe_signed_wks
 import torch
+from benchmarks import SHARED as SHARED_ROOT
+from probe_signed_wks import pseudo_scalar_fields
+
+from pgse_torch import PGSEMatcher, load_mesh
+from pgse_torch.descriptors import wave_kernel_signature
+from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.mesh import face_areas, prepare_mesh
+from pgse_torch.metrics import feature_point_errors, read_sym_info, symmetry_permutation
+from pgse_torch.potentials import UnaryTerms, descriptor_log_potential, unary_log_potential
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
+SHARED = SHARED_ROOT / "data"
 
-import probe_signed_wks  # noqa: E402
-from probe_signed_wks import pseudo_scalar_fields  # noqa: E402
 
-from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
-from pgse_torch.descriptors import wave_kernel_signature  # noqa: E402
-from pgse_torch.geodesics import GeodesicSolver  # noqa: E402
-from pgse_torch.mesh import face_areas, prepare_mesh  # noqa: E402
-from pgse_torch.metrics import feature_point_errors, read_sym_info, symmetry_permutation  # noqa: E402
-from pgse_torch.potentials import descriptor_log_potential, unary_log_potential  # noqa: E402
+@dataclasses.dataclass(frozen=True)
+class SignedUnary(UnaryTerms):
+    """The unary with the pseudo-scalar term: the descriptors' last ``channels`` columns are the
+    pseudo-scalars, compared by ``-weight * mean (s_X - s_Z)^2`` instead of the WKS term."""
 
-SHARED = ROOT.parent / "shared" / "data"
+    weight: float = 0.0
+    channels: int = 0
+
+    def __call__(self, idx, gz, wz):
+        wx = self.descriptor[idx]
+        E = wx.shape[-1] - self.channels
+        un = unary_log_potential(self.signature[idx], gz, self.sigma_k)
+        un = un + descriptor_log_potential(wx[..., :E], wz[..., :E], self.sigma_d, self.descriptor_cap)
+        d2 = ((wx[..., E:] - wz[..., None, E:]) ** 2).mean(-1)
+        return un - self.weight * d2
 
 
 class SignedMatcher(PGSEMatcher):
@@ -45,15 +60,16 @@ class SignedMatcher(PGSEMatcher):
 
     signed_weight = 0.0
 
-    def _model_descriptor(self):
-        base = super()._model_descriptor()
-        if self.signed_weight <= 0 or base is None:
+    def unary_terms(self):
+        base = super().unary_terms()
+        if self.signed_weight <= 0 or base.descriptor is None:
             return base
         if getattr(self, "_signed_cache", None) is None:
-            v, f = self.model_vertices.double().numpy(), self.model_faces.numpy()
-            s = pseudo_scalar_fields(v, f, base.double().numpy())
-            self._signed_cache = torch.cat([base, torch.from_numpy(s).to(base.dtype)], 1)
-        return self._signed_cache
+            tpl = self.template
+            s = pseudo_scalar_fields(tpl.vertices, tpl.faces, base.descriptor.double().numpy())
+            self._signed_cache = torch.cat([base.descriptor, torch.from_numpy(s).to(base.descriptor.dtype)], 1)
+        return SignedUnary(base.signature, self._signed_cache, base.sigma_k, base.sigma_d, base.descriptor_cap,
+                           weight=self.signed_weight, channels=len(probe_signed_wks.CHANNELS))
 
     def prepare(self, data, name=None):
         p = super().prepare(data, name)
@@ -62,16 +78,6 @@ class SignedMatcher(PGSEMatcher):
             s = pseudo_scalar_fields(pm.vertices, pm.faces, wave_kernel_signature(pm.vertices, pm.faces).astype(np.float64))
             p.wz = np.concatenate([p.wz, s[p.markers].astype(p.wz.dtype)], 1)
         return p
-
-    def _unary(self, idx, gz, wz):
-        if self.signed_weight <= 0 or wz is None:
-            return super()._unary(idx, gz, wz)
-        wx = self._model_descriptor()[idx]
-        E = wx.shape[-1] - len(probe_signed_wks.CHANNELS)
-        un = unary_log_potential(self.signature[idx], gz, self.sigma_k)
-        un = un + descriptor_log_potential(wx[..., :E], wz[..., :E], self.sigma_d, self.descriptor_cap)
-        d2 = ((wx[..., E:] - wz[..., None, E:]) ** 2).mean(-1)
-        return un - self.signed_weight * d2
 
 
 def main(argv=None) -> int:

@@ -18,14 +18,13 @@ from pathlib import Path
 import numpy as np
 from scipy.sparse.linalg import splu
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from pgse_torch import load_mesh
+from pgse_torch.descriptors import cotangent_laplacian, wave_kernel_signature
+from pgse_torch.handedness.score import vertex_normals
+from pgse_torch.mesh import prepare_mesh
+from pgse_torch.metrics import read_sym_info
 
-from pgse_torch import load_mesh  # noqa: E402
-from pgse_torch.descriptors import cotangent_laplacian, wave_kernel_signature  # noqa: E402
-from pgse_torch.mesh import prepare_mesh  # noqa: E402
-from pgse_torch.metrics import read_sym_info  # noqa: E402
-from pgse_torch.orientation import vertex_normals  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SCAPE = ROOT.parent / "shared" / "data" / "scape"
 CHANNELS = [(0, 16), (4, 24), (8, 31), (2, 12), (10, 20)]

@@ -13,12 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from pgse_torch import PGSEMatcher, load_mesh
+from pgse_torch.baselines import GMDSMatcher
+from pgse_torch.viz import render_pair, write_png
 
-from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
-from pgse_torch.baselines import GMDSMatcher  # noqa: E402
-from pgse_torch.viz import render_pair, write_png  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SHARED = ROOT.parent / "shared" / "data"
 PAIRS = [("tosca", "cat2", "cat6"), ("scape", "mesh000", "mesh037")]

@@ -54,7 +54,7 @@ def test_match_caches_the_template_by_default(tmp_path, monkeypatch, caplog):
     entries = list(cache.glob("template-*.pt"))
     assert len(entries) == 1
     stamp = entries[0].stat().st_mtime_ns
-    with caplog.at_level(logging.INFO, logger="pgse_torch.matcher"):
+    with caplog.at_level(logging.INFO, logger="pgse_torch.template_cache"):
         assert main(args + ["-o", str(tmp_path / "b.npz")]) == 0
     assert "template cache hit" in caplog.text  # the second call did not rebuild it
     assert entries[0].stat().st_mtime_ns == stamp

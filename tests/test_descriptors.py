@@ -92,15 +92,15 @@ def test_descriptor_none_is_the_papers_unary(hand_pair, hand_matcher):
     m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), descriptor="none")
     wks = hand_matcher
     prep = m.prepare(data)
-    assert prep.wz is None and m._model_descriptor() is None
+    assert prep.wz is None and m.unary_terms().descriptor is None
     idx = m.samples[None].expand(len(prep.gz), -1)
     gz = torch.from_numpy(prep.gz).float()
     from pgse_torch.potentials import unary_log_potential
-    assert torch.equal(m._unary(idx, gz, None), unary_log_potential(m.signature[idx], gz, m.sigma_k))
+    assert torch.equal(m.unary_terms()(idx, gz, None), unary_log_potential(m.signature[idx], gz, m.sigma_k))
     with pytest.raises(ValueError, match="descriptor"):
         wks.match_prepared([prep])  # a WKS matcher needs the descriptors
     pw = wks.prepare(data)
-    assert pw.wz.shape == (len(pw.markers), 32) and wks._model_descriptor().shape == (wks.num_model_vertices, 32)
+    assert pw.wz.shape == (len(pw.markers), 32) and wks.unary_terms().descriptor.shape == (wks.num_model_vertices, 32)
     res = wks(pw)
     assert res.model_vertices.shape == (len(pw.markers),)
     with pytest.raises(ValueError, match="descriptor"):
@@ -113,7 +113,13 @@ def test_descriptor_none_is_the_papers_unary(hand_pair, hand_matcher):
 
 
 def test_pick_oriented(hand_matcher):
-    pick = hand_matcher._pick_oriented  # margin 0.02, orientation_min 0.7 (defaults)
+    from pgse_torch.handedness import HandednessSettings
+    from pgse_torch.handedness.search import pick_oriented
+
+    s = HandednessSettings.from_matcher(hand_matcher.config)  # margin 0.02, orientation_min 0.7 (defaults)
+
+    def pick(crf, ori):
+        return pick_oriented(crf, ori, s)
     assert pick([100.0, 101.0, 99.5], [0.9, 0.95, 0.9]) == 1  # most probable oriented candidate
     assert pick([100.0, 101.0, 99.5], [0.2, 0.1, 0.9]) == 2  # a mirrored one never wins over an oriented one
     assert pick([100.0, 50.0], [0.2, 0.9]) == 0  # far less probable: not taken

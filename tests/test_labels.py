@@ -70,7 +70,7 @@ class MeshDS(torch.utils.data.Dataset):
 
 
 def test_cache_key_follows_the_algorithm_version(small_matcher, monkeypatch):
-    import pgse_torch.matcher as M
+    import pgse_torch.template_cache as M
     from pgse_torch.labels import template_key
 
     key = template_key(small_matcher)

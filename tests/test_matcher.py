@@ -146,7 +146,7 @@ def test_orientation_kept_on_an_asymmetric_shape(hand_pair, hand_matcher):
 
 
 def test_mirrored_solution_is_detected():
-    from pgse_torch.orientation import orientation_score, vertex_normals
+    from pgse_torch.handedness.score import orientation_score, vertex_normals
 
     model, rx = hand(0.1)
     data = bend(model, rx)
@@ -210,24 +210,23 @@ def test_old_state_dict_without_symmetry_recomputes_it(symmetric_matcher):
     assert torch.equal(empty.symmetry, m.symmetry)
 
 
-def _unary_inputs(m, prep):
-    from pgse_torch.potentials import pairwise_coefficients
+def _polish(m, prep, v1, v2, conf):
+    """The polish stage on solutions ``(n, K)`` of one data mesh (in place); returns the moves."""
+    from pgse_torch.handedness.polish import polish
 
-    dz = torch.from_numpy(prep.dz[None]).to(m.geodesics.dtype)
-    a, b = pairwise_coefficients(dz, m.sigma_ratio, m.sigma_floor)
-    gz = torch.from_numpy(prep.gz[None]).to(dz.dtype)
-    wz = None if prep.wz is None else torch.from_numpy(prep.wz[None]).to(dz.dtype)
-    return a, b, gz, wz
+    return polish(m.handedness_context(), m.crf_batch([prep]), prep, v1, v2, conf)
 
 
 def test_polish_repairs_a_half_mirrored_solution(symmetric_matcher):
     """LBP can return the palm matched right and the fingers mirrored (a seam across the shape):
     the polish step re-solves halves and thirds given the rest and must bring the consistent map back."""
+    from pgse_torch.handedness.score import solution_orientation
+
     model, rx, m = symmetric_matcher
     fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
     data = bend(fine, rz, thumb_radius=None)
     prep = m.prepare(data)
-    a, b, gz, wz = _unary_inputs(m, prep)
+    batch = m.crf_batch([prep])
     to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
     truth = ground_truth(rz, rx)[prep.prepared.index[prep.markers]]
     partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
@@ -236,33 +235,31 @@ def test_polish_repairs_a_half_mirrored_solution(symmetric_matcher):
     assert fingers.sum() >= 5
     v1, v2 = mixed[None].clone(), mixed[None].clone()
     conf = torch.zeros(1, m.num_markers)
-    w0 = None if wz is None else wz[0]
-    before = m._crf_score(mixed, a[0], b[0], gz[0], w0)
-    moves = m._polish(0, v1, v2, conf, prep, a, b, gz, wz, m._lbp_kwargs())
+    before = batch.score(mixed)
+    moves = _polish(m, prep, v1, v2, conf)[0]
     assert moves > 0
-    assert m._crf_score(v2[0], a[0], b[0], gz[0], w0) > before
+    assert batch.score(v2[0]) > before
     mi = m.model_index.numpy()
     solver = GeodesicSolver(model.vertices, model.faces)
     assert geodesic_errors(solver, mi[mixed.numpy()], truth).mean() > 3 * MEAN_BOUND  # the start is far off
     err = geodesic_errors(solver, mi[v2[0].numpy()], truth)
     assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
-    assert m._orientation(prep, v2[0]) > 0.8
+    assert solution_orientation(prep, m.template, v2[0]) > 0.8
     # off: nothing moves
     off = PGSEMatcher.from_state_dict(m.state_dict(), polish=())
     v2b = mixed[None].clone()
-    assert off._polish(0, mixed[None].clone(), v2b, conf, prep, a, b, gz, wz, off._lbp_kwargs()) == 0
+    assert _polish(off, prep, mixed[None].clone(), v2b, conf) == [0]
     assert torch.equal(v2b[0], mixed)
     with pytest.raises(ValueError, match="polish"):
         PGSEMatcher.from_state_dict(m.state_dict(), polish=(1,))
 
 
 def test_polish_of_a_batch_equals_each_alone(symmetric_matcher):
-    """The turn search polishes several solutions of one mesh as one LBP batch (_polish_rows):
-    each must end exactly as it would polished alone (LBP's meshes of a batch are independent)."""
+    """The turn search polishes several solutions of one mesh as one LBP batch: each must end
+    exactly as it would polished alone (LBP's meshes of a batch are independent)."""
     model, rx, m = symmetric_matcher
     fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
     prep = m.prepare(bend(fine, rz, thumb_radius=None))
-    a, b, gz, wz = _unary_inputs(m, prep)
     to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
     truth = ground_truth(rz, rx)[prep.prepared.index[prep.markers]]
     partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
@@ -270,12 +267,10 @@ def test_polish_of_a_batch_equals_each_alone(symmetric_matcher):
     starts = torch.stack([torch.tensor([to_work[int(p if f else t)] for t, p, f in zip(truth, partner, fingers)]),
                           torch.tensor([to_work[int(t if f else p)] for t, p, f in zip(truth, partner, fingers)]),
                           torch.tensor([to_work[int(p)] for p in partner])])
-    kw = m._lbp_kwargs()
-    w0 = None if wz is None else wz[0]
     v1, v2, conf = starts.clone(), starts.clone(), torch.zeros(len(starts), m.num_markers)
-    moves = m._polish_rows(v1, v2, conf, prep, a[0], b[0], gz[0], w0, kw)
+    moves = _polish(m, prep, v1, v2, conf)
     assert sum(moves) > 0
     for r in range(len(starts)):
         u1, u2, uc = starts[r:r + 1].clone(), starts[r:r + 1].clone(), torch.zeros(1, m.num_markers)
-        assert m._polish(0, u1, u2, uc, prep, a, b, gz, wz, kw) == moves[r]
+        assert _polish(m, prep, u1, u2, uc) == [moves[r]]
         assert torch.equal(u1[0], v1[r]) and torch.equal(u2[0], v2[r]) and torch.equal(uc[0], conf[r])

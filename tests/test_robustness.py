@@ -10,7 +10,8 @@ import pytest
 import trimesh
 
 from pgse_torch import PGSEError, PGSEMatcher
-from pgse_torch import matcher as matcher_mod
+from pgse_torch import markers as markers_mod
+from pgse_torch import template as template_mod
 from pgse_torch.cli import main
 from pgse_torch.synthetic import bend, hand
 
@@ -57,7 +58,7 @@ def case_files():
     cases["inf"] = (off_text(vi, f), "refuse", "infinite")
     cases["zero_area"] = (off_text(np.concatenate([v, v[:1] * 1.0]), np.concatenate([f, [[0, 1, len(v)]]])), "repair", "")
     cases["duplicate_faces"] = (off_text(v, np.concatenate([f, f[:10]])), "repair", "duplicate face")
-    from pgse_torch.mesh import _edges
+    from pgse_torch.mesh import unique_edges as _edges
 
     edges, _, counts = _edges(f, len(v))
     e = edges[counts == 2][0]  # an interior edge: a third face on it makes a fin
@@ -133,10 +134,10 @@ def test_cli(name, tmp_path, template_file, capsys):
 
 
 def test_too_large_is_refused_before_geodesics(monkeypatch, matcher):
-    monkeypatch.setattr(matcher_mod, "MAX_EXACT_DATA_VERTICES", 100)
+    monkeypatch.setattr(markers_mod, "MAX_EXACT_DATA_VERTICES", 100)
     m = PGSEMatcher.from_state_dict(matcher.state_dict(), target_vertices=None)
     with pytest.raises(PGSEError, match="too many for exact geodesics.*target_vertices"):
         m(good())
-    monkeypatch.setattr(matcher_mod, "MAX_TEMPLATE_VERTICES", 100)
+    monkeypatch.setattr(template_mod, "MAX_TEMPLATE_VERTICES", 100)
     with pytest.raises(PGSEError, match="model_target_vertices"):
         PGSEMatcher.from_mesh(good(), model_target_vertices=None, workers=1)

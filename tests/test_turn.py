@@ -8,9 +8,9 @@ from scipy.spatial import cKDTree
 
 from pgse_torch import PGSEMatcher
 from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.handedness.curvature import curvature_discrepancy, curvature_range, mean_curvature
 from pgse_torch.mesh import vertex_areas
 from pgse_torch.metrics import geodesic_errors
-from pgse_torch.orientation import curvature_discrepancy, curvature_range, mean_curvature
 
 MEAN_BOUND = 0.05  # as in test_matcher: about one model edge
 
@@ -110,7 +110,7 @@ def test_turn_margin_validated(hand_matcher):
 
 
 def test_turn_choice_needs_a_clearly_better_fit():
-    from pgse_torch.matcher import _turn_choice
+    from pgse_torch.handedness.turn import turn_choice as _turn_choice
     # the answer stays unless a candidate fits the curvature clearly better
     assert _turn_choice(1.0, {}, 0.05) is None
     assert _turn_choice(1.0, {3: 0.97}, 0.05) is None
@@ -123,7 +123,7 @@ def test_turn_choice_needs_a_clearly_better_fit():
 
 
 def test_mirror_exit_needs_a_rival_it_beats():
-    from pgse_torch.matcher import _mirror_exit
+    from pgse_torch.handedness.turn import mirror_exit as _mirror_exit
     basin = {1: "T", 2: "T", 3: "turn", 4: "turn"}
 
     def apart(s, t):
@@ -141,7 +141,7 @@ def test_mirror_exit_needs_a_rival_it_beats():
 def test_flip_restart_mask_keeps_markers_in_the_annulus():
     import torch
 
-    from pgse_torch.matcher import _flip_restart_mask
+    from pgse_torch.handedness.turn import flip_restart_mask as _flip_restart_mask
     d = torch.tensor([[0.00, 0.03, 0.10, 0.30],   # the anchor: held at state 3, whatever d says
                       [0.01, 0.06, 0.20, 0.50],   # keeps 0.06 and 0.20 (inside 0.05..0.22)
                       [0.30, 0.40, 0.02, 0.50],   # nothing in the annulus: only the nearest goes

@@ -39,8 +39,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ..dense import dense_labels
-
 __all__ = ["GMDSResult", "gmds_embed", "GMDSMatcher", "triangle_neighbours"]
 
 
@@ -91,19 +89,19 @@ def vertex_faces(faces: np.ndarray, num_vertices: int | None = None) -> np.ndarr
     return vf
 
 
-def _quad(M, r, u):
-    return np.einsum("...a,...ab,...b->...", u, M, u) - 2 * np.einsum("...a,...a->...", r, u)
+def _quad(Q, r, u):
+    return np.einsum("...a,...ab,...b->...", u, Q, u) - 2 * np.einsum("...a,...a->...", r, u)
 
 
-def _solve_points(M, r):
-    """Minimize u^T M u - 2 r^T u over the triangle (sum u = 1, u >= 0), batched over points.
+def _solve_points(Q, r):
+    """Minimize u^T Q u - 2 r^T u over the triangle (sum u = 1, u >= 0), batched over points.
 
     Returns the constrained minimizer and, per point, the corner whose coordinate the
     unconstrained (plane) minimizer wants negative and that ends at 0 (-1 if inside).
     """
-    K = len(M)
+    K = len(Q)
     A = np.zeros((K, 4, 4))
-    A[:, :3, :3] = 2 * M + 1e-9 * np.eye(3)
+    A[:, :3, :3] = 2 * Q + 1e-9 * np.eye(3)
     A[:, :3, 3] = 1
     A[:, 3, :3] = 1
     rhs = np.zeros((K, 4))
@@ -115,7 +113,7 @@ def _solve_points(M, r):
     exit_corner = -np.ones(K, np.int64)
     out = ~inside
     if out.any():
-        Mo, ro = M[out], r[out]
+        Qo, ro = Q[out], r[out]
         cands, vals = [], []
         for a in range(3):  # edge opposite corner a: u_a = 0, u_p = s, u_q = 1 - s
             p, q = (a + 1) % 3, (a + 2) % 3
@@ -124,12 +122,12 @@ def _solve_points(M, r):
             eq = np.zeros(3)
             eq[q] = 1
             d = ep - eq  # u = eq + s d
-            qa = np.einsum("a,kab,b->k", d, Mo, d)
-            qb = 2 * np.einsum("a,kab,b->k", d, Mo, eq) - 2 * ro @ d
+            qa = np.einsum("a,kab,b->k", d, Qo, d)
+            qb = 2 * np.einsum("a,kab,b->k", d, Qo, eq) - 2 * ro @ d
             s = np.clip(np.where(qa > 1e-15, -qb / (2 * np.maximum(qa, 1e-15)), 0.0), 0, 1)
             u = eq[None] + s[:, None] * d[None]
             cands.append(u)
-            vals.append(_quad(Mo, ro, u))
+            vals.append(_quad(Qo, ro, u))
         vals = np.stack(vals, 1)
         pick = vals.argmin(1)
         best[out] = np.stack(cands, 1)[np.arange(out.sum()), pick]
@@ -166,45 +164,18 @@ def gmds_embed(G: torch.Tensor, faces: np.ndarray, dz: np.ndarray, init_vertices
     t = vertex_face[np.asarray(init_vertices)]
     u = (f[t] == np.asarray(init_vertices)[:, None]).astype(np.float64)
     offdiag = ~np.eye(K, dtype=bool)
-
-    def terms(t, u):
-        vt = torch.from_numpy(f[t].reshape(-1))
-        blk = Gd[vt][:, vt].numpy().reshape(K, 3, K, 3)
-        c = np.einsum("iajb,jb->iaj", blk, u)  # (K, 3, K): d_ij = u_i . c[i, :, j]
-        d = np.einsum("ia,iaj->ij", u, c)
-        return c, d
-
-    def stress(d):
-        return float(((d - D) ** 2)[np.triu_indices(K, 1)].sum())
-
-    c, d = terms(t, u)
-    s_best = stress(d)
+    c, d = _terms(Gd, f, t, u)
+    s_best = _stress(d, D)
     best = (t.copy(), u.copy())
     sweeps = stale = 0
     for sweeps in range(1, max_sweeps + 1):
         cw = c * offdiag[:, None, :]
-        M = np.einsum("iaj,ibj->iab", cw, cw)
+        Q = np.einsum("iaj,ibj->iab", cw, cw)
         r = np.einsum("iaj,ij->ia", cw, D)
-        u_new, exit_corner = _solve_points(M, r)
-        stay = exit_corner < 0
-        t_new = t.copy()
-        u_next = u.copy()
-        u_next[stay] = (1 - damping) * u_new[stay] + damping * u[stay]
-        cross = np.nonzero(~stay)[0]
-        for i in cross:
-            a = exit_corner[i]
-            g = nb[t[i], a]
-            if g < 0:  # a boundary edge: stay on it
-                u_next[i] = u_new[i]
-                continue
-            w = dict(zip(f[t[i]].tolist(), u_new[i].tolist()))
-            t_new[i] = g
-            u_next[i] = np.array([w.get(v, 0.0) for v in f[g]])
-            u_next[i] /= u_next[i].sum()
-        t, u = t_new, np.clip(u_next, 0, None)
-        u /= u.sum(1, keepdims=True)
-        c, d = terms(t, u)
-        s = stress(d)
+        u_new, exit_corner = _solve_points(Q, r)
+        t, u = _move(f, nb, t, u, u_new, exit_corner, damping)
+        c, d = _terms(Gd, f, t, u)
+        s = _stress(d, D)
         if s < s_best - tol * max(s_best, 1e-12):
             s_best = s
             best = (t.copy(), u.copy())
@@ -214,6 +185,43 @@ def gmds_embed(G: torch.Tensor, faces: np.ndarray, dz: np.ndarray, init_vertices
             if stale >= patience:
                 break
     return best[0], best[1], s_best, sweeps
+
+
+def _terms(Gd: torch.Tensor, f: np.ndarray, t: np.ndarray, u: np.ndarray):
+    """``c (K, 3, K)`` with ``d_ij = u_i . c[i, :, j]``, and the distances ``d (K, K)`` of points ``(t, u)``."""
+    K = len(t)
+    vt = torch.from_numpy(f[t].reshape(-1))
+    blk = Gd[vt][:, vt].numpy().reshape(K, 3, K, 3)
+    c = np.einsum("iajb,jb->iaj", blk, u)
+    d = np.einsum("ia,iaj->ij", u, c)
+    return c, d
+
+
+def _stress(d: np.ndarray, D: np.ndarray) -> float:
+    return float(((d - D) ** 2)[np.triu_indices(len(D), 1)].sum())
+
+
+def _move(f, nb, t, u, u_new, exit_corner, damping: float):
+    """The points' next triangles and barycentric coordinates: a point whose optimum lies in its
+    triangle moves there (damped); one whose optimum leaves it crosses into the neighbour across
+    the exit edge (or stays on a boundary edge)."""
+    stay = exit_corner < 0
+    t_new = t.copy()
+    u_next = u.copy()
+    u_next[stay] = (1 - damping) * u_new[stay] + damping * u[stay]
+    for i in np.nonzero(~stay)[0]:
+        a = exit_corner[i]
+        g = nb[t[i], a]
+        if g < 0:  # a boundary edge: stay on it
+            u_next[i] = u_new[i]
+            continue
+        w = dict(zip(f[t[i]].tolist(), u_new[i].tolist()))
+        t_new[i] = g
+        u_next[i] = np.array([w.get(v, 0.0) for v in f[g]])
+        u_next[i] /= u_next[i].sum()
+    u = np.clip(u_next, 0, None)
+    u /= u.sum(1, keepdims=True)
+    return t_new, u
 
 
 class GMDSMatcher:
@@ -264,7 +272,9 @@ class GMDSMatcher:
                           start_stress=[float(x) for x in stresses], sweeps=int(sweeps))
 
     def __call__(self, data):
-        from ..matcher import DataPrep, MatchResult
+        from ..handedness.score import solution_orientation
+        from ..markers import DataPrep
+        from ..result import dense_on_original, make_result
 
         m = self.matcher
         prep = data if isinstance(data, DataPrep) else m.prepare(data)
@@ -272,16 +282,11 @@ class GMDSMatcher:
         emb = self.embed(prep)
         t1 = time.perf_counter()
         v = torch.from_numpy(emb.vertices)
-        lab, dconf = dense_labels(torch.from_numpy(prep.fields), m.geodesics[v], tau=m.dense_tau)
-        to_w = prep.prepared.to_working
-        mi = m.model_index.numpy()
+        dense = dense_on_original(prep, m.geodesics, m.model_index.numpy(), v, m.dense_tau)
         info = {"data_vertices": prep.prepared.num_original, "K": len(emb.vertices),
                 "gmds": {"stress": emb.stress, "start": emb.start, "start_stress": emb.start_stress, "sweeps": emb.sweeps,
                          "collapsed_markers": int(len(emb.vertices) - len(np.unique(emb.vertices)))},
                 "repairs": list(prep.prepared.repairs)}
-        timings = dict(prep.timings)
-        timings["gmds"] = t1 - t0
-        return MatchResult(markers=prep.prepared.index[prep.markers].astype(np.int64), model_vertices=mi[emb.vertices],
-                           confidence=np.ones(len(emb.vertices), np.float32), round1_model_vertices=mi[emb.vertices],
-                           info=info, timings=timings, name=prep.name, dense=mi[lab.numpy()[to_w]].astype(np.int64),
-                           dense_confidence=dconf.numpy()[to_w], orientation=m._orientation(prep, v))
+        timings = {**prep.timings, "gmds": t1 - t0}
+        return make_result(prep, m.model_index.numpy(), emb.vertices, emb.vertices, np.ones(len(emb.vertices), np.float32),
+                           solution_orientation(prep, m.template, v), info, timings, dense)

@@ -1,0 +1,39 @@
+"""Handedness: keep the map from being mirrored or turned (the stage after the rounds).
+
+Geodesics and the WKS are intrinsic, so the CRF cannot tell a solution from its mirror image
+(left/right swapped) or from the turn (front/back and left/right swapped). This stage scores
+each solution's orientation (:mod:`.score`), searches alternatives for a mirrored one
+(:mod:`.search`, with :mod:`.polish`), looks for the turn and judges it by curvature
+(:mod:`.turn`, :mod:`.curvature`), and can find a template's own symmetry (:mod:`.symmetry`).
+Every threshold is in :class:`~.settings.HandednessSettings`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..potentials import CRFBatch
+from ..rounds import Solution
+from .context import Context
+from .score import solution_orientation
+from .search import orientation_search
+from .settings import HandednessSettings
+from .turn import turn_search
+
+__all__ = ["Context", "HandednessSettings", "decide"]
+
+
+def decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list) -> tuple[np.ndarray, list[dict]]:
+    """The handedness stage for a batch: changes ``sol`` in place where a search finds a better
+    oriented answer; returns each mesh's final orientation score and its info entries."""
+    B = len(preps)
+    scores = np.array([solution_orientation(p, ctx.template, sol.v2[i]) for i, p in enumerate(preps)])
+    first = scores.copy()
+    searched, flipped, anchored = orientation_search(ctx, sol, batch, preps, scores)
+    turn = [{} for _ in range(B)]
+    if ctx.settings.turn_search:
+        for i in range(B):
+            turn[i] = turn_search(ctx, sol, i, preps[i], batch, scores, anchored.get(i))
+    infos = [{"orientation_first": float(first[i]), "orientation_searched": bool(searched[i]),
+              "orientation_flipped": bool(flipped[i]), **turn[i]} for i in range(B)]
+    return scores, infos

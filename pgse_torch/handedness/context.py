@@ -1,0 +1,29 @@
+"""What every handedness step works with: the template, the rounds that solve its CRF, the settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import torch
+
+from .settings import HandednessSettings
+
+if TYPE_CHECKING:
+    from ..rounds import Rounds
+    from ..template import Template
+
+__all__ = ["Context"]
+
+
+@dataclass(frozen=True)
+class Context:
+    """template: the model side; rounds: LBP's two rounds on it; settings: the thresholds;
+    symmetry: ``(N_X,) int64`` the template's left/right self-map (empty if none);
+    dense_tau: the dense map's width (the curvature judge maps solutions densely)."""
+
+    template: Template
+    rounds: Rounds
+    settings: HandednessSettings
+    symmetry: torch.Tensor
+    dense_tau: float = 0.15

@@ -1,0 +1,75 @@
+"""Every threshold of the handedness stage, named once.
+
+The first block comes from the matcher's settings (:class:`~pgse_torch.settings.MatcherSettings`,
+part of the label-cache key); the rest are fixed. Distances are normalized geodesics (the
+model's largest geodesic distance is 1); curvature times are in unit-area units. A value marked
+"(tuned: ...)" was chosen on those benchmark pairs, so figures on them are not held out for it;
+E5-E7 (scripts/run_untuned.sh) were not used to choose anything.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["HandednessSettings"]
+
+
+@dataclass(frozen=True)
+class HandednessSettings:
+    #: "search", "symmetry" or "report" (MatcherSettings.orientation)
+    mode: str = "search"
+    #: a solution scoring at least this keeps the orientation (tuned: E2, where true answers score 0.7-0.95)
+    orientation_min: float = 0.7
+    #: an alternative may be this much (relative CRF log-score) less probable than the first solution
+    orientation_margin: float = 0.02
+    #: anchored restarts per searched mesh (0: none)
+    starts: int = 4
+    #: region counts of the polish (large-neighbourhood search)
+    polish: tuple = (2, 3)
+    #: run the turn search on every mesh
+    turn_search: bool = True
+    #: a turn candidate must fit the curvature this much (relative) better than the answer (tuned: E2 SCAPE, E4)
+    turn_margin: float = 0.05
+
+    #: under this a solution scores mirrored (more triples flipped than kept)
+    mirrored: float = 0.5
+    #: two solutions whose markers lie this far apart on average are in different basins
+    other_basin: float = 0.1
+    #: a restart within this of an earlier solution (mean marker distance) came back to its basin
+    same_basin: float = 0.05
+    #: anchored starts hold the anchor at samples at least this far apart (distinct extremities)
+    anchor_separation: float = 0.15
+    #: round-2 radius scale of the exclusion search (markers on the symmetry axis can come back)
+    exclusion_radius_scale: float = 2.0
+    #: round-2 radius scale of the symmetric image's refinement (orientation="symmetry")
+    symmetry_radius_scale: float = 1.5
+    #: the turn search's restart keeps each marker this far (inner, outer) from a mirrored solution's
+    #: vertex: a body's thickness, where the front/back flip is the nearest mode left (tuned: 25 E2/E4 pairs)
+    turn_annulus: tuple = (0.05, 0.22)
+    #: heat time of the curvature judge: a patch of radius about 0.03, a few working edges (tuned: 25 E2/E4 pairs)
+    curvature_time: float = 0.001
+    #: the judge compares with the model's curvature range within this radius of each image, which forgives
+    #: LBP's imprecision (0.02-0.04) but not a front/back mirror (0.06-0.07) (tuned: 22 E2/E4 pairs)
+    curvature_tolerance: float = 0.03
+
+    #: the template symmetry search: markers (the first template samples), anchors, partners per anchor
+    symmetry_markers: int = 60
+    symmetry_anchors: int = 4
+    symmetry_partners: int = 2
+    #: fewer markers than this (a tiny template): no symmetry search
+    symmetry_min_markers: int = 8
+    #: a mirror partner lies at least this far from its anchor
+    symmetry_min_separation: float = 0.15
+    #: a symmetry is orientation-reversing: it scores under this
+    symmetry_reversing: float = 0.3
+    #: ... and nearly isometric: mean distortion under this
+    symmetry_max_distortion: float = 0.025
+    #: ... and an involution: s(s(x)) within this of x on average
+    symmetry_max_involution: float = 0.05
+
+    @classmethod
+    def from_matcher(cls, config) -> "HandednessSettings":
+        """The handedness settings of a :class:`~pgse_torch.settings.MatcherSettings`."""
+        return cls(mode=config.orientation, orientation_min=config.orientation_min,
+                   orientation_margin=config.orientation_margin, starts=config.orientation_starts,
+                   polish=config.polish, turn_search=config.turn_search, turn_margin=config.turn_margin)

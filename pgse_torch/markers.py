@@ -1,0 +1,92 @@
+"""The data side (Z): a data mesh cleaned, simplified, and sampled with K markers.
+
+:func:`prepare_data` is the first stage of a match: clean and simplify (:mod:`pgse_torch.mesh`),
+K geodesic farthest-point markers with their distance fields (:mod:`pgse_torch.sampling`,
+:mod:`pgse_torch.geodesics`), and the markers' descriptors (:mod:`pgse_torch.descriptors`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .descriptors import wave_kernel_signature
+from .errors import MeshError, ResourceError
+from .geodesics import GeodesicSolver
+from .handedness.score import vertex_normals
+from .mesh import Mesh, PreparedMesh, prepare_mesh
+from .sampling import farthest_point_sampling
+
+__all__ = ["DataPrep", "prepare_data", "MAX_EXACT_DATA_VERTICES"]
+
+#: exact single-source geodesics on a data mesh above this many vertices are refused
+MAX_EXACT_DATA_VERTICES = 150000
+
+
+@dataclass
+class DataPrep:
+    """A data mesh ready for inference: cleaned, simplified, markers and their geodesics.
+
+    Attributes:
+        prepared: the working mesh and its maps to the original vertices.
+        markers: ``(K,) int64`` working vertex ids of the markers.
+        fields: ``(K, N_Z) float32`` normalized geodesics from each marker (working vertices).
+        dz: ``(K, K) float64`` normalized geodesics between markers.
+        gz: ``(K,) float64`` geodesic signatures of the markers.
+        wz: ``(K, E) float32`` local shape descriptors (WKS) of the markers, or None
+            (``descriptor="none"``).
+        timings: seconds per stage.
+    """
+
+    prepared: PreparedMesh
+    markers: np.ndarray
+    fields: np.ndarray
+    dz: np.ndarray
+    gz: np.ndarray
+    timings: dict = field(default_factory=dict)
+    wz: np.ndarray | None = None
+
+    @property
+    def name(self) -> str:
+        return self.prepared.name
+
+    def normals(self) -> np.ndarray:
+        """``(N_Z, 3)`` unit vertex normals of the working mesh (computed once)."""
+        if getattr(self, "_normals", None) is None:
+            self._normals = vertex_normals(self.prepared.vertices, self.prepared.faces)
+        return self._normals
+
+
+def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 3000, backend: str = "exact",
+                 seed: int = 0, descriptor: str = "wks") -> DataPrep:
+    """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics."""
+    t0 = time.perf_counter()
+    prepared = prepare_mesh(mesh, target_vertices)
+    n = prepared.num_vertices
+    if backend == "exact" and n > MAX_EXACT_DATA_VERTICES:
+        raise ResourceError(
+            f"{mesh.name}: {n} vertices is too many for exact geodesics (limit {MAX_EXACT_DATA_VERTICES}); "
+            "set target_vertices (e.g. 3000) to simplify, or geodesic_backend='dijkstra'"
+        )
+    if n < num_markers:
+        raise MeshError(mesh.name, f"mesh has {n} usable vertices, fewer than the {num_markers} markers requested")
+    t1 = time.perf_counter()
+    solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
+    markers, fields, start = farthest_point_sampling(solver.distances, n, num_markers, seed=seed)
+    norm = max(float(fields.max()), float(start.max()))
+    if not norm > 0:
+        raise MeshError(mesh.name, "all geodesic distances are zero")
+    fields /= norm
+    dz = fields[:, markers]
+    dz = 0.5 * (dz + dz.T)
+    np.fill_diagonal(dz, 0.0)
+    gz = fields.mean(axis=1)
+    t2 = time.perf_counter()
+    wz = None
+    if descriptor == "wks":
+        wz = wave_kernel_signature(prepared.vertices, prepared.faces, name=mesh.name)[markers]
+    t3 = time.perf_counter()
+    return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz, wz=wz,
+                    timings={"prepare": t1 - t0, "geodesics": t2 - t1, "descriptor": t3 - t2})

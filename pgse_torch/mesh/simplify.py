@@ -1,0 +1,221 @@
+"""Topology-preserving quadric simplification (Garland & Heckbert) by half-edge collapses.
+
+Kept vertices keep their input positions, so every simplified vertex is an input vertex and the
+maps back to the caller's ids stay exact.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from scipy import sparse
+
+from .topology import unique_edges
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["simplify_mesh"]
+
+
+def _quadrics(v, f, boundary_weight=10.0):
+    """Per-vertex error quadrics ``(n, 4, 4)`` of the face planes (area weighted) and boundary planes."""
+    n = len(v)
+    a = v[f[:, 1]] - v[f[:, 0]]
+    b = v[f[:, 2]] - v[f[:, 0]]
+    nrm = np.cross(a, b)
+    area2 = np.linalg.norm(nrm, axis=1)
+    nrm = nrm / np.maximum(area2, 1e-300)[:, None]
+    d = -np.einsum("ij,ij->i", nrm, v[f[:, 0]])
+    p = np.concatenate([nrm, d[:, None]], 1)
+    kf = 0.5 * area2[:, None, None] * p[:, :, None] * p[:, None, :]
+    q = np.zeros((n, 4, 4))
+    for j in range(3):
+        np.add.at(q, f[:, j], kf)
+    # boundary edges: a plane through the edge perpendicular to its face, heavily weighted
+    sides = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    edges, face_edge, counts = unique_edges(f, n)
+    bnd = counts[face_edge.reshape(-1)] == 1
+    if bnd.any():
+        s = sides[bnd]
+        fn = nrm[np.nonzero(bnd)[0] // 3]
+        e = v[s[:, 1]] - v[s[:, 0]]
+        elen = np.linalg.norm(e, axis=1)
+        bn = np.cross(e, fn)
+        bn = bn / np.maximum(np.linalg.norm(bn, axis=1), 1e-300)[:, None]
+        bd = -np.einsum("ij,ij->i", bn, v[s[:, 0]])
+        bp = np.concatenate([bn, bd[:, None]], 1)
+        kb = boundary_weight * (elen**2)[:, None, None] * bp[:, :, None] * bp[:, None, :]
+        for j in range(2):
+            np.add.at(q, s[:, j], kb)
+    return q
+
+
+def _collapse_ok(v, f, n, u_all, w_all, min_cos=0.2, min_quality=0.05):
+    """For each half-edge collapse ``u -> w``: no moved face flips, degenerates or becomes a sliver.
+
+    A face that moves may get worse only down to ``min_quality`` (1 for an
+    equilateral triangle), or not at all if it was already below.
+    """
+    corner_v = f.reshape(-1)
+    order = np.argsort(corner_v, kind="stable")
+    ptr = np.searchsorted(corner_v[order], np.arange(n + 1))
+    deg = ptr[u_all + 1] - ptr[u_all]
+    cand = np.repeat(np.arange(len(u_all)), deg)
+    starts = np.repeat(ptr[u_all], deg)
+    offs = np.arange(len(cand)) - np.repeat(np.cumsum(deg) - deg, deg)
+    face = order[starts + offs] // 3
+    fo = f[face]
+    w = w_all[cand]
+    keep = ~(fo == w[:, None]).any(1)  # faces on the edge disappear
+    fo, cand, w = fo[keep], cand[keep], w[keep]
+    fn = np.where(fo == u_all[cand][:, None], w[:, None], fo)
+
+    def geom(tri):
+        p0, p1, p2 = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+        e0, e1, e2 = p1 - p0, p2 - p1, p0 - p2
+        nrm = np.cross(e0, -e2)
+        area2 = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
+        perim2 = np.einsum("ij,ij->i", e0, e0) + np.einsum("ij,ij->i", e1, e1) + np.einsum("ij,ij->i", e2, e2)
+        return nrm, area2, np.sqrt(3) * area2 / np.maximum(perim2, 1e-300)
+
+    n_old, a_old, q_old = (x[face[keep]] for x in geom(f))
+    n_new, a_new, q_new = geom(fn)
+    cosang = np.einsum("ij,ij->i", n_old, n_new) / np.maximum(a_old * a_new, 1e-300)
+    bad = (cosang < min_cos) | (a_new <= 1e-12 * np.maximum(a_old, 1e-300)) | (q_new < np.minimum(min_quality, q_old))
+    return np.bincount(cand[bad], minlength=len(u_all)) == 0
+
+
+def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int, *, name: str = "<mesh>",
+                  max_passes: int = 200, candidate_fraction: float = 0.4):
+    """Topology-preserving quadric simplification by half-edge collapses.
+
+    Each pass picks an independent set of cheap edges (no two within one ring of
+    each other), checks each collapse ``u -> v`` for the link condition (keeps
+    the surface a manifold of the same genus and boundary count), for face
+    flips and for slivers, and applies the good ones at once. Kept vertices keep
+    their original positions, so every simplified vertex is an input vertex.
+
+    Args:
+        vertices: ``(N, 3) float64``; faces: ``(F, 3) int64``, manifold.
+        target_vertices: stop at or below this count (a warning if it cannot be reached).
+
+    Returns:
+        ``vertices (n, 3)``, ``faces (f, 3)``, ``kept (n,) int64`` input id of each
+        output vertex, ``collapse (N,) int64`` output vertex each input vertex went into.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64).copy()
+    n = len(v)
+    parent = np.arange(n)
+    alive = np.zeros(n, bool)
+    alive[np.unique(f)] = True
+    q = _quadrics(v, f)
+    n_alive = int(alive.sum())
+    for _pass in range(max_passes):
+        if n_alive <= target_vertices:
+            break
+        logger.debug('pass %d: %d vertices, fraction %.2f', _pass, n_alive, candidate_fraction)
+        u_all, w_all, adj = _collapse_directions(f, n)
+        if u_all is None:  # tiny closed meshes: never go below a tetrahedron
+            break
+        order = _cheapest(v, q, u_all, w_all, candidate_fraction)
+        ok = _collapse_ok(v, f, n, u_all[order], w_all[order])
+        if not ok.any():
+            if candidate_fraction >= 1.0:
+                break
+            candidate_fraction = min(1.0, 2 * candidate_fraction)
+            continue
+        sel_u, sel_w = _independent_collapses(order[ok], u_all, w_all, adj, n, n_alive - target_vertices)
+        if not sel_u:
+            break
+        # the selected collapses touch disjoint sets of faces, so they can be applied at once
+        sel_u = np.asarray(sel_u)
+        sel_w = np.asarray(sel_w)
+        mapping = np.arange(n)
+        mapping[sel_u] = sel_w
+        nf = mapping[f]
+        dead = (nf[:, 0] == nf[:, 1]) | (nf[:, 1] == nf[:, 2]) | (nf[:, 0] == nf[:, 2])
+        f = nf[~dead]
+        q[sel_w] += q[sel_u]
+        parent[sel_u] = sel_w
+        alive[sel_u] = False
+        n_alive -= len(sel_u)
+    if n_alive > target_vertices:
+        logger.warning("%s: simplification stopped at %d vertices (target %d): no more collapses keep the topology", name, n_alive, target_vertices)
+    return _compact(v, f, parent, alive)
+
+
+def _collapse_directions(f: np.ndarray, n: int):
+    """The half-edge collapses ``u -> w`` allowed on faces ``f``: the link condition holds, the
+    opposite vertices keep degree 3, a boundary ``u`` only slides along a boundary edge.
+
+    Returns ``(u (C,), w (C,), vertex adjacency (CSR))``, or ``(None, None, None)`` if none is allowed.
+    """
+    edges, face_edge, counts = unique_edges(f, n)
+    ne = len(edges)
+    bvert = np.zeros(n, bool)
+    bvert[edges[counts == 1].reshape(-1)] = True
+    adj = sparse.coo_matrix((np.ones(2 * ne), (np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]))), shape=(n, n)).tocsr()
+    deg = np.diff(adj.indptr)
+    common = np.asarray(adj[edges[:, 0]].multiply(adj[edges[:, 1]]).sum(1)).reshape(-1)
+    link_ok = common == counts
+    # opposite vertices must keep degree >= 3 after losing one edge
+    opp_ok = np.ones(ne, bool)
+    fe = face_edge.reshape(-1)
+    opp = f[:, [2, 0, 1]].reshape(-1)  # vertex opposite each side
+    low = deg[opp] <= 3
+    opp_ok[fe[low]] = False
+    cand = link_ok & opp_ok
+    u_all = np.concatenate([edges[:, 0], edges[:, 1]])
+    w_all = np.concatenate([edges[:, 1], edges[:, 0]])
+    e_all = np.concatenate([np.arange(ne), np.arange(ne)])
+    allowed = cand[e_all] & (~bvert[u_all] | (counts[e_all] == 1))
+    if not allowed.any():
+        return None, None, None
+    return u_all[allowed], w_all[allowed], adj
+
+
+def _cheapest(v, q, u_all, w_all, candidate_fraction: float) -> np.ndarray:
+    """Indices of the ``candidate_fraction`` cheapest collapses by quadric error, cheapest first."""
+    ph = np.concatenate([v[w_all], np.ones((len(w_all), 1))], 1)
+    qs = q[u_all] + q[w_all]
+    cost = np.einsum("ij,ijk,ik->i", ph, qs, ph)
+    cost = cost + 1e-12 * np.sum((v[u_all] - v[w_all]) ** 2, 1)  # prefer short edges on flat parts
+    order = np.argsort(cost, kind="stable")
+    return order[:max(1, int(candidate_fraction * len(order)))]
+
+
+def _independent_collapses(order, u_all, w_all, adj, n: int, need: int):
+    """Greedily, cheapest first, up to ``need`` collapses no two of which lie within one ring."""
+    marked = np.zeros(n, bool)
+    indptr, indices = adj.indptr, adj.indices
+    sel_u, sel_w = [], []
+    for i in order.tolist():
+        a, b = u_all[i], w_all[i]
+        if marked[a] or marked[b]:
+            continue
+        sel_u.append(a)
+        sel_w.append(b)
+        marked[indices[indptr[a]:indptr[a + 1]]] = True
+        marked[indices[indptr[b]:indptr[b + 1]]] = True
+        marked[a] = marked[b] = True
+        if len(sel_u) >= need:
+            break
+    return sel_u, sel_w
+
+
+def _compact(v, f, parent, alive):
+    """Resolve collapse chains and renumber: ``(vertices, faces, kept, collapse)`` of :func:`simplify_mesh`."""
+    n = len(v)
+    root = parent.copy()
+    while True:
+        nxt = root[root]
+        if np.array_equal(nxt, root):
+            break
+        root = nxt
+    kept = np.nonzero(alive)[0]
+    remap = -np.ones(n, np.int64)
+    remap[kept] = np.arange(len(kept))
+    collapse = remap[root]
+    return v[kept], remap[f], kept, collapse

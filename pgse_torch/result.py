@@ -1,0 +1,77 @@
+"""The answer of a match: :class:`MatchResult`, on the caller's original vertex ids."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from .dense import solution_labels
+
+__all__ = ["MatchResult", "make_result", "dense_on_original"]
+
+
+@dataclass
+class MatchResult:
+    """Correspondences of one data mesh, on the caller's original vertex ids.
+
+    Attributes:
+        markers: ``(K,) int64`` data vertex of each marker.
+        model_vertices: ``(K,) int64`` model vertex matched to each marker.
+        confidence: ``(K,) float32`` in [0, 1]: the round-1 max-marginal probability of
+            the chosen model sample (low where the solution is ambiguous).
+        round1_model_vertices: ``(K,) int64`` the coarse (round-1) solution.
+        info: iterations, convergence, sizes, repairs, memory.
+        timings: seconds per stage.
+        name: the data mesh's name.
+        dense: ``(N_Z,) int64`` model vertex for every original data vertex (``dense=True``).
+        dense_confidence: ``(N_Z,) float32`` in [0, 1] (see :mod:`pgse_torch.dense`).
+        orientation: fraction of marker triples whose sense of rotation the map keeps
+            (1: orientation-preserving, 0: mirrored, about 0.5: handedness uncertain).
+    """
+
+    markers: np.ndarray
+    model_vertices: np.ndarray
+    confidence: np.ndarray
+    round1_model_vertices: np.ndarray
+    info: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    name: str = "<mesh>"
+    dense: np.ndarray | None = None
+    dense_confidence: np.ndarray | None = None
+    orientation: float = float("nan")
+
+    def to_npz_dict(self) -> dict:
+        out = {
+            "markers": self.markers.astype(np.int64),
+            "model_vertices": self.model_vertices.astype(np.int64),
+            "confidence": self.confidence.astype(np.float32),
+        }
+        if self.dense is not None:
+            out["dense"] = self.dense.astype(np.int64)
+            out["dense_confidence"] = self.dense_confidence.astype(np.float32)
+        return out
+
+
+def dense_on_original(prep, geodesics: torch.Tensor, model_index: np.ndarray, v: torch.Tensor, tau: float):
+    """The dense map of the solution ``v (K,)`` on data mesh ``prep``, on original ids at both ends:
+    ``(labels (N_Z,) int64 model vertex per original data vertex, confidence (N_Z,) float32)``."""
+    lab, conf = solution_labels(torch.from_numpy(prep.fields), geodesics, v, tau)
+    to_w = prep.prepared.to_working
+    return model_index[lab.numpy()[to_w]].astype(np.int64), conf.numpy()[to_w]
+
+
+def make_result(prep, model_index: np.ndarray, v1, v2, conf, orientation: float, info: dict, timings: dict,
+                dense=(None, None)) -> MatchResult:
+    """A :class:`MatchResult` for data mesh ``prep`` from working-vertex solutions ``v1, v2 (K,)``
+    (torch or numpy) and their confidence; ``dense``: the output of :func:`dense_on_original`."""
+    v1, v2, conf = (np.asarray(x) for x in (v1, v2, conf))
+    return MatchResult(
+        markers=prep.prepared.index[prep.markers].astype(np.int64),
+        model_vertices=model_index[v2].astype(np.int64),
+        confidence=conf.astype(np.float32),
+        round1_model_vertices=model_index[v1].astype(np.int64),
+        info=info, timings=timings, name=prep.name, dense=dense[0], dense_confidence=dense[1],
+        orientation=float(orientation),
+    )

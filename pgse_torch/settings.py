@@ -1,0 +1,147 @@
+"""The matcher's settings, declared once.
+
+:class:`MatcherSettings` is what ``PGSEMatcher(..., **settings)`` and ``PGSEMatcher.from_mesh(...,
+**settings)`` accept, what ``matcher.settings()`` returns, what a saved matcher keeps as its extra
+state, and (less ``max_memory`` and ``kernel``, which do not change labels) what keys the label
+cache (:func:`pgse_torch.template_cache.label_key`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from .geodesics import BACKENDS
+from .lbp import KERNELS, parse_memory
+
+__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES"]
+
+DESCRIPTORS = ("wks", "none")
+ORIENTATION_MODES = ("search", "symmetry", "report")
+
+
+@dataclass(frozen=True)
+class MatcherSettings:
+    """Settings of a :class:`~pgse_torch.PGSEMatcher` (each also readable and settable as an attribute).
+
+    CRF (section 2 of the paper):
+        num_markers: K markers on each data mesh (paper 75-100).
+        target_vertices: simplify data meshes with more vertices to this count (paper 2,000-4,000;
+            None: never).
+        sigma_ratio: ``sigma_kl = sigma_ratio * h(k, l; Z)`` of the pairwise term (paper 0.1).
+        sigma_floor: lower bound of ``sigma_kl`` (normalized units).
+        sigma_k: sigma of the geodesic-signature unary (eq. 2).
+        descriptor: "wks": the unary also compares the wave kernel signature
+            (:mod:`pgse_torch.descriptors`), which tells apart points the mean geodesic distance
+            cannot (a chest from a back); "none": the paper's unary only.
+        sigma_d: sigma of the descriptor term (RMS log-ratio units).
+        descriptor_cap: the descriptor difference is truncated here, so local shape the model
+            lacks cannot outvote the geodesic terms (None: not truncated).
+
+    LBP (:mod:`pgse_torch.lbp`):
+        damping, tol, max_iter, patience, schedule: the message schedule.
+        max_memory: budget of an LBP step's working memory ("512MB", bytes).
+        kernel: "auto" (native where built, else eager), "native", "compiled", "eager";
+            all bit-identical.
+
+    Rounds (:mod:`pgse_torch.rounds`):
+        refine: run round 2 (paper: yes).
+        radius_factor: round-2 radius as a fraction of the mean distance between neighbouring
+            model samples (paper 1/2).
+        max_domain: the round-2 domain size: at most this many model vertices per marker.
+
+    Handedness (:mod:`pgse_torch.handedness`):
+        orientation: "search": a solution scoring under ``orientation_min`` gets alternatives
+            (an exclusion search and anchored restarts) and the most probable oriented one wins;
+            "symmetry": also the mirror image through the template's own symmetry; "report":
+            only score it.
+        orientation_min: the orientation score of an orientation-preserving solution.
+        orientation_margin: an alternative may be this much (relative) less probable than the first.
+        orientation_starts: anchored restarts (0: none, which also turns the turn search off).
+        polish: region counts of the large-neighbourhood search after LBP (``()``: off).
+        turn_search: also look for the 180-degree turn on every mesh, judged by curvature.
+        turn_margin: a turn candidate replaces the answer only if it fits the curvature this much better.
+
+    Data side:
+        geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
+        seed: farthest-point start on data meshes.
+        dense: also label every data vertex (:mod:`pgse_torch.dense`).
+        dense_tau: width of the dense labels' weight toward near markers.
+    """
+
+    num_markers: int = 100
+    target_vertices: int | None = 3000
+    sigma_ratio: float = 0.1
+    sigma_floor: float = 1e-3
+    sigma_k: float = 0.05
+    damping: float = 0.5
+    tol: float = 1e-3
+    max_iter: int = 100
+    patience: int = 5
+    max_memory: str | int | float = "1GB"
+    kernel: str = "auto"
+    schedule: str = "sequential"
+    geodesic_backend: str = "exact"
+    seed: int = 0
+    refine: bool = True
+    max_domain: int = 32
+    radius_factor: float = 0.5
+    dense: bool = True
+    dense_tau: float = 0.15
+    orientation: str = "search"
+    orientation_margin: float = 0.02
+    orientation_min: float = 0.7
+    orientation_starts: int = 4
+    polish: tuple = (2, 3)
+    descriptor: str = "wks"
+    sigma_d: float = 0.05
+    descriptor_cap: float | None = 0.2
+    turn_search: bool = True
+    turn_margin: float = 0.05
+
+    def __post_init__(self):
+        conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
+                "tol": float, "max_iter": int, "patience": int, "refine": bool, "max_domain": int,
+                "radius_factor": float, "dense": bool, "dense_tau": float, "orientation_margin": float,
+                "orientation_min": float, "orientation_starts": int, "sigma_d": float, "turn_search": bool,
+                "turn_margin": float}
+        for name, kind in conv.items():
+            object.__setattr__(self, name, kind(getattr(self, name)))
+        object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))
+        if self.descriptor_cap is not None:
+            object.__setattr__(self, "descriptor_cap", float(self.descriptor_cap))
+        self._validate()
+
+    def _validate(self) -> None:
+        if self.geodesic_backend not in BACKENDS:
+            raise ValueError(f"geodesic_backend must be one of {BACKENDS}, got {self.geodesic_backend!r}")
+        if self.num_markers < 2:
+            raise ValueError(f"num_markers must be at least 2, got {self.num_markers}")
+        parse_memory(self.max_memory)
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, got {self.kernel!r}")
+        if self.orientation not in ORIENTATION_MODES:
+            raise ValueError(f"orientation must be 'search', 'symmetry' or 'report', got {self.orientation!r}")
+        if any(n < 2 for n in self.polish):
+            raise ValueError(f"polish region counts must be at least 2, got {self.polish!r}")
+        if self.descriptor not in DESCRIPTORS:
+            raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
+        if self.descriptor_cap is not None and not self.descriptor_cap > 0:
+            raise ValueError(f"descriptor_cap must be positive or None, got {self.descriptor_cap!r}")
+        if not 0 <= self.turn_margin < 1:
+            raise ValueError(f"turn_margin must be in [0, 1), got {self.turn_margin!r}")
+
+    def replace(self, **changes) -> "MatcherSettings":
+        """A copy with ``changes`` (validated); unknown names raise ``TypeError``."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return {name: getattr(self, name) for name in SETTING_NAMES}
+
+    def lbp_kwargs(self) -> dict:
+        """The LBP schedule, as keyword arguments of :func:`pgse_torch.lbp.max_product_lbp`."""
+        return dict(damping=self.damping, tol=self.tol, max_iter=self.max_iter, max_memory=self.max_memory,
+                    kernel=self.kernel, schedule=self.schedule, patience=self.patience)
+
+
+SETTING_NAMES = tuple(f.name for f in dataclasses.fields(MatcherSettings))

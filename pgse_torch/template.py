@@ -1,0 +1,126 @@
+"""The model side (X): building a template's tensors, and what is derived from them on first use.
+
+A template is the expensive, reusable part of matching: the all-pairs normalized geodesics of
+the (simplified) model mesh and its L round-1 samples. :func:`build_template` computes them;
+:class:`Template` is the read-only view the pipeline's stages work with (the matcher's buffers,
+plus the model's WKS, normals and curvature, each computed once).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .descriptors import wave_kernel_signature
+from .errors import MeshError, ResourceError
+from .geodesics import GeodesicSolver
+from .handedness.curvature import curvature_range, mean_curvature
+from .handedness.score import vertex_normals
+from .mesh import Mesh, prepare_mesh
+from .sampling import farthest_point_sampling
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["Template", "TemplateTensors", "build_template", "MAX_TEMPLATE_VERTICES"]
+
+#: exact all-pairs geodesics above this many template vertices are refused (N^2 float64)
+MAX_TEMPLATE_VERTICES = 12000
+
+
+@dataclass
+class TemplateTensors:
+    """What :func:`build_template` computes: the constructor arguments of a matcher."""
+
+    geodesics: torch.Tensor  # (N_X, N_X) normalized
+    samples: torch.Tensor  # (L,) int64 working vertex ids
+    model_index: torch.Tensor  # (N_X,) int64 original id of each working vertex
+    model_vertices: torch.Tensor  # (N_X, 3)
+    model_faces: torch.Tensor  # (F_X, 3) int64
+    model_num_original: int
+    seconds: float
+
+
+def build_template(mesh: Mesh, num_model_samples: int = 150, model_target_vertices: int | None = 3000,
+                   backend: str = "exact", seed: int = 0, progress: bool = False, workers: int | None = None,
+                   dtype: torch.dtype = torch.float32) -> TemplateTensors:
+    """Clean and simplify the model mesh, compute its all-pairs geodesics (normalized by their
+    maximum, in float64, stored as ``dtype``) and its ``num_model_samples`` farthest-point samples."""
+    t0 = time.perf_counter()
+    prepared = prepare_mesh(mesh, model_target_vertices)
+    n = prepared.num_vertices
+    if n > MAX_TEMPLATE_VERTICES:
+        raise ResourceError(
+            f"{mesh.name}: template has {n} vertices; all-pairs geodesics would need "
+            f"{n * n * 8 / 2**30:.1f} GiB: pass model_target_vertices (e.g. 3000) to simplify it"
+        )
+    if num_model_samples > n:
+        raise MeshError(mesh.name, f"template has {n} vertices, fewer than num_model_samples={num_model_samples}")
+    solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
+    dist = solver.all_pairs(progress=progress, workers=workers)
+    dist /= dist.max()
+    samples, _, _ = farthest_point_sampling(lambda i: dist[i], n, num_model_samples, seed=seed)
+    seconds = time.perf_counter() - t0
+    logger.info("template %s: %d vertices, %d samples, %.1fs", mesh.name, n, num_model_samples, seconds)
+    return TemplateTensors(
+        geodesics=torch.from_numpy(dist).to(dtype), samples=torch.from_numpy(samples),
+        model_index=torch.from_numpy(prepared.index), model_vertices=torch.from_numpy(prepared.vertices).to(dtype),
+        model_faces=torch.from_numpy(prepared.faces), model_num_original=prepared.num_original, seconds=seconds)
+
+
+class Template:
+    """The model side of the CRF, as the stages read it.
+
+    Attributes:
+        geodesics: ``(N_X, N_X)`` normalized all-pairs geodesics (the matcher's buffer).
+        samples: ``(L,) int64`` round-1 samples.
+        signature: ``(N_X,)`` geodesic signature g of every vertex (mean of its row).
+        sample_geodesics: ``(L, L)`` geodesics between the samples.
+        vertices: ``(N_X, 3) float64`` numpy positions; faces ``(F_X, 3) int64``.
+    """
+
+    def __init__(self, geodesics: torch.Tensor, samples: torch.Tensor, signature: torch.Tensor,
+                 sample_geodesics: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor):
+        self.geodesics = geodesics
+        self.samples = samples
+        self.signature = signature
+        self.sample_geodesics = sample_geodesics
+        self.vertices = vertices.double().numpy()
+        self.faces = faces.numpy()
+        self._wks: torch.Tensor | None = None
+        self._normals: np.ndarray | None = None
+        self._curvature: dict = {}
+        self._curvature_range: dict = {}
+
+    @property
+    def num_samples(self) -> int:
+        return int(self.samples.shape[0])
+
+    def wks(self) -> torch.Tensor:
+        """``(N_X, E)`` wave kernel signature of every vertex, in the geodesics' dtype."""
+        if self._wks is None:
+            w = wave_kernel_signature(self.vertices, self.faces, name="template")
+            self._wks = torch.from_numpy(w).to(self.geodesics.dtype)
+        return self._wks
+
+    def normals(self) -> np.ndarray:
+        """``(N_X, 3)`` unit vertex normals."""
+        if self._normals is None:
+            self._normals = vertex_normals(self.vertices, self.faces)
+        return self._normals
+
+    def curvature(self, time: float) -> np.ndarray:
+        """``(N_X,)`` heat-smoothed signed mean curvature (:func:`~pgse_torch.handedness.curvature.mean_curvature`)."""
+        if time not in self._curvature:
+            self._curvature[time] = mean_curvature(self.vertices, self.faces, time=time)
+        return self._curvature[time]
+
+    def curvature_range(self, time: float, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """The curvature's ``(lo, hi)`` within geodesic ``radius`` of each vertex."""
+        key = (time, radius)
+        if key not in self._curvature_range:
+            self._curvature_range[key] = curvature_range(self.curvature(time), self.geodesics, radius)
+        return self._curvature_range[key]

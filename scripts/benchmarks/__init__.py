@@ -1,0 +1,13 @@
+"""What the benchmark scripts share: the protocol's pairs and truth (:mod:`.protocol`), the machine
+record (:mod:`.machine`) and synthetic LBP problems (:mod:`.problems`).
+
+The scripts in ``scripts/`` import it as ``benchmarks`` (their folder is on ``sys.path`` when run
+as ``python scripts/NAME.py``; pytest adds it through ``pythonpath`` in pyproject.toml).
+"""
+
+from .machine import machine, rss_mb
+from .problems import random_lbp_problem
+from .protocol import SHARED, corrs, cut_holes, dense_errors, e1_pairs, protocol_pairs, shared_available, truth_markers
+
+__all__ = ["SHARED", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine", "protocol_pairs", "random_lbp_problem",
+           "rss_mb", "shared_available", "truth_markers"]
