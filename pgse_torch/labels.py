@@ -312,31 +312,11 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
     template_path = _saved_template(template, out_dir / "template.pt", progress, matcher_kwargs)
     todo, records = _plan(inputs, out_dir)
     manifest = out_dir / manifest_name
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(todo), unit="mesh", desc="labelling", smoothing=0.1)
-    with open(manifest, "a") as mf:
-        for r in records:
-            mf.write(json.dumps(r) + "\n")
-        mf.flush()
-
-        def record(r):
-            records.append(r)
-            mf.write(json.dumps(r) + "\n")
-            mf.flush()
-            if r["status"] == "failed":
-                logger.warning("%s", r["error"] if r["input"] in r["error"] else f"{r['input']}: {r['error']}")
-            if bar is not None:
-                bar.update(1)
-
+    with _Manifest(manifest, records, len(todo) if progress else None) as record:
         if backend == "ray":
             _run_ray(todo, vts, template_path, workers, ray_address, record)
         else:
             _run_local(todo, vts, template_path, workers, record)
-    if bar is not None:
-        bar.close()
     return {
         "done": sum(r["status"] == "done" for r in records),
         "skipped": sum(r["status"] == "skipped" for r in records),
@@ -345,6 +325,40 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
         "time_s": time.perf_counter() - t0,
         "manifest": str(manifest),
     }
+
+
+class _Manifest:
+    """Appends one JSON line per mesh to the manifest as it is recorded (the skipped ones first),
+    keeps the records, logs failures and moves the progress bar (``total`` meshes; None: no bar)."""
+
+    def __init__(self, path: Path, records: list, total: int | None):
+        self.path, self.records, self.total = path, records, total
+
+    def __enter__(self):
+        self.bar = None
+        if self.total is not None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.total, unit="mesh", desc="labelling", smoothing=0.1)
+        self.file = open(self.path, "a")
+        for r in self.records:
+            self.file.write(json.dumps(r) + "\n")
+        self.file.flush()
+        return self.record
+
+    def record(self, r: dict) -> None:
+        self.records.append(r)
+        self.file.write(json.dumps(r) + "\n")
+        self.file.flush()
+        if r["status"] == "failed":
+            logger.warning("%s", r["error"] if r["input"] in r["error"] else f"{r['input']}: {r['error']}")
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def __exit__(self, *exc):
+        self.file.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _saved_template(template, template_path: Path, progress: bool, matcher_kwargs) -> Path:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, corrs, machine, protocol_pairs
+from benchmarks import SHARED, corrs, machine, protocol_pairs, truth_markers
 
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.dense import solution_labels
@@ -58,6 +58,27 @@ def zoomout(phi_z, mass_z, phi_x, labels, k0, k1, step):
     return T
 
 
+def refine_markers(G, dz, v, tau=0.15, radius=0.06, iters=10):
+    """Each marker moved, within ``radius`` of where LBP put it, to the model vertex whose geodesic
+    distances to the other markers' vertices fit the data's best (weights toward near markers, width
+    ``tau``); all markers at once, ``iters`` times."""
+    D = torch.from_numpy(np.asarray(dz)).to(G.dtype)
+    W = torch.exp(-D ** 2 / (2 * tau * tau))
+    W.fill_diagonal_(0.0)
+    W = W / W.sum(1, keepdim=True)
+    allowed = G[v] <= radius  # (K, N_X)
+    cur = v.clone()
+    for _ in range(iters):
+        Gv = G[:, cur]  # (N_X, K)
+        cost = W @ (Gv * Gv).T - 2 * (W * D) @ Gv.T  # (K, N_X), up to a constant per marker
+        cost = torch.where(allowed, cost, torch.full_like(cost, float("inf")))
+        nxt = cost.argmin(1)
+        if torch.equal(nxt, cur):
+            break
+        cur = nxt
+    return cur
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", default="scape", choices=["scape", "tosca", "e4"])
@@ -65,11 +86,13 @@ def main(argv=None) -> int:
     ap.add_argument("--offset", type=int, default=0)
     ap.add_argument("--schedules", default="10:60:5,20:100:5,30:100:2")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
+    ap.add_argument("--marker-refine", default="", help="tau:radius,... of the marker refinement")
+    ap.add_argument("--oracle", action="store_true", help="also the dense map from the true markers (SCAPE)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     pairs, src_set, tgt_set = protocol_pairs(args.dataset)
     pairs = pairs[args.offset::args.every]
-    schedules = [tuple(int(x) for x in s.split(":")) for s in args.schedules.split(",")]
+    schedules = [tuple(int(x) for x in s.split(":")) for s in args.schedules.split(",") if s]
     rows = []
     for p in pairs:
         src, tgt = p["source"], p["target"]
@@ -106,6 +129,25 @@ def main(argv=None) -> int:
 
         row = {"source": src, "target": tgt, "match_s": t_match, "spectra_s": t_spec, "pgse": score(base),
                "check_equals_protocol_dense": bool(np.array_equal(mi[base.numpy()[tz]], res.dense))}
+        if args.oracle:  # SCAPE: ids correspond, so each marker's true model vertex is known
+            truth = truth_markers(m, X, prep)
+            fields = torch.from_numpy(prep.fields)
+            for tau in (0.15, 0.1, 0.07):
+                row[f"truth_markers_tau{tau}"] = score(solution_labels(fields, m.geodesics, truth, tau)[0])
+                if tau != 0.15:
+                    row[f"pgse_tau{tau}"] = score(solution_labels(fields, m.geodesics, v2, tau)[0])
+            refined, _, _ = m.rounds().round2(m.crf_batch([prep]), truth[None])
+            row["truth_round2"] = score(solution_labels(fields, m.geodesics, refined[0], m.dense_tau)[0])
+            row["pgse_marker_error"] = float(m.geodesics[v2, truth].mean())
+        fields = torch.from_numpy(prep.fields)
+        for tau_m, rad in [(float(a), float(b)) for a, b in (x.split(":") for x in args.marker_refine.split(",") if x)]:
+            t0 = time.perf_counter()
+            vr = refine_markers(m.geodesics, prep.dz, v2, tau_m, rad)
+            dt = time.perf_counter() - t0
+            for tau in (0.15, 0.1, 0.07):
+                row[f"markers_{tau_m}_{rad}_tau{tau}"] = {**score(solution_labels(fields, m.geodesics, vr, tau)[0]), "time_s": dt}
+            if args.oracle:
+                row[f"markers_{tau_m}_{rad}_error"] = float(m.geodesics[vr, truth].mean())
         for k0, k1, step in schedules:
             t0 = time.perf_counter()
             lab = zoomout(phi_z, mass_z, phi_x, base, k0, k1, step)
@@ -114,7 +156,9 @@ def main(argv=None) -> int:
         print(json.dumps(row), flush=True)
         if args.out:
             Path(args.out).write_text(json.dumps({"machine": machine(), "dataset": args.dataset, "rows": rows}, indent=1))
-    for key in [k for k in rows[0] if k == "pgse" or k.startswith("zoomout")]:
+    for key in [k for k in rows[0] if k.endswith("_error")]:
+        print(f"{key}: {np.mean([r[key] for r in rows]):.4f}")
+    for key in [k for k in rows[0] if isinstance(rows[0][k], dict)]:
         print(f"{key}: flip-allowed {np.mean([r[key]['flip_allowed'] for r in rows]):.4f} "
               f"no-flip {np.mean([r[key]['no_flip'] for r in rows]):.4f} mirrored {sum(r[key]['mirrored'] for r in rows)} "
               f"<0.05 {np.mean([r[key]['lt_0.05'] for r in rows]):.3f}")
