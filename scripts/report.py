@@ -447,6 +447,31 @@ def summary_table(runs: list[tuple[dict, str, str]]) -> list[str]:
     return out
 
 
+def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.6, 0.7, 0.8, 0.85)) -> list[str]:
+    """Can ``result.orientation`` flag the mirrored answers? The score of every mirrored and every
+    correct answer over all pairs of ``runs``, and the share of each a threshold would flag."""
+    good, bad = [], []
+    for d, label, _ in runs:
+        for p in d["pairs"]:
+            if "flipped" not in p or p.get("orientation") is None:
+                continue
+            tag = f"{d['experiment']} {p['source']}->{p['target']}" + "".join(
+                f" {k}={p[k]}" for k in ("data_vertices", "holes") if k in p)
+            (bad if p["flipped"] else good).append((float(p["orientation"]), tag))
+    if not good:
+        return []
+    g = np.array([x for x, _ in good])
+    out = ["### The orientation score as a flag", "",
+           f"Over {len(good) + len(bad)} answers of the runs above ({len(bad)} mirrored). Correct answers' scores: "
+           f"min {g.min():.3f}, 5% {np.quantile(g, 0.05):.3f}, median {np.median(g):.3f}. Mirrored answers: "
+           + (", ".join(f"{t} {x:.3f}" for x, t in sorted(bad)) if bad else "none") + ".", "",
+           "| flag when orientation < | mirrored answers flagged | correct answers flagged |", "| --- | --- | --- |"]
+    for th in thresholds:
+        nb = sum(x < th for x, _ in bad)
+        out.append(f"| {th} | {nb} of {len(bad)} | {100 * float(np.mean(g < th)):.1f}% |")
+    return out + [""]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+")
@@ -458,6 +483,7 @@ def main(argv=None):
     ap.add_argument("--note", action="append", default=[], help="FILE=TEXT: a line printed under that file's table")
     ap.add_argument("--summary", action="store_true", help="print the README's compact accuracy table and stop")
     ap.add_argument("--ablation", action="append", default=[], help="SETTING=VARIANT_SPEC|REFERENCE_SPEC: a row of the ablation table")
+    ap.add_argument("--flags", action="store_true", help="a table of the orientation score as a flag of mirrored answers")
     args = ap.parse_args(argv)
     out = Path(args.out)
     tail = ""
@@ -488,6 +514,8 @@ def main(argv=None):
             lines += e2_table(d, label)
     if args.ablation:
         lines += ablation_table(args.ablation)
+    if args.flags:
+        lines += flag_table(runs)
     lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]
     if args.speed and Path(args.speed).exists():
         lines += speed_section(Path(args.speed), Path(args.labelling))

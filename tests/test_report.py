@@ -62,3 +62,14 @@ def test_summary_row_per_experiment(tmp_path):
     lines = report.summary_table([report.load_run(e2), report.load_run(e4)])
     assert lines[2] == "| E2 SCAPE | 2 | 0.0300 | 0.0500 | 1 | 100.0% | 0.0500 | 0.1000 |"
     assert lines[3].startswith("| E4 (SCAPE template, TOSCA michael) | 1 | 0.0300 | 0.0300 | 0 |")
+
+
+def test_flag_table_counts_mirrored_and_correct_answers():
+    pairs = [{"source": f"s{i}", "target": "t", "flipped": i < 2, "orientation": o}
+             for i, o in enumerate([0.2, 0.75, 0.9, 0.8, 0.65, 0.95])]
+    lines = report.flag_table([({"experiment": "E6", "pairs": pairs}, "x", "x")], thresholds=(0.5, 0.7, 0.8))
+    rows = {ln.split(" | ")[0].strip("| "): ln for ln in lines if ln.startswith("| 0.")}
+    assert "1 of 2" in rows["0.5"] and "0.0%" in rows["0.5"]  # only the low-scoring mirrored answer
+    assert "1 of 2" in rows["0.7"] and "25.0%" in rows["0.7"]  # one correct answer (0.65) flagged too
+    assert "2 of 2" in rows["0.8"] and "25.0%" in rows["0.8"]
+    assert "E6 s1->t 0.750" in lines[2]
