@@ -157,9 +157,11 @@ def e2_table(d: dict, label: str) -> list[str]:
         by[r["class"]].append(r)
     out += ["", "| class | pairs | ours (flip allowed) | ours (no flip) | BIM | GMDS |", "| --- | --- | --- | --- | --- | --- |"]
     for c, rs in sorted(by.items()):
-        f = lambda key: np.mean([r["published"].get(key, np.nan) for r in rs])  # noqa: E731
+        def f(key):
+            x = [r["published"][key] for r in rs if key in r["published"]]
+            return f"{np.mean(x):.4f}" if len(x) == len(rs) else "-"
         out.append(f"| {c} | {len(rs)} | {np.mean([r['feature_flip_allowed']['mean'] for r in rs]):.4f} | "
-                   f"{np.mean([r['feature_no_flip']['mean'] for r in rs]):.4f} | {f('BlendedMap'):.4f} | {f('BronsteinGMDS'):.4f} |")
+                   f"{np.mean([r['feature_no_flip']['mean'] for r in rs]):.4f} | {f('BlendedMap')} | {f('BronsteinGMDS')} |")
     t_match = np.array([r["time_match_s"] for r in rows])
     rss = max(r["peak_rss_mb"] for r in rows)
     out += ["", f"Cost per pair (template cached or built separately): match median {np.median(t_match):.1f} s "
