@@ -159,6 +159,8 @@ def main(argv=None) -> int:
         tmp = Path(tempfile.mkdtemp(prefix="pgse-baseline-"))
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tmp / "wt"), args.baseline],
                        check=True, capture_output=True)
+        if (tmp / "wt" / "setup.py").exists():  # the native LBP sweep, as pip would build it there
+            subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace"], cwd=tmp / "wt", capture_output=True)
         versions.append((f"baseline {args.baseline}", tmp / "wt"))
     try:
         if pairs:
