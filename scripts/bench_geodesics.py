@@ -13,14 +13,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from benchmarks import machine
+from benchmarks import DATA, machine
 
 from pgse_torch import load_mesh, prepare_mesh
 from pgse_torch.geodesics import GeodesicSolver
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SHARED = ROOT.parent / "shared" / "data"
 
 
 def main(argv=None):
@@ -29,9 +28,9 @@ def main(argv=None):
     ap.add_argument("--sources", type=int, default=20)
     args = ap.parse_args(argv)
     meshes = []
-    if SHARED.is_dir():
+    if DATA.is_dir():
         for rel in ("tosca/cat0.off", "tosca/michael0.off", "scape/mesh000.off"):
-            m = load_mesh(SHARED / rel)
+            m = load_mesh(DATA / rel)
             meshes += [(f"{rel} full", prepare_mesh(m)), (f"{rel} at 3000", prepare_mesh(m, 3000))]
     else:
         from pgse_torch.synthetic import hand

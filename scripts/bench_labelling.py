@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import machine
+from benchmarks import SHARED, machine
 
 from pgse_torch import PGSEMatcher, load_mesh
 from pgse_torch.labels import label_dataset
@@ -27,7 +27,6 @@ from pgse_torch.synthetic import bend, hand
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SHARED = ROOT.parent / "shared"
 
 
 def write_off(path: Path, v, f):

@@ -16,19 +16,18 @@ import json
 import time
 from pathlib import Path
 
-from benchmarks import machine, random_lbp_problem, rss_mb
+from benchmarks import DATA, machine, random_lbp_problem, rss_mb
 
 from pgse_torch import PGSEMatcher, load_mesh
 from pgse_torch.lbp import max_product_lbp
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SHARED = ROOT.parent / "shared" / "data"
 
 
 def pair():
-    if (SHARED / "tosca" / "cat0.off").exists():
-        return load_mesh(SHARED / "tosca" / "cat0.off"), load_mesh(SHARED / "tosca" / "cat1.off"), "TOSCA cat1 -> cat0"
+    if (DATA / "tosca" / "cat0.off").exists():
+        return load_mesh(DATA / "tosca" / "cat0.off"), load_mesh(DATA / "tosca" / "cat1.off"), "TOSCA cat1 -> cat0"
     from pgse_torch.synthetic import bend, hand
 
     m, _ = hand(0.035)

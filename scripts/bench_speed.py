@@ -31,10 +31,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import machine
+from benchmarks import DATA, machine
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
 PAIRS = [("tosca", "cat1", "cat0"), ("tosca", "michael2", "michael0"), ("scape", "mesh010", "mesh000")]
 
 # run in a fresh process with the code under test first on sys.path
@@ -59,8 +58,8 @@ print("RESULT " + json.dumps(out))
 
 
 def pair_files():
-    if (SHARED / "tosca" / "cat0.off").exists():
-        return [(str(SHARED / ds / f"{m}.off"), str(SHARED / ds / f"{d}.off"), f"{ds} {d} -> {m}") for ds, d, m in PAIRS]
+    if (DATA / "tosca" / "cat0.off").exists():
+        return [(str(DATA / ds / f"{m}.off"), str(DATA / ds / f"{d}.off"), f"{ds} {d} -> {m}") for ds, d, m in PAIRS]
     return []
 
 

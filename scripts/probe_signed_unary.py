@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import probe_signed_wks
 import torch
-from benchmarks import SHARED as SHARED_ROOT
+from benchmarks import DATA as SHARED
 from probe_signed_wks import pseudo_scalar_fields
 
 from pgse_torch import PGSEMatcher, load_mesh
@@ -35,7 +35,6 @@ from pgse_torch.metrics import feature_point_errors, read_sym_info, symmetry_per
 from pgse_torch.potentials import UnaryTerms, descriptor_log_potential, unary_log_potential
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = SHARED_ROOT / "data"
 
 
 @dataclasses.dataclass(frozen=True)

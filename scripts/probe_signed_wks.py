@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from benchmarks import DATA
 from scipy.sparse.linalg import splu
 
 from pgse_torch import load_mesh
@@ -26,7 +27,7 @@ from pgse_torch.metrics import read_sym_info
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SCAPE = ROOT.parent / "shared" / "data" / "scape"
+SCAPE = DATA / "scape"
 CHANNELS = [(0, 16), (4, 24), (8, 31), (2, 12), (10, 20)]
 MESHES = ["mesh000", "mesh010", "mesh020", "mesh037", "mesh050", "mesh064"]
 

@@ -22,9 +22,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from benchmarks import DATA
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
 # info entries that are costs or sizes of the implementation, not part of the answer
 COST_KEYS = {"lbp_chunk", "lbp_work_bytes"}
 
@@ -53,8 +53,8 @@ def pairs():
     data0, rest_z = hand(0.075, jitter=0.3, seed=1, name="hand-data")
     yield "synthetic hand (demo)", model, bend(data0, rest_z, name="hand-data-curled"), False
     for tpl, src in (("tosca/cat0", "tosca/cat1"), ("tosca/michael0", "tosca/michael2"), ("scape/mesh000", "scape/mesh010")):
-        if (SHARED / f"{tpl}.off").exists():
-            yield f"{src} -> {tpl}", load_mesh(SHARED / f"{tpl}.off"), load_mesh(SHARED / f"{src}.off"), True
+        if (DATA / f"{tpl}.off").exists():
+            yield f"{src} -> {tpl}", load_mesh(DATA / f"{tpl}.off"), load_mesh(DATA / f"{src}.off"), True
         else:
             print(f"skipping {src} -> {tpl}: ../shared/data absent")
 

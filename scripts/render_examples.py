@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from benchmarks import DATA
 
 from pgse_torch import PGSEMatcher, load_mesh
 from pgse_torch.baselines import GMDSMatcher
@@ -19,7 +20,6 @@ from pgse_torch.viz import render_pair, write_png
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SHARED = ROOT.parent / "shared" / "data"
 PAIRS = [("tosca", "cat2", "cat6"), ("scape", "mesh000", "mesh037")]
 #: the paper's Figure 1: the same pair matched by PGSE (left) and GMDS (right)
 SIDE_BY_SIDE = ("tosca", "michael1", "michael0")
@@ -32,11 +32,11 @@ def main(argv=None):
     ap.add_argument("--target-vertices", type=int, default=2000)
     ap.add_argument("--side-by-side-only", action="store_true", help="only the PGSE vs GMDS picture")
     args = ap.parse_args(argv)
-    if not SHARED.is_dir():
-        sys.exit(f"../shared/data not found at {SHARED}")
+    if not DATA.is_dir():
+        sys.exit(f"../shared/data not found at {DATA}")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     for ds, src, tgt in [] if args.side_by_side_only else PAIRS:
-        X, Z = load_mesh(SHARED / ds / f"{tgt}.off"), load_mesh(SHARED / ds / f"{src}.off")
+        X, Z = load_mesh(DATA / ds / f"{tgt}.off"), load_mesh(DATA / ds / f"{src}.off")
         m = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, model_target_vertices=args.target_vertices,
                                   target_vertices=args.target_vertices)
         r = m(Z)
@@ -45,7 +45,7 @@ def main(argv=None):
                     data_markers=r.markers, views=(0.0, 90.0, 180.0), size=260)
         print(f"wrote {path} (orientation score {r.orientation:.2f})")
     ds, src, tgt = SIDE_BY_SIDE
-    X, Z = load_mesh(SHARED / ds / f"{tgt}.off"), load_mesh(SHARED / ds / f"{src}.off")
+    X, Z = load_mesh(DATA / ds / f"{tgt}.off"), load_mesh(DATA / ds / f"{src}.off")
     m = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, model_target_vertices=args.target_vertices,
                               target_vertices=args.target_vertices)
     prep = m.prepare(Z)

@@ -7,7 +7,7 @@ as ``python scripts/NAME.py``; pytest adds it through ``pythonpath`` in pyprojec
 
 from .machine import machine, rss_mb
 from .problems import random_lbp_problem
-from .protocol import SHARED, corrs, cut_holes, dense_errors, e1_pairs, protocol_pairs, shared_available, truth_markers
+from .protocol import DATA, SHARED, corrs, cut_holes, dense_errors, e1_pairs, protocol_pairs, shared_available, truth_markers
 
-__all__ = ["SHARED", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine", "protocol_pairs", "random_lbp_problem",
+__all__ = ["DATA", "SHARED", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine", "protocol_pairs", "random_lbp_problem",
            "rss_mb", "shared_available", "truth_markers"]

@@ -18,8 +18,10 @@ from pgse_torch.mesh import Mesh, prepare_mesh, vertex_areas
 from pgse_torch.metrics import read_sym_info, symmetry_permutation
 
 SHARED = Path(os.environ.get("PGSE_SHARED", Path(__file__).resolve().parents[3] / "shared"))
+#: the meshes and their ground truth
+DATA = SHARED / "data"
 
-__all__ = ["SHARED", "shared_available", "corrs", "dense_errors", "cut_holes", "e1_pairs", "protocol_pairs",
+__all__ = ["SHARED", "DATA", "shared_available", "corrs", "dense_errors", "cut_holes", "e1_pairs", "protocol_pairs",
            "truth_markers"]
 
 
