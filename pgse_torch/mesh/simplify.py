@@ -51,15 +51,33 @@ def _quadrics(v, f, boundary_weight=10.0):
     return q
 
 
-def _collapse_ok(v, f, n, u_all, w_all, min_cos=0.2, min_quality=0.05):
-    """For each half-edge collapse ``u -> w``: no moved face flips, degenerates or becomes a sliver.
+def _corner_index(f, n):
+    """Faces around each vertex: ``(order, ptr)``, the corners of vertex ``i`` are
+    ``order[ptr[i]:ptr[i + 1]]`` (corner ``c`` is face ``c // 3``)."""
+    corner_v = f.reshape(-1)
+    order = np.argsort(corner_v, kind="stable")
+    return order, np.searchsorted(corner_v[order], np.arange(n + 1))
+
+
+def _geometry(v, tri):
+    """Per triangle of ``tri (T, 3)``: ``(normal * 2 area, 2 area, quality)``; quality is 1 for an
+    equilateral triangle and falls toward 0 for slivers."""
+    p0, p1, p2 = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+    e0, e1, e2 = p1 - p0, p2 - p1, p0 - p2
+    nrm = np.cross(e0, -e2)
+    area2 = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
+    perim2 = np.einsum("ij,ij->i", e0, e0) + np.einsum("ij,ij->i", e1, e1) + np.einsum("ij,ij->i", e2, e2)
+    return nrm, area2, np.sqrt(3) * area2 / np.maximum(perim2, 1e-300)
+
+
+def _collapse_ok(v, f, corners, faces_now, u_all, w_all, min_cos=0.2, min_quality=0.05):
+    """For each half-edge collapse ``u -> w``: no moved face flips, degenerates or becomes a sliver
+    (``corners``: :func:`_corner_index` of ``f``; ``faces_now``: :func:`_geometry` of ``f``).
 
     A face that moves may get worse only down to ``min_quality`` (1 for an
     equilateral triangle), or not at all if it was already below.
     """
-    corner_v = f.reshape(-1)
-    order = np.argsort(corner_v, kind="stable")
-    ptr = np.searchsorted(corner_v[order], np.arange(n + 1))
+    order, ptr = corners
     deg = ptr[u_all + 1] - ptr[u_all]
     cand = np.repeat(np.arange(len(u_all)), deg)
     starts = np.repeat(ptr[u_all], deg)
@@ -70,17 +88,8 @@ def _collapse_ok(v, f, n, u_all, w_all, min_cos=0.2, min_quality=0.05):
     keep = ~(fo == w[:, None]).any(1)  # faces on the edge disappear
     fo, cand, w = fo[keep], cand[keep], w[keep]
     fn = np.where(fo == u_all[cand][:, None], w[:, None], fo)
-
-    def geom(tri):
-        p0, p1, p2 = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
-        e0, e1, e2 = p1 - p0, p2 - p1, p0 - p2
-        nrm = np.cross(e0, -e2)
-        area2 = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
-        perim2 = np.einsum("ij,ij->i", e0, e0) + np.einsum("ij,ij->i", e1, e1) + np.einsum("ij,ij->i", e2, e2)
-        return nrm, area2, np.sqrt(3) * area2 / np.maximum(perim2, 1e-300)
-
-    n_old, a_old, q_old = (x[face[keep]] for x in geom(f))
-    n_new, a_new, q_new = geom(fn)
+    n_old, a_old, q_old = (x[face[keep]] for x in faces_now)
+    n_new, a_new, q_new = _geometry(v, fn)
     cosang = np.einsum("ij,ij->i", n_old, n_new) / np.maximum(a_old * a_new, 1e-300)
     bad = (cosang < min_cos) | (a_new <= 1e-12 * np.maximum(a_old, 1e-300)) | (q_new < np.minimum(min_quality, q_old))
     return np.bincount(cand[bad], minlength=len(u_all)) == 0
@@ -120,15 +129,12 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int,
         if u_all is None:  # tiny closed meshes: never go below a tetrahedron
             break
         order = _cheapest(v, q, u_all, w_all, candidate_fraction)
-        ok = _collapse_ok(v, f, n, u_all[order], w_all[order])
-        if not ok.any():
+        sel_u, sel_w = _independent_collapses(v, f, order, u_all, w_all, adj, n, n_alive - target_vertices)
+        if not sel_u:  # no candidate collapse is allowed: look at more of them
             if candidate_fraction >= 1.0:
                 break
             candidate_fraction = min(1.0, 2 * candidate_fraction)
             continue
-        sel_u, sel_w = _independent_collapses(order[ok], u_all, w_all, adj, n, n_alive - target_vertices)
-        if not sel_u:
-            break
         # the selected collapses touch disjoint sets of faces, so they can be applied at once
         sel_u = np.asarray(sel_u)
         sel_w = np.asarray(sel_w)
@@ -182,26 +188,44 @@ def _cheapest(v, q, u_all, w_all, candidate_fraction: float) -> np.ndarray:
     qs = q[u_all] + q[w_all]
     cost = np.einsum("ij,ijk,ik->i", ph, qs, ph)
     cost = cost + 1e-12 * np.sum((v[u_all] - v[w_all]) ** 2, 1)  # prefer short edges on flat parts
-    order = np.argsort(cost, kind="stable")
-    return order[:max(1, int(candidate_fraction * len(order)))]
+    k = max(1, int(candidate_fraction * len(cost)))
+    if k >= len(cost):
+        return np.argsort(cost, kind="stable")
+    # the k smallest, ties by index, as a stable sort of all would give (without sorting the rest)
+    kth = np.partition(cost, k - 1)[k - 1]
+    low = np.nonzero(cost <= kth)[0]
+    return low[np.argsort(cost[low], kind="stable")][:k]
 
 
-def _independent_collapses(order, u_all, w_all, adj, n: int, need: int):
-    """Greedily, cheapest first, up to ``need`` collapses no two of which lie within one ring."""
+def _independent_collapses(v, f, order, u_all, w_all, adj, n: int, need: int, chunk: int = 4096):
+    """Greedily, cheapest first (``order``), up to ``need`` allowed collapses (:func:`_collapse_ok`)
+    no two of which lie within one ring.
+
+    The checks run a chunk of candidates at a time and skip those an earlier pick already
+    ruled out; a check does not depend on the other candidates, so the picks are those of
+    checking every candidate first.
+    """
     marked = np.zeros(n, bool)
     indptr, indices = adj.indptr, adj.indices
+    corners, faces_now = _corner_index(f, n), _geometry(v, f)
     sel_u, sel_w = [], []
-    for i in order.tolist():
-        a, b = u_all[i], w_all[i]
-        if marked[a] or marked[b]:
+    for s in range(0, len(order), chunk):
+        part = order[s:s + chunk]
+        part = part[~(marked[u_all[part]] | marked[w_all[part]])]
+        if len(part) == 0:
             continue
-        sel_u.append(a)
-        sel_w.append(b)
-        marked[indices[indptr[a]:indptr[a + 1]]] = True
-        marked[indices[indptr[b]:indptr[b + 1]]] = True
-        marked[a] = marked[b] = True
-        if len(sel_u) >= need:
-            break
+        part = part[_collapse_ok(v, f, corners, faces_now, u_all[part], w_all[part])]
+        for i in part.tolist():
+            a, b = u_all[i], w_all[i]
+            if marked[a] or marked[b]:
+                continue
+            sel_u.append(a)
+            sel_w.append(b)
+            marked[indices[indptr[a]:indptr[a + 1]]] = True
+            marked[indices[indptr[b]:indptr[b + 1]]] = True
+            marked[a] = marked[b] = True
+            if len(sel_u) >= need:
+                return sel_u, sel_w
     return sel_u, sel_w
 
 
