@@ -6,6 +6,7 @@
 # Needs ../shared. About 3 hours on 2 cores (E5 alone: 69 pairs x 4 variants).
 #
 #   nohup bash scripts/run_untuned.sh > results/untuned.log 2>&1 &
+#   nohup bash scripts/run_untuned.sh e5 > results/untuned.log 2>&1 &   # E5 only, in two halves side by side
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=$(git rev-parse --short HEAD)
@@ -13,6 +14,14 @@ OUT=results/untuned_$C
 mkdir -p "$OUT"
 B="python scripts/benchmark.py --target-vertices 2000 --dense-samples 0"
 export OMP_NUM_THREADS=1
+if [ "${1:-}" = "e5" ]; then
+  for half in 0 1; do
+    $B --dataset e5 --holes 0.01,0.03,0.05 --every 2 --offset $half --out "$OUT/e5_all_$half.json" > "$OUT/e5_$half.log" 2>&1 &
+  done
+  wait
+  echo "E5 at $C done: $OUT"
+  exit 0
+fi
 (
   $B --dataset e6 --out "$OUT/e6.json"
   $B --dataset e7 --resolutions 1000,2000,4000 --out "$OUT/e7.json"
