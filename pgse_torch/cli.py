@@ -80,7 +80,7 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"dense {t['dense']:.2f}s, total {total_s:.2f}s",
         f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
         f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "
-        "(1: orientation kept, 0: mirrored)",
+        "(1: orientation kept, 0: mirrored)" + (" FLAGGED: the labels may be mirrored, check them" if result.flagged else ""),
     ]
     if i.get("turn_searched"):
         lines.append(f"turn search: {i['turn_candidates']} candidates, {'switched' if i['turn_switched'] else 'kept'}; "
@@ -149,6 +149,7 @@ def _cmd_demo(args) -> int:
 
 def _cmd_label(args) -> int:
     from .labels import label_dataset
+    from .result import MIRRORED_FLAG
 
     kw = _matcher_kwargs(args)
     tk = {k: kw.pop(k) for k in ("num_model_samples", "model_target_vertices", "template_backend")}
@@ -156,9 +157,11 @@ def _cmd_label(args) -> int:
                             progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": _cache_dir(args)},
                             backend=args.backend, ray_address=args.ray_address)
     print(f"done {summary['done']}, skipped {summary['skipped']}, failed {summary['failed']}, "
-          f"{summary['time_s']:.1f}s; manifest {summary['manifest']}")
+          f"flagged {len(summary['flagged'])}, {summary['time_s']:.1f}s; manifest {summary['manifest']}")
     for src, why in summary["failures"]:
         print(f"failed: {src}: {why}")
+    for src in summary["flagged"]:
+        print(f"flagged (orientation score under {MIRRORED_FLAG}: the labels may be mirrored, check them): {src}")
     return 0
 
 

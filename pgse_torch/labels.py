@@ -5,7 +5,9 @@ Label format (one ``.npz`` per mesh, what loaders of this field consume):
 * ``labels (N,) int64``: template vertex for every vertex of the mesh (dense);
 * ``confidence (N,) float32`` in [0, 1]; the validity mask is ``confidence >= threshold``;
 * ``markers (K,) int64``, ``model_vertices (K,) int64``, ``marker_confidence (K,) float32``: the
-  PGSE markers and their matches; ``orientation ()`` float32: the handedness score.
+  PGSE markers and their matches; ``orientation ()`` float32: the handedness score;
+  ``flagged ()`` bool: the score is under :data:`~pgse_torch.result.MIRRORED_FLAG`, the labels may
+  be mirrored (left/right swapped): check them before training on them.
 
 Optionally the ``.vts`` convention of remeshed correspondence datasets (FAUST_r,
 SCAPE_r): one template vertex index per line, 1-based (:func:`write_vts`).
@@ -31,7 +33,7 @@ import torch
 from .errors import PGSEError
 from .matcher import PGSEMatcher
 from .mesh import Mesh, as_mesh, load_mesh
-from .result import MatchResult
+from .result import MIRRORED_FLAG, MatchResult
 from .template_cache import label_key
 
 logger = logging.getLogger(__name__)
@@ -63,6 +65,7 @@ def save_labels(path, result: MatchResult) -> None:
         "model_vertices": result.model_vertices.astype(np.int64),
         "marker_confidence": result.confidence.astype(np.float32),
         "orientation": np.float32(result.orientation),
+        "flagged": np.bool_(result.flagged),
     }
 
     def write(tmp):
@@ -73,10 +76,13 @@ def save_labels(path, result: MatchResult) -> None:
 
 
 def load_labels(path, threshold: float = 0.5) -> dict:
-    """Read labels written by :func:`save_labels`; adds ``valid = confidence >= threshold``."""
+    """Read labels written by :func:`save_labels`; adds ``valid = confidence >= threshold`` (and
+    ``flagged`` from the orientation score for files written before the flag existed)."""
     with np.load(path) as z:
         out = {k: z[k] for k in z.files}
     out["valid"] = out["confidence"] >= threshold
+    if "flagged" not in out:
+        out["flagged"] = np.bool_(not float(out["orientation"]) >= MIRRORED_FLAG)
     return out
 
 
@@ -108,8 +114,8 @@ class CorrespondenceLabeller:
         threshold: confidence at or above which a label is valid.
 
     Calling it with a mesh (path, :class:`~pgse_torch.Mesh`, trimesh, ``(vertices, faces)``)
-    returns ``{"labels": (N,) int64, "confidence": (N,) float32, "valid": (N,) bool,
-    "orientation": float}`` as torch tensors.
+    returns ``{"labels": (N,) int64, "confidence": (N,) float32, "valid": (N,) bool}`` as torch
+    tensors, plus ``"orientation": float`` and ``"flagged": bool`` (possibly mirrored).
     """
 
     def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5):
@@ -147,14 +153,14 @@ class CorrespondenceLabeller:
         return {"labels": result.dense, "confidence": result.dense_confidence,
                 "valid": result.dense_confidence >= self.threshold, "markers": result.markers,
                 "model_vertices": result.model_vertices, "marker_confidence": result.confidence,
-                "orientation": np.float32(result.orientation)}
+                "orientation": np.float32(result.orientation), "flagged": np.bool_(result.flagged)}
 
     def __call__(self, data) -> dict:
         out = self.label(data)
         return {"labels": torch.from_numpy(np.asarray(out["labels"], np.int64)),
                 "confidence": torch.from_numpy(np.asarray(out["confidence"], np.float32)),
                 "valid": torch.from_numpy(np.asarray(out["valid"], bool)),
-                "orientation": float(out["orientation"])}
+                "orientation": float(out["orientation"]), "flagged": bool(out["flagged"])}
 
 
 # --------------------------------------------------------------------------- dataset labelling
@@ -202,6 +208,7 @@ def _write_outputs(src: str, out: str, vts: bool, result, t0: float) -> dict:
         write_vts(Path(out).with_suffix(".vts"), result.dense)
     return {"input": src, "output": out, "status": "done", "time_s": round(time.perf_counter() - t0, 3),
             "mean_confidence": float(result.dense_confidence.mean()), "orientation": result.orientation,
+            "flagged": bool(result.flagged),
             **({"turn_ratio": _finite_or_none(result.info["turn_ratio"])} if "turn_ratio" in result.info else {}),
             "vertices": int(result.info["data_vertices"])}
 
@@ -298,7 +305,8 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
             local Ray instance (with ``workers`` CPUs) for this run. An already initialized Ray is used as is.
 
     Returns:
-        Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "time_s", "manifest"}``.
+        Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "flagged": [inputs labelled
+        this run whose answer is flagged as possibly mirrored], "time_s", "manifest"}``.
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
@@ -322,6 +330,7 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
         "skipped": sum(r["status"] == "skipped" for r in records),
         "failed": sum(r["status"] == "failed" for r in records),
         "failures": [(r["input"], r["error"]) for r in records if r["status"] == "failed"],
+        "flagged": [r["input"] for r in records if r["status"] == "done" and r.get("flagged")],
         "time_s": time.perf_counter() - t0,
         "manifest": str(manifest),
     }

@@ -9,7 +9,14 @@ import torch
 
 from .dense import solution_labels
 
-__all__ = ["MatchResult", "make_result", "dense_on_original"]
+__all__ = ["MatchResult", "make_result", "dense_on_original", "MIRRORED_FLAG"]
+
+#: an answer whose orientation score falls under this is flagged as possibly mirrored: more of its
+#: marker triples flip their sense of rotation than keep it (``HandednessSettings.mirrored``).
+#: Measured over 293 answers of E2/E4/E6/E7 (BENCHMARKS.md, "The orientation score as a flag"):
+#: it flags 5 of the 8 mirrored answers (all five on meshes with holes) and 0.4% of the correct
+#: ones; the other 3 mirrored answers score 0.73-0.77, like correct ones, and are not caught.
+MIRRORED_FLAG = 0.5
 
 
 @dataclass
@@ -29,6 +36,8 @@ class MatchResult:
         dense_confidence: ``(N_Z,) float32`` in [0, 1] (see :mod:`pgse_torch.dense`).
         orientation: fraction of marker triples whose sense of rotation the map keeps
             (1: orientation-preserving, 0: mirrored, about 0.5: handedness uncertain).
+        flagged (property): ``orientation`` under :data:`MIRRORED_FLAG` (or not computable):
+            check these labels before training on them.
     """
 
     markers: np.ndarray
@@ -42,11 +51,18 @@ class MatchResult:
     dense_confidence: np.ndarray | None = None
     orientation: float = float("nan")
 
+    @property
+    def flagged(self) -> bool:
+        """Whether the answer may be mirrored (orientation score under :data:`MIRRORED_FLAG`, or NaN)."""
+        return not self.orientation >= MIRRORED_FLAG
+
     def to_npz_dict(self) -> dict:
         out = {
             "markers": self.markers.astype(np.int64),
             "model_vertices": self.model_vertices.astype(np.int64),
             "confidence": self.confidence.astype(np.float32),
+            "orientation": np.float32(self.orientation),
+            "flagged": np.bool_(self.flagged),
         }
         if self.dense is not None:
             out["dense"] = self.dense.astype(np.int64)

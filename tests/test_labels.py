@@ -184,3 +184,33 @@ def test_sigkill_and_restart_loses_nothing(tmp_path, small_matcher):
     for f in want:
         assert (ref / f).read_bytes() == (out / f).read_bytes()
     assert not [f for f in out.rglob("*") if "tmp" in f.name]
+
+
+def test_flag_of_a_possibly_mirrored_answer(tmp_path, small_matcher, monkeypatch):
+    from pgse_torch.result import MIRRORED_FLAG, MatchResult
+
+    r = MatchResult(np.zeros(3, np.int64), np.zeros(3, np.int64), np.ones(3, np.float32), np.zeros(3, np.int64))
+    for score, flagged in ((MIRRORED_FLAG - 0.2, True), (MIRRORED_FLAG + 0.2, False), (float("nan"), True)):
+        r.orientation = score
+        assert r.flagged is flagged
+        z = r.to_npz_dict()
+        assert bool(z["flagged"]) is flagged and (np.isnan(z["orientation"]) or abs(z["orientation"] - score) < 1e-6)
+    # labelling: the flag goes into each label file and the manifest, and the summary lists the flagged meshes
+    src = make_folder(tmp_path / "in", 2, bad=False)
+    clean = label_dataset(small_matcher, src, tmp_path / "o1", progress=False)
+    files = sorted((tmp_path / "o1").rglob("*.npz"))
+    assert len(files) == 2
+    for f in files:
+        z = load_labels(f)
+        assert bool(z["flagged"]) == (not float(z["orientation"]) >= MIRRORED_FLAG)
+    monkeypatch.setattr(MatchResult, "flagged", property(lambda self: True))
+    s = label_dataset(small_matcher, src, tmp_path / "o2", progress=False)
+    assert s["done"] == 2 and sorted(s["flagged"]) == sorted(str(p) for p in src.rglob("*.ply"))
+    assert all(bool(load_labels(f)["flagged"]) for f in (tmp_path / "o2").rglob("*.npz"))
+    lines = [json.loads(x) for x in (tmp_path / "o2" / "manifest.jsonl").read_text().splitlines()]
+    assert all(x["flagged"] for x in lines if x["status"] == "done")
+    assert len(clean["flagged"]) == sum(bool(load_labels(f)["flagged"]) for f in files)
+    # label files written before the flag existed: derived from the score
+    old = {k: v for k, v in np.load(files[0]).items() if k != "flagged"}
+    np.savez(tmp_path / "old.npz", **old)
+    assert bool(load_labels(tmp_path / "old.npz")["flagged"]) == (not float(old["orientation"]) >= MIRRORED_FLAG)
