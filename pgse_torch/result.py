@@ -13,9 +13,9 @@ __all__ = ["MatchResult", "make_result", "dense_on_original", "MIRRORED_FLAG"]
 
 #: an answer whose orientation score falls under this is flagged as possibly mirrored: more of its
 #: marker triples flip their sense of rotation than keep it (``HandednessSettings.mirrored``).
-#: Measured over 293 answers of E2/E4/E6/E7 (BENCHMARKS.md, "The orientation score as a flag"):
-#: it flags 5 of the 8 mirrored answers (all five on meshes with holes) and 0.4% of the correct
-#: ones; the other 3 mirrored answers score 0.73-0.77, like correct ones, and are not caught.
+#: Measured over 500 answers of E2/E4/E5 (all pairs)/E6/E7 (BENCHMARKS.md, "The orientation score
+#: as a flag"): it flags 15 of the 31 mirrored answers (all on meshes with holes) and 1.1% of the
+#: correct ones; the other 16 score 0.67-0.86, like correct ones, and are not caught.
 MIRRORED_FLAG = 0.5
 
 
