@@ -7,7 +7,11 @@ template. Here they are looked for on the template alone: its first ``--markers`
 matched to the template itself with one anchor held at a partner sample (as
 ``handedness.symmetry.find_symmetry`` does) and, new, every other marker kept at least ``--move``
 from where it is (no near-identity), so LBP has to return a mode that moves the whole body. The
-low-distortion answers are extended to every template vertex (geodesic trilateration).
+low-distortion answers are extended to every template vertex (geodesic trilateration). That
+returns the turn T (orientation-preserving). The mirror S then comes from the turn search's
+annulus restart run around T on the template (each marker kept 0.05-0.22 from its image under T,
+the anchor held at its image: T's front/back flip, which is S), kept if it reverses the
+orientation (score under 0.4) with a low distortion.
 
 Then, per pair: the first answer (both rounds + polish, as the matcher starts) and each mode's
 image of it (round 2 only, no polish). Printed per candidate: orientation score, curvature
@@ -33,6 +37,7 @@ from pgse_torch.handedness.curvature import CurvatureJudge
 from pgse_torch.handedness.polish import polish_mesh
 from pgse_torch.handedness.score import orientation_score, solution_orientation
 from pgse_torch.handedness.search import held_state_mask
+from pgse_torch.handedness.turn import flip_restart_mask
 from pgse_torch.potentials import CRFBatch, pairwise_coefficients
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,8 +67,22 @@ def template_modes(m: PGSEMatcher, markers: int = 60, anchors: int = 6, partners
             mk = far.clone()
             mk[anchor] = True
             masks.append(held_state_mask(markers, L, anchor, partner) & mk)
-    sol = ctx.rounds.solve(one.expand(len(masks)), state_mask=torch.stack(masks))
     found: list[dict] = []
+    _collect(ctx, one, A, dz, masks, found, max_distortion, 1.0)
+    if found:  # the mirror: T's front/back flip (the turn search's annulus restart, around T)
+        T = max(found, key=lambda g: g["orientation"] - 10 * g["distortion"])["map"]
+        flips = [flip_restart_mask(G[T[A]][:, S], anchor, int(G[T[A[anchor]], S].argmin()), 0.05, 0.22)
+                 for anchor in range(min(anchors, 4))]
+        _collect(ctx, one, A, dz, flips, found, max_distortion, 0.4)
+    return found
+
+
+def _collect(ctx, one, A, dz, masks, found: list, max_distortion: float, max_orientation: float) -> None:
+    """Solve the template against itself under each of ``masks`` and add the distinct
+    low-distortion answers scoring under ``max_orientation`` to ``found``."""
+    tpl = ctx.template
+    G = tpl.geodesics
+    sol = ctx.rounds.solve(one.expand(len(masks)), state_mask=torch.stack(masks))
     a_np = A.numpy()
     for j in range(len(masks)):
         v = sol.v2[j]
@@ -71,11 +90,10 @@ def template_modes(m: PGSEMatcher, markers: int = 60, anchors: int = 6, partners
                                 tpl.normals()[v.numpy()], dz.double().numpy())
         dist = float((G[v][:, v] - G[A][:, A]).abs().mean())
         disp = float(G[v, A].mean())
-        if dist < max_distortion:
+        if dist < max_distortion and ori < max_orientation:
             f, _ = solution_labels(G[A], G, v)
             if all(float(G[f, g["map"]].mean()) > 0.05 for g in found):
                 found.append({"orientation": ori, "distortion": dist, "displacement": disp, "map": f})
-    return found
 
 
 def main(argv=None) -> int:
