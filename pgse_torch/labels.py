@@ -33,7 +33,7 @@ import torch
 from .errors import PGSEError
 from .matcher import PGSEMatcher
 from .mesh import Mesh, as_mesh, load_mesh
-from .result import MIRRORED_FLAG, MatchResult
+from .result import MatchResult, is_flagged
 from .template_cache import label_key
 
 logger = logging.getLogger(__name__)
@@ -82,7 +82,7 @@ def load_labels(path, threshold: float = 0.5) -> dict:
         out = {k: z[k] for k in z.files}
     out["valid"] = out["confidence"] >= threshold
     if "flagged" not in out:
-        out["flagged"] = np.bool_(not float(out["orientation"]) >= MIRRORED_FLAG)
+        out["flagged"] = np.bool_(is_flagged(out["orientation"]))
     return out
 
 

@@ -8,15 +8,22 @@ import numpy as np
 import torch
 
 from .dense import solution_labels
+from .handedness.settings import HandednessSettings
 
-__all__ = ["MatchResult", "make_result", "dense_on_original", "MIRRORED_FLAG"]
+__all__ = ["MatchResult", "make_result", "dense_on_original", "MIRRORED_FLAG", "is_flagged"]
 
 #: an answer whose orientation score falls under this is flagged as possibly mirrored: more of its
-#: marker triples flip their sense of rotation than keep it (``HandednessSettings.mirrored``).
+#: marker triples flip their sense of rotation than keep it (the handedness stage's own line,
+#: ``HandednessSettings.mirrored``).
 #: Measured over 500 answers of E2/E4/E5 (all pairs)/E6/E7 (BENCHMARKS.md, "The orientation score
 #: as a flag"): it flags 15 of the 31 mirrored answers (all on meshes with holes) and 1.1% of the
 #: correct ones; the other 16 score 0.67-0.86, like correct ones, and are not caught.
-MIRRORED_FLAG = 0.5
+MIRRORED_FLAG = HandednessSettings.mirrored
+
+
+def is_flagged(orientation: float) -> bool:
+    """Whether an answer with this orientation score may be mirrored (under :data:`MIRRORED_FLAG`, or NaN)."""
+    return not float(orientation) >= MIRRORED_FLAG
 
 
 @dataclass
@@ -54,7 +61,7 @@ class MatchResult:
     @property
     def flagged(self) -> bool:
         """Whether the answer may be mirrored (orientation score under :data:`MIRRORED_FLAG`, or NaN)."""
-        return not self.orientation >= MIRRORED_FLAG
+        return is_flagged(self.orientation)
 
     def to_npz_dict(self) -> dict:
         out = {
