@@ -15,7 +15,8 @@ The pipeline, one module per stage (:meth:`PGSEMatcher.match_prepared`):
 1. prepare (:mod:`.markers`): clean and simplify Z, K markers, their geodesics and descriptors;
 2. rounds (:mod:`.rounds`): the CRF (:class:`.potentials.CRFBatch`) solved by LBP (:mod:`.lbp`)
    over the L samples, then over each marker's M nearby vertices;
-3. handedness (:mod:`.handedness`): polish, orientation search, turn search;
+3. handedness (:mod:`.handedness`): polish, the first answer's images under the template's own
+   modes (found once per template), judged by orientation and curvature;
 4. dense (:mod:`.dense`): a model vertex for every data vertex;
 5. result (:mod:`.result`): everything on the caller's original vertex ids.
 """
@@ -33,7 +34,7 @@ from . import handedness
 from .errors import PGSEError
 from .handedness import Context, HandednessSettings
 from .handedness.polish import polish_mesh
-from .handedness.symmetry import find_symmetry
+from .handedness.modes import MODES_VERSION, find_modes, no_modes, symmetry_of
 from .markers import DataPrep, prepare_data
 from .mesh import Mesh, as_mesh
 from .potentials import CRFBatch, UnaryTerms
@@ -62,8 +63,10 @@ class PGSEMatcher(nn.Module):
         model_vertices: ``(N_X, 3)`` working model vertex positions.
         model_faces: ``(F_X, 3) int64``.
         model_num_original: ``() int64`` vertex count of the template as given.
-        symmetry: ``(N_X,) int64`` the template's left/right self-map (empty if it has none;
-            found by :meth:`find_symmetry` when not given).
+        modes: ``(n, N_X) int64`` the template's near-isometric self-maps (its mirror, its turn;
+            n = 0 if it has none; found by :meth:`find_modes` when not given).
+        modes_version: ``() int64`` the version of the modes' search
+            (:data:`~pgse_torch.handedness.modes.MODES_VERSION`); other versions' modes are found again.
 
     Settings: the keyword arguments, declared in :class:`~pgse_torch.settings.MatcherSettings`
     (``matcher.config``; each also an attribute, ``matcher.num_markers``); saved as the module's
@@ -76,13 +79,13 @@ class PGSEMatcher(nn.Module):
     model_vertices: torch.Tensor
     model_faces: torch.Tensor
     model_num_original: torch.Tensor
-    symmetry: torch.Tensor
+    modes: torch.Tensor
     signature: torch.Tensor
     sample_geodesics: torch.Tensor
 
     def __init__(self, geodesics: torch.Tensor, samples: torch.Tensor, model_index: torch.Tensor,
                  model_vertices: torch.Tensor, model_faces: torch.Tensor, model_num_original: int | None = None,
-                 symmetry: torch.Tensor | None = None, *, config: MatcherSettings | None = None, **settings):
+                 modes: torch.Tensor | None = None, *, config: MatcherSettings | None = None, **settings):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
         n = geodesics.shape[0]
@@ -101,14 +104,12 @@ class PGSEMatcher(nn.Module):
             model_num_original = int(self.model_index.max()) + 1
         self.register_buffer("model_num_original", torch.tensor(int(model_num_original), dtype=torch.int64))
         self._build_derived()
-        if symmetry is None:
-            symmetry = torch.empty(0, dtype=torch.int64)
-            self.register_buffer("symmetry", symmetry)
-            symmetry = self.find_symmetry()
-        symmetry = torch.as_tensor(symmetry, dtype=torch.int64)
-        if symmetry.numel() not in (0, n) or symmetry.dim() != 1:
-            raise ValueError(f"symmetry must be (N_X,) or empty, got shape {tuple(symmetry.shape)}")
-        self.register_buffer("symmetry", symmetry)
+        self.register_buffer("modes", no_modes(n))
+        self.register_buffer("modes_version", torch.tensor(MODES_VERSION, dtype=torch.int64))
+        modes = self.find_modes() if modes is None else torch.as_tensor(modes, dtype=torch.int64)
+        if modes.dim() != 2 or modes.shape[1] != n or (modes.numel() and (modes.min() < 0 or modes.max() >= n)):
+            raise ValueError(f"modes must be (n, {n}) int64 vertex ids, got shape {tuple(modes.shape)}")
+        self.modes = modes
 
     # ------------------------------------------------------------------ state
 
@@ -117,6 +118,7 @@ class PGSEMatcher(nn.Module):
         self.register_buffer("signature", g.mean(dim=1), persistent=False)
         self.register_buffer("sample_geodesics", g[self.samples][:, self.samples].contiguous(), persistent=False)
         self._template = None
+        self._symmetry = None
 
     @property
     def template(self) -> Template:
@@ -126,6 +128,14 @@ class PGSEMatcher(nn.Module):
             t = self._template = Template(self.geodesics, self.samples, self.signature, self.sample_geodesics,
                                           self.model_vertices, self.model_faces)
         return t
+
+    @property
+    def symmetry(self) -> torch.Tensor:
+        """``(N_X,) int64`` the template's left/right symmetry among its modes, or empty
+        (:func:`~pgse_torch.handedness.modes.symmetry_of`)."""
+        if self._symmetry is None or self._symmetry[0] is not self.modes:
+            self._symmetry = (self.modes, symmetry_of(self.template, self.modes, HandednessSettings()))
+        return self._symmetry[1]
 
     @property
     def num_model_samples(self) -> int:
@@ -146,14 +156,22 @@ class PGSEMatcher(nn.Module):
         self.config = self.config.replace(**{k: v for k, v in state.items() if k in SETTING_NAMES})
 
     def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs):
-        key = prefix + "symmetry"
-        if key in state_dict and state_dict[key].shape != self.symmetry.shape:  # "none found" is empty
-            self.symmetry = torch.empty_like(state_dict[key])
+        key = prefix + "modes"
+        if key in state_dict and state_dict[key].shape != self.modes.shape:  # their number varies
+            self.modes = torch.empty_like(state_dict[key])
         super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs)
         self._build_derived()
-        if key in missing_keys:  # a state dict from before the symmetry buffer: recompute it
-            missing_keys.remove(key)
-            self.symmetry = self.find_symmetry()
+        if prefix + "symmetry" in unexpected_keys:  # the symmetry buffer of older versions: now a mode
+            unexpected_keys.remove(prefix + "symmetry")
+        version = prefix + "modes_version"
+        if version in missing_keys:
+            missing_keys.remove(version)
+        if key in missing_keys or int(state_dict.get(version, -1)) != MODES_VERSION:
+            # a state dict from before the modes, or from another version of their search: find them
+            if key in missing_keys:
+                missing_keys.remove(key)
+            self.modes = self.find_modes()
+            self.modes_version.fill_(MODES_VERSION)
 
     @classmethod
     def from_state_dict(cls, state_dict: dict, **overrides) -> "PGSEMatcher":
@@ -162,7 +180,7 @@ class PGSEMatcher(nn.Module):
         settings.update(overrides)
         return cls(
             state_dict["geodesics"], state_dict["samples"], state_dict["model_index"], state_dict["model_vertices"],
-            state_dict["model_faces"], int(state_dict["model_num_original"]), state_dict.get("symmetry"), **settings,
+            state_dict["model_faces"], int(state_dict["model_num_original"]), current_modes(state_dict), **settings,
         )
 
     def save(self, path) -> None:
@@ -212,7 +230,7 @@ class PGSEMatcher(nn.Module):
             state = read_state(key)
             if state is not None:
                 matcher = cls.from_state_dict(state, **settings)
-                if "symmetry" not in state:  # written before the symmetry buffer existed: add it
+                if current_modes(state) is None:  # written before these modes existed: add them
                     matcher.save(key)
                 return matcher
         t = build_template(mesh, num_model_samples, model_target_vertices, template_backend, template_seed,
@@ -239,8 +257,9 @@ class PGSEMatcher(nn.Module):
         return Rounds(self.template, c.lbp_kwargs(), c.refine, c.radius_factor, c.max_domain)
 
     def handedness_context(self) -> Context:
-        return Context(self.template, self.rounds(), HandednessSettings.from_matcher(self.config), self.symmetry,
-                       self.config.dense_tau)
+        settings = HandednessSettings.from_matcher(self.config)
+        symmetry = self.symmetry if settings.mode == "symmetry" else torch.empty(0, dtype=torch.int64)
+        return Context(self.template, self.rounds(), settings, symmetry, self.modes, self.config.dense_tau)
 
     def crf_batch(self, preps: list[DataPrep]) -> CRFBatch:
         """The CRF of prepared data meshes against this template."""
@@ -248,10 +267,10 @@ class PGSEMatcher(nn.Module):
         return CRFBatch.from_preps(preps, self.unary_terms(), self.geodesics, c.sigma_ratio, c.sigma_floor)
 
     @torch.no_grad()
-    def find_symmetry(self) -> torch.Tensor:
-        """The template's left/right symmetry (:func:`pgse_torch.handedness.symmetry.find_symmetry`)."""
-        return find_symmetry(self.handedness_context(), self.unary_terms(), self.config.sigma_ratio,
-                             self.config.sigma_floor)
+    def find_modes(self) -> torch.Tensor:
+        """The template's near-isometric self-maps (:func:`pgse_torch.handedness.modes.find_modes`)."""
+        return find_modes(self.handedness_context(), self.unary_terms(), self.config.sigma_ratio,
+                          self.config.sigma_floor)
 
     def prepare(self, data, name: str | None = None) -> DataPrep:
         """Clean/simplify a data mesh, sample K markers and compute their geodesics (stage 1)."""
@@ -332,7 +351,7 @@ class PGSEMatcher(nn.Module):
             "lbp_chunk": r1.chunk_size,
             "lbp_work_bytes": max(r1.work_bytes, r2.work_bytes if r2 is not None else 0),
             "repairs": list(prep.prepared.repairs),
-            "template_symmetry": bool(self.symmetry.numel()),
+            "template_modes": int(self.modes.shape[0]),
         }
 
 
@@ -347,6 +366,13 @@ def _setting_property(name: str) -> property:
 
 for _name in SETTING_NAMES:
     setattr(PGSEMatcher, _name, _setting_property(_name))
+
+
+def current_modes(state: dict):
+    """The modes stored in a state dict if they come from this version of their search, else None."""
+    if "modes" in state and int(state.get("modes_version", -1)) == MODES_VERSION:
+        return state["modes"]
+    return None
 
 
 def _rebuild_matcher(state):

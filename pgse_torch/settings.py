@@ -17,7 +17,7 @@ from .lbp import KERNELS, parse_memory
 __all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES"]
 
 DESCRIPTORS = ("wks", "none")
-ORIENTATION_MODES = ("search", "symmetry", "report")
+ORIENTATION_MODES = ("modes", "search", "symmetry", "report")
 
 
 @dataclass(frozen=True)
@@ -51,16 +51,20 @@ class MatcherSettings:
         max_domain: the round-2 domain size: at most this many model vertices per marker.
 
     Handedness (:mod:`pgse_torch.handedness`):
-        orientation: "search": a solution scoring under ``orientation_min`` gets alternatives
-            (an exclusion search and anchored restarts) and the most probable oriented one wins;
-            "symmetry": also the mirror image through the template's own symmetry; "report":
-            only score it.
-        orientation_min: the orientation score of an orientation-preserving solution.
-        orientation_margin: an alternative may be this much (relative) less probable than the first.
-        orientation_starts: anchored restarts (0: none, which also turns the turn search off).
+        orientation: "modes" (default): the solution's images under the template's own
+            near-isometries (its mirror and turn, found once per template) are candidates, and
+            of those that keep the orientation the one whose curvature fits best wins;
+            "search": a solution scoring under ``orientation_min`` gets alternatives (an
+            exclusion search and anchored restarts) and the most probable oriented one wins,
+            then the turn search; "symmetry": "search" plus the mirror image through the
+            template's symmetry; "report": only score it.
+        orientation_min ("search"): the orientation score of an orientation-preserving solution.
+        orientation_margin ("search"): an alternative may be this much (relative) less probable than the first.
+        orientation_starts ("search"): anchored restarts (0: none, which also turns the turn search off).
         polish: region counts of the large-neighbourhood search after LBP (``()``: off).
-        turn_search: also look for the 180-degree turn on every mesh, judged by curvature.
-        turn_margin: a turn candidate replaces the answer only if it fits the curvature this much better.
+        turn_search: judge orientation-preserving candidates by curvature (the 180-degree turn);
+            off, only the orientation score chooses.
+        turn_margin ("search"): a turn candidate replaces the answer only if it fits the curvature this much better.
 
     Data side:
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -88,7 +92,7 @@ class MatcherSettings:
     radius_factor: float = 0.5
     dense: bool = True
     dense_tau: float = 0.15
-    orientation: str = "search"
+    orientation: str = "modes"
     orientation_margin: float = 0.02
     orientation_min: float = 0.7
     orientation_starts: int = 4
@@ -121,7 +125,7 @@ class MatcherSettings:
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {KERNELS}, got {self.kernel!r}")
         if self.orientation not in ORIENTATION_MODES:
-            raise ValueError(f"orientation must be 'search', 'symmetry' or 'report', got {self.orientation!r}")
+            raise ValueError(f"orientation must be one of {ORIENTATION_MODES}, got {self.orientation!r}")
         if any(n < 2 for n in self.polish):
             raise ValueError(f"polish region counts must be at least 2, got {self.polish!r}")
         if self.descriptor not in DESCRIPTORS:

@@ -99,6 +99,10 @@ class Template:
     def num_samples(self) -> int:
         return int(self.samples.shape[0])
 
+    @property
+    def num_vertices(self) -> int:
+        return int(self.geodesics.shape[0])
+
     def wks(self) -> torch.Tensor:
         """``(N_X, E)`` wave kernel signature of every vertex, in the geodesics' dtype."""
         if self._wks is None:

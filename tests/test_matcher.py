@@ -6,6 +6,7 @@ import torch
 
 from pgse_torch import MeshError, PGSEMatcher, match
 from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.handedness.modes import MODES_VERSION
 from pgse_torch.metrics import geodesic_errors
 from pgse_torch.synthetic import SYMMETRIC_HAND_RECTS, bend, ground_truth, hand, mirror
 
@@ -142,7 +143,7 @@ def test_orientation_kept_on_an_asymmetric_shape(hand_pair, hand_matcher):
     _, data, _ = hand_pair
     res = hand_matcher(data)
     assert res.orientation > 0.9
-    assert not res.info["orientation_searched"]
+    assert not res.info["handedness_switched"] and res.info["handedness_choice"] == 0
 
 
 def test_mirrored_solution_is_detected():
@@ -171,6 +172,7 @@ def symmetric_matcher():
 def test_template_symmetry_found_on_a_symmetric_shape(symmetric_matcher, hand_matcher):
     model, rx, m = symmetric_matcher
     assert m.symmetry.shape == (model.num_vertices,)
+    assert any(torch.equal(m.symmetry, g) for g in m.modes)  # the symmetry is one of the template's modes
     mi = m.model_index.numpy()
     truth = ground_truth(np.c_[3.0 - rx[:, 0], rx[:, 1]], rx)  # the mirror partner of each vertex
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), mi[m.symmetry.numpy()], truth[mi])
@@ -178,15 +180,16 @@ def test_template_symmetry_found_on_a_symmetric_shape(symmetric_matcher, hand_ma
     assert hand_matcher.symmetry.numel() == 0  # the asymmetric hand has none
 
 
+@pytest.mark.parametrize("orientation", ["modes", "symmetry"])
 @pytest.mark.parametrize("mirrored", [False, True])
-def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored):
+def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientation):
     """On a mirror-symmetric shape the CRF cannot choose; the orientation must.
 
     The data is a bent, remeshed copy, or its mirror image: there the right answer is the
     mirror partner, and the identity (which LBP alone finds) is the mirrored solution.
     """
     model, rx, m = symmetric_matcher
-    m = PGSEMatcher.from_state_dict(m.state_dict(), orientation="symmetry")
+    m = PGSEMatcher.from_state_dict(m.state_dict(), orientation=orientation)
     fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
     data = bend(fine, rz, thumb_radius=None)
     truth = ground_truth(rz, rx)
@@ -199,15 +202,27 @@ def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored):
     assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
 
 
-def test_old_state_dict_without_symmetry_recomputes_it(symmetric_matcher):
+def test_old_state_dicts_get_their_modes_found_again(symmetric_matcher):
     _, _, m = symmetric_matcher
     sd = m.state_dict()
-    old = {k: v for k, v in sd.items() if k != "symmetry"}
-    assert torch.equal(PGSEMatcher.from_state_dict(old).symmetry, m.symmetry)
-    empty = PGSEMatcher.from_state_dict({**sd, "symmetry": torch.empty(0, dtype=torch.int64)})
-    assert empty.symmetry.numel() == 0
-    empty.load_state_dict(sd)  # shapes differ ("none" is empty): loads all the same
-    assert torch.equal(empty.symmetry, m.symmetry)
+    assert m.modes.shape[0] > 0 and int(sd["modes_version"]) == MODES_VERSION
+    # written before the modes existed (with the symmetry buffer of older versions), or by another
+    # version of their search: found again, the same as a fresh build
+    old = {k: v for k, v in sd.items() if k not in ("modes", "modes_version")}
+    old["symmetry"] = m.symmetry
+    again = PGSEMatcher.from_state_dict(old)
+    assert torch.equal(again.modes, m.modes) and torch.equal(again.symmetry, m.symmetry)
+    other = {**sd, "modes": sd["modes"][:0], "modes_version": torch.tensor(MODES_VERSION - 1)}
+    assert torch.equal(PGSEMatcher.from_state_dict(other).modes, m.modes)
+    loaded = PGSEMatcher.from_state_dict(sd)
+    loaded.load_state_dict(old, strict=True)  # no unexpected "symmetry", no missing "modes"
+    assert torch.equal(loaded.modes, m.modes)
+    empty = PGSEMatcher.from_state_dict({**sd, "modes": sd["modes"][:0]})  # "none found" is (0, N_X)
+    assert empty.modes.shape == (0, m.num_model_vertices) and empty.symmetry.numel() == 0
+    empty.load_state_dict(sd)  # shapes differ (their number varies): loads all the same
+    assert torch.equal(empty.modes, m.modes)
+    with pytest.raises(ValueError, match="modes"):
+        PGSEMatcher.from_state_dict({**sd, "modes": sd["modes"][:, :5]})
 
 
 def _polish(m, prep, v1, v2, conf):

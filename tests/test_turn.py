@@ -1,5 +1,6 @@
-"""Front/back: the signed mean curvature, the curvature discrepancy of a dense map, and the
-matcher's turn search (``turn_search``, on by default)."""
+"""Front/back: the signed mean curvature, the curvature discrepancy of a dense map, the
+decision among the template modes' images (the default) and the older turn search
+(``orientation="search"``)."""
 
 import numpy as np
 import pytest
@@ -85,9 +86,48 @@ def test_tolerant_discrepancy_forgives_a_small_shift_not_the_turn():
     assert curvature_discrepancy(h, h, np.arange(len(v)), a, model_range=(lo, hi)) == 0.0
 
 
-def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
+def test_the_modes_decision_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     model, data, truth = hand_pair
     m = hand_matcher
+    assert m.settings()["orientation"] == "modes" and m.settings()["turn_search"] is True  # the defaults
+    res = m(data)
+    n = res.info["handedness_candidates"]
+    assert n == 1 + m.modes.shape[0] == res.info["template_modes"] + 1
+    assert len(res.info["handedness_orientations"]) == len(res.info["handedness_discrepancies"]) == n
+    assert res.info["handedness_reversing"][0] is False and len(res.info["handedness_reversing"]) == n
+    assert res.info["handedness_choice"] == 0 and not res.info["handedness_switched"]
+    assert res.info["orientation_first"] == pytest.approx(res.orientation)
+    assert res.info["curvature_discrepancy"] == pytest.approx(res.info["handedness_discrepancies"][0], abs=1e-5)
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
+    assert err.mean() < MEAN_BOUND, err
+    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_search=False)(data)
+    assert all(np.isnan(f) for f in off.info["handedness_discrepancies"])  # no curvature judge
+    assert np.array_equal(off.model_vertices, res.model_vertices)
+
+
+def test_pick_candidate_takes_the_side_then_the_best_fit():
+    from pgse_torch.handedness.decision import pick_candidate
+    nan = float("nan")
+    rev = [False, False, True]  # the first answer, a turn's image, a mirror's image
+    # the first answer keeps the orientation: its side; of it, the best curvature fit
+    assert pick_candidate([0.8, 0.75, 0.3], [2.0, 1.0, nan], rev, 0.5) == 1
+    assert pick_candidate([0.8, 0.75, 0.3], [1.0, 2.0, nan], rev, 0.5) == 0
+    # a mirror's image scoring 0.57 does not beat a first answer scoring 0.81, however it fits
+    assert pick_candidate([0.81, 0.4, 0.57], [1.5, nan, 1.2], rev, 0.5) == 0
+    # a mirrored first answer: the mirror's side wins, fit or not
+    assert pick_candidate([0.3, 0.35, 0.7], [nan, nan, 9.0], rev, 0.5) == 2
+    assert pick_candidate([0.3, 0.35, 0.7], [nan, nan, nan], rev, 0.5) == 2
+    # a turn image that scores mirrored is never judged in; nothing oriented: the first answer stays
+    assert pick_candidate([0.8, 0.45, 0.2], [1.0, 0.1, nan], rev, 0.5) == 0
+    assert pick_candidate([0.3, 0.2, 0.4], [nan, nan, nan], rev, 0.5) == 0
+    assert pick_candidate([0.9], [1.0], [False], 0.5) == 0  # a template without modes
+    # ties go to the earlier candidate (the first answer)
+    assert pick_candidate([0.8, 0.8, 0.1], [1.0, 1.0, nan], rev, 0.5) == 0
+
+
+def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
+    model, data, truth = hand_pair
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search")
     assert m.settings()["turn_search"] is True  # on by default
     res = m(data)
     assert res.info["turn_searched"] and res.info["turn_candidates"] >= 0
@@ -100,7 +140,7 @@ def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     assert np.isnan(res.info["turn_ratio"]) or res.info["turn_ratio"] > 0
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
     assert err.mean() < MEAN_BOUND, err
-    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_search=False)
+    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search", turn_search=False)
     assert "turn_searched" not in off(data).info
 
 

@@ -1,10 +1,12 @@
 """Handedness: keep the map from being mirrored or turned (the stage after the rounds).
 
 Geodesics and the WKS are intrinsic, so the CRF cannot tell a solution from its mirror image
-(left/right swapped) or from the turn (front/back and left/right swapped). This stage scores
-each solution's orientation (:mod:`.score`), searches alternatives for a mirrored one
-(:mod:`.search`, with :mod:`.polish`), looks for the turn and judges it by curvature
-(:mod:`.turn`, :mod:`.curvature`), and can find a template's own symmetry (:mod:`.symmetry`).
+(left/right swapped) or from the turn (front/back and left/right swapped). The default
+(``orientation="modes"``): the template's own near-isometries are found once when it is built
+(:mod:`.modes`); a pair's first answer and its images under them are scored for orientation
+(:mod:`.score`) and judged by curvature (:mod:`.curvature`), and the one taken is polished
+(:mod:`.polish`): :mod:`.decision`. The older per-pair search (``orientation="search"``):
+alternatives for a mirrored answer (:mod:`.search`) and the turn search (:mod:`.turn`).
 Every threshold is in :class:`~.settings.HandednessSettings`.
 """
 
@@ -15,6 +17,7 @@ import numpy as np
 from ..potentials import CRFBatch
 from ..rounds import Solution
 from .context import Context
+from .decision import decide_by_modes
 from .score import solution_orientation
 from .search import orientation_search
 from .settings import HandednessSettings
@@ -29,6 +32,9 @@ def decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list) -> tuple[n
     B = len(preps)
     scores = np.array([solution_orientation(p, ctx.template, sol.v2[i]) for i, p in enumerate(preps)])
     first = scores.copy()
+    if ctx.settings.mode == "modes":
+        infos = decide_by_modes(ctx, sol, batch, preps, scores)
+        return scores, [{"orientation_first": float(first[i]), **infos[i]} for i in range(B)]
     searched, flipped, anchored = orientation_search(ctx, sol, batch, preps, scores)
     turn = [{} for _ in range(B)]
     if ctx.settings.turn_search:

@@ -19,11 +19,13 @@ __all__ = ["Context"]
 @dataclass(frozen=True)
 class Context:
     """template: the model side; rounds: LBP's two rounds on it; settings: the thresholds;
-    symmetry: ``(N_X,) int64`` the template's left/right self-map (empty if none);
+    symmetry: ``(N_X,) int64`` the template's left/right self-map (empty if none; orientation="symmetry");
+    modes: ``(n, N_X) int64`` the template's near-isometric self-maps (:mod:`.modes`; n may be 0);
     dense_tau: the dense map's width (the curvature judge maps solutions densely)."""
 
     template: Template
     rounds: Rounds
     settings: HandednessSettings
     symmetry: torch.Tensor
+    modes: torch.Tensor
     dense_tau: float = 0.15

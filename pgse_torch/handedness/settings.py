@@ -16,8 +16,8 @@ __all__ = ["HandednessSettings"]
 
 @dataclass(frozen=True)
 class HandednessSettings:
-    #: "search", "symmetry" or "report" (MatcherSettings.orientation)
-    mode: str = "search"
+    #: "modes", "search", "symmetry" or "report" (MatcherSettings.orientation)
+    mode: str = "modes"
     #: a solution scoring at least this keeps the orientation (tuned: E2, where true answers score 0.7-0.95)
     orientation_min: float = 0.7
     #: an alternative may be this much (relative CRF log-score) less probable than the first solution
@@ -52,19 +52,29 @@ class HandednessSettings:
     #: LBP's imprecision (0.02-0.04) but not a front/back mirror (0.06-0.07) (tuned: 22 E2/E4 pairs)
     curvature_tolerance: float = 0.03
 
-    #: the template symmetry search: markers (the first template samples), anchors, partners per anchor
-    symmetry_markers: int = 60
-    symmetry_anchors: int = 4
-    symmetry_partners: int = 2
-    #: fewer markers than this (a tiny template): no symmetry search
-    symmetry_min_markers: int = 8
-    #: a mirror partner lies at least this far from its anchor
-    symmetry_min_separation: float = 0.15
-    #: a symmetry is orientation-reversing: it scores under this
+    #: the template's modes (:mod:`.modes`, once per template): markers (its first samples), anchors,
+    #: look-alike partners per anchor (chosen on 7 SCAPE templates, scripts/probe_template_modes.py)
+    mode_markers: int = 60
+    mode_anchors: int = 6
+    mode_partners: int = 3
+    #: fewer markers than this (a tiny template): no modes
+    mode_min_markers: int = 8
+    #: a partner lies at least this far from its anchor
+    mode_min_separation: float = 0.15
+    #: the turn's search makes every marker move at least this far (no near-identity left)
+    mode_move: float = 0.1
+    #: a mode is nearly isometric: the markers' geodesics change by less than this on average
+    mode_max_distortion: float = 0.04
+    #: anchors of the search around the turn (its front/back flip)
+    mode_flip_anchors: int = 4
+    #: a mode's image of an answer is solved again with each marker's round-1 states within this
+    #: of its image (about the modes' own imprecision, 0.02-0.03, plus a sample spacing or two)
+    mode_basin: float = 0.1
+    #: the template's left/right symmetry (orientation="symmetry") is the first mode scoring under
+    #: this, with a distortion under ``symmetry_max_distortion``, that is an involution: s(s(x))
+    #: within ``symmetry_max_involution`` of x on average
     symmetry_reversing: float = 0.3
-    #: ... and nearly isometric: mean distortion under this
     symmetry_max_distortion: float = 0.025
-    #: ... and an involution: s(s(x)) within this of x on average
     symmetry_max_involution: float = 0.05
 
     @classmethod

@@ -1,0 +1,99 @@
+"""The handedness decision by the template's modes (``orientation="modes"``, the default).
+
+The first answer ``v`` (both rounds and the polish) and its images under the template's modes
+(:mod:`.modes`: the mirror S, the turn T; each solved again in its basin)
+are the candidates. Every one is a near-isometric twin of ``v``, so the CRF cannot choose
+between them, but the surfaces are oriented and embedded:
+
+1. the side: ``v`` and the images under the orientation-preserving modes keep ``v``'s
+   orientation, the images under the reversing ones swap it; the side whose best orientation
+   score is higher is kept (the orientation score, :mod:`.score`, is near 1 for a map that keeps
+   left and right and near 0 for a mirrored one);
+2. of that side's candidates not scoring mirrored, the curvature judge
+   (:class:`~.curvature.CurvatureJudge`: extrinsic, it tells a chest from a back) takes the one
+   whose dense map carries the data's curvature best.
+
+A candidate that is taken is polished like the first answer; if the polish takes it to the
+mirror (a mixture of two modes) while the first answer kept the orientation, the first answer
+stays. If no candidate keeps the
+orientation, the first answer stays, scored (and flagged) as mirrored. With ``turn_search`` off
+step 2 is skipped (the side's best oriented candidate, ``v`` on its own side). Cost per mesh:
+one LBP solve per mode (one batch for all meshes and modes), a dense map per judged candidate,
+and a polish when the answer changes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..potentials import CRFBatch
+from ..rounds import Solution
+from .context import Context
+from .curvature import CurvatureJudge
+from .modes import mode_images, mode_orientations
+from .polish import polish_mesh
+from .score import solution_orientation
+
+__all__ = ["decide_by_modes", "pick_candidate"]
+
+
+def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray) -> list[dict]:
+    """Choose each mesh's answer among its first answer and its mode images (in place in ``sol``
+    and ``scores``); returns the info entries of each mesh."""
+    s, n = ctx.settings, len(ctx.modes)
+    reversing = [False] + [o < s.mirrored for o in mode_orientations(ctx.template, ctx.modes, s)]
+    alt = mode_images(ctx, sol, batch, ctx.modes) if n else None
+    infos = []
+    for i, prep in enumerate(preps):
+        cands = [(sol.v1[i], sol.v2[i], sol.conf[i])]
+        cands += [(alt.v1[r], alt.v2[r], alt.conf[r]) for r in range(i * n, (i + 1) * n)]
+        ori = [float(scores[i])] + [solution_orientation(prep, ctx.template, c[1]) for c in cands[1:]]
+        fit = [float("nan")] * len(cands)
+        if s.turn_search:
+            judge = CurvatureJudge(prep, ctx.template, s.curvature_time, s.curvature_tolerance, ctx.dense_tau)
+            side = _side(ori, reversing)
+            fit = [judge(c[1]) if reversing[j] == side and ori[j] >= s.mirrored else float("nan")
+                   for j, c in enumerate(cands)]
+        j = pick_candidate(ori, fit, reversing, s.mirrored)
+        reverted = False
+        if j > 0:
+            first = [x.clone() for x in cands[0]]
+            sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
+            polish_mesh(ctx, sol, i, prep, batch)
+            scores[i] = solution_orientation(prep, ctx.template, sol.v2[i])
+            if scores[i] < s.mirrored <= ori[0]:  # a mixture that its polish took to the mirror: not taken
+                sol.v1[i], sol.v2[i], sol.conf[i] = first
+                scores[i], j, reverted = ori[0], 0, True
+        infos.append({"handedness_candidates": len(cands), "handedness_choice": int(j),
+                      "handedness_switched": bool(j > 0), "handedness_reverted": reverted,
+                      "handedness_orientations": [round(o, 4) for o in ori],
+                      "handedness_reversing": reversing,
+                      "handedness_discrepancies": [round(f, 5) for f in fit],
+                      "curvature_discrepancy": fit[j]})
+    return infos
+
+
+def _side(orientation: list, reversing: list) -> bool:
+    """Whether the reversing side (the images that swap the first answer's orientation) wins."""
+    other = [o for o, r in zip(orientation, reversing) if r]
+    return bool(other) and max(other) > orientation[0]
+
+
+def pick_candidate(orientation: list, fit: list, reversing: list, mirrored: float) -> int:
+    """Index of the candidate to keep (0: the first answer).
+
+    ``orientation``: each candidate's orientation score; ``fit``: its curvature discrepancy
+    (lower fits better; NaN where not judged); ``reversing``: whether it is the image under an
+    orientation-reversing mode (False for the first answer). On the winning side
+    (:func:`_side`), of the candidates scoring at least ``mirrored``: the best fitting one; with
+    no fits, the best oriented one (the first answer on its own side). With none scoring at
+    least ``mirrored``, the first answer.
+    """
+    side = _side(orientation, reversing)
+    ok = [j for j, (o, r) in enumerate(zip(orientation, reversing)) if r == side and o >= mirrored]
+    if not ok:
+        return 0
+    judged = [j for j in ok if not np.isnan(fit[j])]
+    if judged:
+        return min(judged, key=lambda j: (fit[j], j))
+    return 0 if 0 in ok else max(ok, key=lambda j: (orientation[j], -j))

@@ -1,0 +1,179 @@
+"""The template's own modes: its near-isometric self-maps, found once when it is built.
+
+Geodesics and the WKS are intrinsic, so every solution ``v`` of the CRF has twins of nearly the
+same probability: its images ``g(v)`` under the template's near-isometries ``g``. On a human
+body these are the left/right mirror S, the turn T (front/back and left/right swapped: it keeps
+the orientation) and, rarely taken, the front/back mirror. They are properties of the template,
+not of a pair, so they are found here once (:func:`find_modes`, stored with the template) by
+PGSE itself: the template's first samples matched to the template with one sample held at a
+distant look-alike (a mirror partner, or an extremity of another limb), and
+
+* every other marker free: the mirror S of a symmetric shape (the old symmetry search);
+* every other marker made to move at least ``mode_move``: no near-identity is left, and LBP
+  returns a map that moves the whole body: the turn T;
+* around T, every marker kept in the annulus ``turn_annulus`` of its image under T (a body's
+  thickness): T's front/back flip, which is S on a body whose mirror the first search missed.
+
+A low-distortion answer (mean change of the geodesics under ``mode_max_distortion``) is
+extended to every template vertex by geodesic trilateration; distinct ones are kept. (The
+mirror composed with the turn, a front/back mirror, is not added: with it the curvature judge
+has one more near-tie to get wrong, and on E4's michael2 it did.) A pair then pays one LBP solve per mode, held
+near the mode's image of its answer (:func:`mode_images`), instead of the restarts that would
+find the same modes again.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import torch
+
+from ..dense import solution_labels
+from ..potentials import CRFBatch, UnaryTerms, pairwise_coefficients
+from ..rounds import Solution
+from .context import Context
+from .score import orientation_score
+from .search import held_state_mask
+from .turn import flip_restart_mask
+
+logger = logging.getLogger(__name__)
+
+#: raised when :func:`find_modes` changes: a template stored with modes of another version gets
+#: new ones (its geodesics are kept)
+MODES_VERSION = 2
+
+__all__ = ["MODES_VERSION", "find_modes", "mode_images", "mode_stats", "mode_orientations", "guided_masks", "symmetry_of", "no_modes"]
+
+
+def no_modes(num_vertices: int) -> torch.Tensor:
+    """The empty ``(0, N_X) int64`` mode set."""
+    return torch.empty(0, num_vertices, dtype=torch.int64)
+
+
+def _self_crf(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_floor: float, k: int):
+    """The template's first ``k`` samples as the markers of a data mesh that is the template itself:
+    ``(markers (k,), their geodesics (k, k), the CRF batch of one)``."""
+    tpl = ctx.template
+    G = tpl.geodesics
+    A = tpl.samples[:k]
+    dz = G[A][:, A].to(torch.float32)
+    a, b = pairwise_coefficients(dz[None], sigma_ratio, sigma_floor)
+    wx = unary_terms.descriptor
+    one = CRFBatch(a.to(G.dtype), b.to(G.dtype), tpl.signature[A][None].to(G.dtype),
+                   None if wx is None else wx[A][None], unary_terms, G)
+    return A, dz, one
+
+
+def mode_stats(template, markers: torch.Tensor, image: torch.Tensor) -> tuple[float, float]:
+    """``(orientation score, distortion)`` of the self-map taking ``markers (k,)`` to ``image (k,)``
+    (template working vertices): distortion is the mean change of their geodesics."""
+    G = template.geodesics
+    a, v = markers.numpy(), image.numpy()
+    n = template.normals()
+    dz = G[markers][:, markers]
+    ori = orientation_score(template.vertices[a], n[a], template.vertices[v], n[v], dz.double().numpy())
+    return ori, float((G[image][:, image] - dz).abs().mean())
+
+
+def find_modes(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_floor: float) -> torch.Tensor:
+    """The template's near-isometric self-maps other than the identity, ``(n, N_X) int64`` (n may be 0).
+
+    Three LBP batches on the template against itself (module docstring); every threshold is in
+    :class:`~.settings.HandednessSettings` (``mode_*``, ``turn_annulus``).
+    """
+    s, tpl = ctx.settings, ctx.template
+    G, S, L = tpl.geodesics, tpl.samples, tpl.num_samples
+    k = min(s.mode_markers, L // 2)
+    if k < s.mode_min_markers:
+        return no_modes(tpl.num_vertices)
+    A, dz, one = _self_crf(ctx, unary_terms, sigma_ratio, sigma_floor, k)
+    sg = tpl.sample_geodesics
+    profile = torch.sort(sg, dim=1).values  # isometry-invariant: a mirror partner has the same
+    far = G[A][:, S] >= s.mode_move  # (k, L): the states that move each marker away from itself
+    free, moved = [], []
+    for anchor in range(min(s.mode_anchors, k)):
+        diff = (profile - profile[anchor]).abs().mean(1)
+        diff[sg[anchor] < s.mode_min_separation] = float("inf")
+        for partner in torch.argsort(diff)[:s.mode_partners].tolist():
+            if not torch.isfinite(diff[partner]):
+                break
+            held = held_state_mask(k, L, anchor, partner)
+            free.append(held)
+            mk = far.clone()
+            mk[anchor] = True
+            moved.append(held & mk)
+    found: list[tuple[torch.Tensor, float, float]] = []  # (map, orientation, distortion)
+    if free:
+        _collect(ctx, one, A, free + moved, found)
+    preserving = [m for m in found if m[1] >= s.mirrored]
+    if preserving:  # around the best turn: its front/back flip
+        T = min(preserving, key=lambda m: m[2])[0]
+        d = G[T[A]][:, S]
+        flips = [flip_restart_mask(d, anchor, int(d[anchor].argmin()), *s.turn_annulus)
+                 for anchor in range(min(s.mode_flip_anchors, k))]
+        _collect(ctx, one, A, flips, found)
+    for g, ori, dist in found:
+        logger.info("template mode: orientation %.2f, distortion %.4f, displacement %.3f", ori, dist,
+                    float(G[g[A], A].mean()))
+    if not found:
+        logger.info("template has no near-isometric self-map (%d searches)", 2 * len(free))
+        return no_modes(tpl.num_vertices)
+    return torch.stack([g for g, _, _ in found])
+
+
+def _collect(ctx: Context, one: CRFBatch, A: torch.Tensor, masks: list, found: list) -> None:
+    """Solve the template against itself under each of ``masks`` (one LBP batch) and add the
+    distinct low-distortion answers, extended to every vertex, to ``found``."""
+    s, tpl = ctx.settings, ctx.template
+    G = tpl.geodesics
+    sol = ctx.rounds.solve(one.expand(len(masks)), state_mask=torch.stack(masks))
+    for j in range(len(masks)):
+        v = sol.v2[j]
+        ori, dist = mode_stats(tpl, A, v)
+        if dist >= s.mode_max_distortion or float(G[v, A].mean()) < s.same_basin:
+            continue
+        g, _ = solution_labels(G[A], G, v)
+        if all(float(G[g, h].mean()) > s.same_basin for h, _, _ in found):
+            found.append((g, ori, dist))
+
+
+def mode_orientations(template, modes: torch.Tensor, settings) -> list[float]:
+    """Each mode's orientation score on the template (under ``mirrored``: it swaps left and right)."""
+    A = template.samples[:min(settings.mode_markers, template.num_samples // 2)]
+    return [mode_stats(template, A, g[A])[0] for g in modes]
+
+
+def guided_masks(template, images: torch.Tensor, radius: float) -> torch.Tensor:
+    """``(..., K, L) bool`` round-1 states within ``radius`` of each marker's image vertex
+    (``images (..., K)``); a marker with no sample that near keeps its nearest one."""
+    d = template.geodesics[images][..., template.samples]  # (..., K, L)
+    mask = d <= radius
+    nearest = d.argmin(dim=-1, keepdim=True)
+    return mask.scatter(-1, nearest, True)
+
+
+def mode_images(ctx: Context, sol: Solution, batch, modes: torch.Tensor) -> Solution:
+    """Each mesh's solution carried by each mode and solved again in that mode's basin: both
+    rounds with every marker's round-1 states within ``mode_basin`` of its image (the mode is
+    nearly, not exactly, isometric, and LBP settles the image). One LBP batch for all meshes and
+    modes; the answer's rows are mesh-major, ``B * n`` of them."""
+    B, K = sol.v1.shape
+    n = len(modes)
+    images = modes[:, sol.v1].permute(1, 0, 2).reshape(B * n, K)  # (B*n, K)
+    many = batch.take(torch.arange(B).repeat_interleave(n))
+    return ctx.rounds.solve(many, state_mask=guided_masks(ctx.template, images, ctx.settings.mode_basin))
+
+
+def symmetry_of(template, modes: torch.Tensor, settings) -> torch.Tensor:
+    """The template's left/right symmetry among its ``modes``: the first orientation-reversing,
+    nearly isometric involution (``symmetry_*`` settings), ``(N_X,) int64``, or empty."""
+    k = min(settings.mode_markers, template.num_samples // 2)
+    A = template.samples[:k]
+    n = template.num_vertices
+    for g in modes:
+        ori, dist = mode_stats(template, A, g[A])
+        involution = float(template.geodesics[g[g], torch.arange(n)].mean())
+        if (ori < settings.symmetry_reversing and dist < settings.symmetry_max_distortion
+                and involution < settings.symmetry_max_involution):
+            return g.clone()
+    return torch.empty(0, dtype=torch.int64)
