@@ -30,12 +30,13 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                    help="simplify meshes with more vertices to this count; 0 keeps them (default %(default)s)")
     p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
     p.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
-    p.add_argument("--orientation", choices=["search", "symmetry", "report"], default="search",
-                   help="handedness: search again when mirrored; also try the template's mirror symmetry; or only report "
+    p.add_argument("--orientation", choices=["modes", "search", "symmetry", "report"], default="modes",
+                   help="handedness: the answer's images under the template's own mirror and turn (found once per "
+                        "template); the older per-pair search; that search plus the template's mirror; or only report "
                         "(default %(default)s)")
     p.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
-                   help="look for the 180-degree turn (front/back + left/right) on every mesh, judged by surface "
-                        "curvature (default on; --no-turn-search is about 2-3x faster and leaves more mirrored labels)")
+                   help="judge the candidates that keep the orientation (the answer and its turn) by surface curvature "
+                        "(default on; off, a turned answer stays)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
@@ -75,13 +76,18 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"time: template {template_s:.2f}s, prepare {t['prepare']:.2f}s, geodesics {t['geodesics']:.2f}s, "
         f"LBP {t['lbp']:.2f}s (round 1 {i['round1_iterations']} sweeps, round 2 {i['round2_iterations']} sweeps), "
         f"descriptor {t.get('descriptor', 0.0):.2f}s, "
-        f"orientation check{' + turn search' if i.get('turn_searched') else ''} {t['orientation']:.2f}s"
-        f"{' (uncertain: searched again)' if i['orientation_searched'] else ''}, "
+        f"handedness{' (turn search)' if i.get('turn_searched') else ''} {t['orientation']:.2f}s"
+        f"{' (uncertain: searched again)' if i.get('orientation_searched') else ''}, "
         f"dense {t['dense']:.2f}s, total {total_s:.2f}s",
         f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
         f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "
         "(1: orientation kept, 0: mirrored)" + (" FLAGGED: the labels may be mirrored, check them" if result.flagged else ""),
     ]
+    if "handedness_candidates" in i:
+        n = i["handedness_candidates"] - 1
+        lines.append(f"handedness: the answer and its images under the template's {n} modes; "
+                     + (f"took image {i['handedness_choice']}" if i["handedness_switched"] else "kept the answer")
+                     + (" (an image was taken, then undone: its polish mirrored it)" if i.get("handedness_reverted") else ""))
     if i.get("turn_searched"):
         lines.append(f"turn search: {i['turn_candidates']} candidates, {'switched' if i['turn_switched'] else 'kept'}; "
                      f"curvature ratio of the best other basin {i['turn_ratio']:.2f} (above 1: the answer fits better; "

@@ -64,7 +64,8 @@ class MatcherSettings:
         polish: region counts of the large-neighbourhood search after LBP (``()``: off).
         turn_search: judge orientation-preserving candidates by curvature (the 180-degree turn);
             off, only the orientation score chooses.
-        turn_margin ("search"): a turn candidate replaces the answer only if it fits the curvature this much better.
+        turn_margin: a turn candidate replaces the answer (the mirror's image, on its side) only if it
+            fits the curvature this much (relative) better.
 
     Data side:
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -101,7 +102,7 @@ class MatcherSettings:
     sigma_d: float = 0.05
     descriptor_cap: float | None = 0.2
     turn_search: bool = True
-    turn_margin: float = 0.05
+    turn_margin: float = 0.06
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,

@@ -147,8 +147,19 @@ def e2_table(d: dict, label: str) -> list[str]:
     first_bad = sum(r["info"].get("orientation_first", 1.0) < omin for r in rows)
     polished = [r["info"]["polish_moves"] for r in rows if "polish_moves" in r["info"]]
     sym_part = f"the template's symmetry turned it around on {flips}, " if any("orientation_flipped" in r["info"] for r in rows) else ""
-    out.append(f"Mirrored results (the flipped map is better: left/right swapped): {mirrored} of {len(rows)} pairs. The orientation "
-               f"test scored the first solution under {omin} on {first_bad} pairs; {sym_part}a new search ran on {searched}."
+    if any("handedness_switched" in r["info"] for r in rows):  # orientation="modes"
+        first_bad = sum(r["info"].get("orientation_first", 1.0) < 0.5 for r in rows)
+        took = [r["info"] for r in rows if r["info"].get("handedness_switched")]
+        rev = sum(i["handedness_reversing"][i["handedness_choice"]] for i in took)
+        undone = sum(r["info"].get("handedness_reverted", False) for r in rows)
+        modes = sorted({r["info"].get("template_modes", 0) for r in rows})
+        search = (f"The first solution scored mirrored (under 0.5) on {first_bad} pairs; a template mode's image "
+                  f"replaced it on {len(took)} ({rev} of them through an orientation-reversing mode)"
+                  + (f", and was undone after its polish on {undone}" if undone else "")
+                  + f"; modes per template: {', '.join(map(str, modes))}.")
+    else:
+        search = f"The orientation test scored the first solution under {omin} on {first_bad} pairs; {sym_part}a new search ran on {searched}."
+    out.append(f"Mirrored results (the flipped map is better: left/right swapped): {mirrored} of {len(rows)} pairs. {search}"
                + (f" The polish step moved part of the solution on {sum(x > 0 for x in polished)} of {len(polished)} pairs "
                   f"({sum(polished)} moves)." if polished else ""))
     # per class

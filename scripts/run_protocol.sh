@@ -6,6 +6,7 @@
 # 95 templates the first time.
 #
 #   nohup bash scripts/run_protocol.sh > results/protocol.log 2>&1 &
+#   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only (~70 min)
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,6 +15,14 @@ OUT=results/protocol_$C
 mkdir -p "$OUT"
 B="python scripts/benchmark.py --target-vertices 2000"
 export OMP_NUM_THREADS=1
+if [ "${1:-}" = core ]; then
+  $B --dataset tosca --out "$OUT/e2_tosca.json" > "$OUT/stream_a.log" 2>&1 &
+  ( $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"
+    $B --dataset scape --out "$OUT/e2_scape.json" ) > "$OUT/stream_b.log" 2>&1 &
+  wait
+  echo "protocol E2 + E4 at $C done: $OUT"
+  exit 0
+fi
 (
   $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"
   $B --dataset tosca --out "$OUT/e2_tosca.json"

@@ -123,6 +123,15 @@ def test_pick_candidate_takes_the_side_then_the_best_fit():
     assert pick_candidate([0.9], [1.0], [False], 0.5) == 0  # a template without modes
     # ties go to the earlier candidate (the first answer)
     assert pick_candidate([0.8, 0.8, 0.1], [1.0, 1.0, nan], rev, 0.5) == 0
+    # with a margin, each side's own candidate (the first answer; the mirror's image) stays unless
+    # another fits clearly better: a turn, or the front/back mirror (3) of a front/back-mirrored answer
+    rev4 = [False, False, True, True]
+    assert pick_candidate([0.8, 0.75, 0.3, 0.2], [1.0, 0.96, nan, nan], rev4, 0.5, [0, 2], 0.06) == 0
+    assert pick_candidate([0.8, 0.75, 0.3, 0.2], [1.0, 0.9, nan, nan], rev4, 0.5, [0, 2], 0.06) == 1
+    assert pick_candidate([0.3, 0.3, 0.71, 0.72], [nan, nan, 9.1, 8.63], rev4, 0.5, [0, 2], 0.06) == 2
+    assert pick_candidate([0.2, 0.3, 0.79, 0.71], [nan, nan, 1.65, 1.33], rev4, 0.5, [0, 2], 0.06) == 3
+    # the side's own candidate scoring mirrored is not judged: the best fit of the rest
+    assert pick_candidate([0.2, 0.3, 0.45, 0.71], [nan, nan, nan, 2.0], rev4, 0.5, [0, 2], 0.06) == 3
 
 
 def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):

@@ -1,7 +1,7 @@
 """The handedness decision by the template's modes (``orientation="modes"``, the default).
 
 The first answer ``v`` (both rounds and the polish) and its images under the template's modes
-(:mod:`.modes`: the mirror S, the turn T; each solved again in its basin)
+(:mod:`.modes`: the mirror S, the turn T, the front/back mirror; each solved again in its basin)
 are the candidates. Every one is a near-isometric twin of ``v``, so the CRF cannot choose
 between them, but the surfaces are oriented and embedded:
 
@@ -9,9 +9,11 @@ between them, but the surfaces are oriented and embedded:
    orientation, the images under the reversing ones swap it; the side whose best orientation
    score is higher is kept (the orientation score, :mod:`.score`, is near 1 for a map that keeps
    left and right and near 0 for a mirrored one);
-2. of that side's candidates not scoring mirrored, the curvature judge
-   (:class:`~.curvature.CurvatureJudge`: extrinsic, it tells a chest from a back) takes the one
-   whose dense map carries the data's curvature best.
+2. of that side's candidates not scoring mirrored, the side's own one (the first answer, or
+   its image under the mirror) stays unless the curvature judge
+   (:class:`~.curvature.CurvatureJudge`: extrinsic, it tells a chest from a back) finds another
+   whose dense map carries the data's curvature clearly (``turn_margin``) better: the turn of
+   the first answer, or the front/back mirror of a front/back-mirrored one.
 
 A candidate that is taken is polished like the first answer; if the polish takes it to the
 mirror (a mixture of two modes) while the first answer kept the orientation, the first answer
@@ -41,7 +43,12 @@ def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, s
     """Choose each mesh's answer among its first answer and its mode images (in place in ``sol``
     and ``scores``); returns the info entries of each mesh."""
     s, n = ctx.settings, len(ctx.modes)
-    reversing = [False] + [o < s.mirrored for o in mode_orientations(ctx.template, ctx.modes, s)]
+    stats = mode_orientations(ctx.template, ctx.modes, s)
+    reversing = [False] + [o < s.mirrored for o, _ in stats]
+    # each side's own candidate: the first answer; the image under the mirror (the reversing mode
+    # that moves the most), which is the truth when the first answer is mirrored, the common case
+    rev = [j for j in range(1, n + 1) if reversing[j]]
+    own = [0] + ([max(rev, key=lambda j: (stats[j - 1][1], -j))] if rev else [])
     alt = mode_images(ctx, sol, batch, ctx.modes) if n else None
     infos = []
     for i, prep in enumerate(preps):
@@ -54,7 +61,7 @@ def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, s
             side = _side(ori, reversing)
             fit = [judge(c[1]) if reversing[j] == side and ori[j] >= s.mirrored else float("nan")
                    for j, c in enumerate(cands)]
-        j = pick_candidate(ori, fit, reversing, s.mirrored)
+        j = pick_candidate(ori, fit, reversing, s.mirrored, own, s.turn_margin)
         reverted = False
         if j > 0:
             first = [x.clone() for x in cands[0]]
@@ -79,21 +86,27 @@ def _side(orientation: list, reversing: list) -> bool:
     return bool(other) and max(other) > orientation[0]
 
 
-def pick_candidate(orientation: list, fit: list, reversing: list, mirrored: float) -> int:
+def pick_candidate(orientation: list, fit: list, reversing: list, mirrored: float, own: list = (0,),
+                   margin: float = 0.0) -> int:
     """Index of the candidate to keep (0: the first answer).
 
     ``orientation``: each candidate's orientation score; ``fit``: its curvature discrepancy
     (lower fits better; NaN where not judged); ``reversing``: whether it is the image under an
-    orientation-reversing mode (False for the first answer). On the winning side
-    (:func:`_side`), of the candidates scoring at least ``mirrored``: the best fitting one; with
-    no fits, the best oriented one (the first answer on its own side). With none scoring at
-    least ``mirrored``, the first answer.
+    orientation-reversing mode (False for the first answer); ``own``: each side's own candidate
+    (the first answer; the mirror's image). On the winning side (:func:`_side`), of the
+    candidates scoring at least ``mirrored``: the side's own candidate, unless another fits the
+    curvature more than ``margin`` (relative) better; with no fits, the best oriented one (the
+    first answer on its own side). With none scoring at least ``mirrored``, the first answer.
     """
     side = _side(orientation, reversing)
     ok = [j for j, (o, r) in enumerate(zip(orientation, reversing)) if r == side and o >= mirrored]
     if not ok:
         return 0
     judged = [j for j in ok if not np.isnan(fit[j])]
-    if judged:
-        return min(judged, key=lambda j: (fit[j], j))
-    return 0 if 0 in ok else max(ok, key=lambda j: (orientation[j], -j))
+    if not judged:
+        return 0 if 0 in ok else max(ok, key=lambda j: (orientation[j], -j))
+    best = min(judged, key=lambda j: (fit[j], j))
+    mine = [j for j in own if j in judged]
+    if mine and fit[best] >= (1 - margin) * fit[mine[0]]:
+        return mine[0]
+    return best

@@ -8,18 +8,20 @@ not of a pair, so they are found here once (:func:`find_modes`, stored with the 
 PGSE itself: the template's first samples matched to the template with one sample held at a
 distant look-alike (a mirror partner, or an extremity of another limb), and
 
-* every other marker free: the mirror S of a symmetric shape (the old symmetry search);
+* every other marker free: the mirror S of a symmetric shape (the old symmetry search; only a
+  clearly reversing answer is kept, the others are half-mirrored mixtures);
 * every other marker made to move at least ``mode_move``: no near-identity is left, and LBP
   returns a map that moves the whole body: the turn T;
 * around T, every marker kept in the annulus ``turn_annulus`` of its image under T (a body's
   thickness): T's front/back flip, which is S on a body whose mirror the first search missed.
 
-A low-distortion answer (mean change of the geodesics under ``mode_max_distortion``) is
-extended to every template vertex by geodesic trilateration; distinct ones are kept. (The
-mirror composed with the turn, a front/back mirror, is not added: with it the curvature judge
-has one more near-tie to get wrong, and on E4's michael2 it did.) A pair then pays one LBP solve per mode, held
-near the mode's image of its answer (:func:`mode_images`), instead of the restarts that would
-find the same modes again.
+An answer is kept if it is nearly isometric (mean change of the geodesics under
+``mode_max_distortion``) and, extended to every template vertex by geodesic trilateration, an
+involution (a mirror and a turn undo themselves; the mixtures LBP also returns mostly do not),
+and if it is distinct from those kept before. The mirror composed with the turn, the front/back
+mirror, is added: a first answer can be front/back mirrored (it then lies only a body's
+thickness from the truth, and its mirror image is the turn). A pair then pays one LBP solve per mode, held near the mode's image of
+its answer (:func:`mode_images`), instead of the restarts that would find the same modes again.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ logger = logging.getLogger(__name__)
 
 #: raised when :func:`find_modes` changes: a template stored with modes of another version gets
 #: new ones (its geodesics are kept)
-MODES_VERSION = 2
+MODES_VERSION = 4
 
 __all__ = ["MODES_VERSION", "find_modes", "mode_images", "mode_stats", "mode_orientations", "guided_masks", "symmetry_of", "no_modes"]
 
@@ -103,15 +105,17 @@ def find_modes(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_
             mk[anchor] = True
             moved.append(held & mk)
     found: list[tuple[torch.Tensor, float, float]] = []  # (map, orientation, distortion)
-    if free:
-        _collect(ctx, one, A, free + moved, found)
+    if free:  # the free search gives only a mirror (LBP's other answers there are half-mirrored mixtures)
+        _collect(ctx, one, A, free + moved, found,
+                 [lambda ori: ori < s.symmetry_reversing] * len(free) + [lambda ori: True] * len(moved))
     preserving = [m for m in found if m[1] >= s.mirrored]
-    if preserving:  # around the best turn: its front/back flip
-        T = min(preserving, key=lambda m: m[2])[0]
+    if preserving:  # around the turn: its front/back flip
+        T = max(preserving, key=lambda m: m[1] - 10 * m[2])[0]
         d = G[T[A]][:, S]
         flips = [flip_restart_mask(d, anchor, int(d[anchor].argmin()), *s.turn_annulus)
                  for anchor in range(min(s.mode_flip_anchors, k))]
-        _collect(ctx, one, A, flips, found)
+        _collect(ctx, one, A, flips, found, [lambda ori: ori < s.mode_reversing] * len(flips))
+    _compose(tpl, A, found, s)
     for g, ori, dist in found:
         logger.info("template mode: orientation %.2f, distortion %.4f, displacement %.3f", ori, dist,
                     float(G[g[A], A].mean()))
@@ -121,26 +125,50 @@ def find_modes(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_
     return torch.stack([g for g, _, _ in found])
 
 
-def _collect(ctx: Context, one: CRFBatch, A: torch.Tensor, masks: list, found: list) -> None:
-    """Solve the template against itself under each of ``masks`` (one LBP batch) and add the
-    distinct low-distortion answers, extended to every vertex, to ``found``."""
+def _collect(ctx: Context, one: CRFBatch, A: torch.Tensor, masks: list, found: list, accept: list) -> None:
+    """Solve the template against itself under each of ``masks`` (one LBP batch) and add to ``found``
+    the distinct answers whose orientation score passes their ``accept`` test that are nearly
+    isometric and involutions (a body's mirror and turn undo themselves), extended to every vertex."""
     s, tpl = ctx.settings, ctx.template
     G = tpl.geodesics
     sol = ctx.rounds.solve(one.expand(len(masks)), state_mask=torch.stack(masks))
+    every = torch.arange(tpl.num_vertices)
     for j in range(len(masks)):
         v = sol.v2[j]
         ori, dist = mode_stats(tpl, A, v)
-        if dist >= s.mode_max_distortion or float(G[v, A].mean()) < s.same_basin:
+        if dist >= s.mode_max_distortion or float(G[v, A].mean()) < s.same_basin or not accept[j](ori):
             continue
         g, _ = solution_labels(G[A], G, v)
+        if float(G[g[g], every].mean()) >= s.symmetry_max_involution:
+            continue
         if all(float(G[g, h].mean()) > s.same_basin for h, _, _ in found):
             found.append((g, ori, dist))
 
 
-def mode_orientations(template, modes: torch.Tensor, settings) -> list[float]:
-    """Each mode's orientation score on the template (under ``mirrored``: it swaps left and right)."""
+def _compose(tpl, A: torch.Tensor, found: list, s) -> None:
+    """Add the front/back mirror, the mirror composed with the turn, to ``found`` if it is new and
+    nearly isometric: with it, an answer in any of a body's four modes has the truth among its
+    images (a front/back-mirrored answer lies only about a body's thickness from the truth)."""
+    G = tpl.geodesics
+    rev = [m for m in found if m[1] < s.mirrored]
+    pre = [m for m in found if m[1] >= s.mirrored]
+    if not rev or not pre:
+        return
+    S = min(rev, key=lambda m: m[1] + 10 * m[2])[0]
+    T = max(pre, key=lambda m: m[1] - 10 * m[2])[0]
+    F = S[T]
+    ori, dist = mode_stats(tpl, A, F[A])
+    if (dist < s.mode_max_distortion and ori < s.mirrored and float(G[F[A], A].mean()) >= s.same_basin
+            and all(float(G[F, h].mean()) > s.same_basin for h, _, _ in found)):
+        found.append((F, ori, dist))
+
+
+def mode_orientations(template, modes: torch.Tensor, settings) -> list[tuple[float, float]]:
+    """Each mode's ``(orientation score, displacement)`` on the template: under ``mirrored`` it swaps
+    left and right; the displacement is how far it moves the template's samples on average (a
+    mirror moves a limb to its partner, a front/back mirror only across the body)."""
     A = template.samples[:min(settings.mode_markers, template.num_samples // 2)]
-    return [mode_stats(template, A, g[A])[0] for g in modes]
+    return [(mode_stats(template, A, g[A])[0], float(template.geodesics[g[A], A].mean())) for g in modes]
 
 
 def guided_masks(template, images: torch.Tensor, radius: float) -> torch.Tensor:

@@ -28,8 +28,10 @@ class HandednessSettings:
     polish: tuple = (2, 3)
     #: run the turn search on every mesh
     turn_search: bool = True
-    #: a turn candidate must fit the curvature this much (relative) better than the answer (tuned: E2 SCAPE, E4)
-    turn_margin: float = 0.05
+    #: a turn candidate must fit the curvature this much (relative) better than the side's own answer
+    #: (tuned: E4 with orientation="modes", where michael2's front/back-mirrored candidate fits 5.1%
+    #: better and is wrong, michael19's turn 7.5% better and right: a narrow window)
+    turn_margin: float = 0.06
 
     #: under this a solution scores mirrored (more triples flipped than kept)
     mirrored: float = 0.5
@@ -65,8 +67,11 @@ class HandednessSettings:
     mode_move: float = 0.1
     #: a mode is nearly isometric: the markers' geodesics change by less than this on average
     mode_max_distortion: float = 0.04
-    #: anchors of the search around the turn (its front/back flip)
+    #: anchors of the search around the turn (its front/back flip), and the score under which its
+    #: answer reverses the orientation (templates' mirrors score 0.21-0.35 there, half-mirrored
+    #: mixtures 0.45-0.7; 7 SCAPE templates, scripts/probe_template_modes.py)
     mode_flip_anchors: int = 4
+    mode_reversing: float = 0.4
     #: a mode's image of an answer is solved again with each marker's round-1 states within this
     #: of its image (about the modes' own imprecision, 0.02-0.03, plus a sample spacing or two)
     mode_basin: float = 0.1
