@@ -51,16 +51,18 @@ class MatcherSettings:
         max_domain: the round-2 domain size: at most this many model vertices per marker.
 
     Handedness (:mod:`pgse_torch.handedness`):
-        orientation: "modes" (default): the solution's images under the template's own
-            near-isometries (its mirror and turn, found once per template) are candidates, and
-            of those that keep the orientation the one whose curvature fits best wins;
+        orientation: "modes" (default): a solution scoring under ``orientation_min`` gets
+            alternatives (an exclusion search and anchored restarts) and the most probable
+            oriented one wins; then its images under the template's own near-isometries (its
+            mirror and turn, found once per template) are candidates, judged by orientation and
+            curvature;
             "search": a solution scoring under ``orientation_min`` gets alternatives (an
             exclusion search and anchored restarts) and the most probable oriented one wins,
             then the turn search; "symmetry": "search" plus the mirror image through the
             template's symmetry; "report": only score it.
-        orientation_min ("search"): the orientation score of an orientation-preserving solution.
-        orientation_margin ("search"): an alternative may be this much (relative) less probable than the first.
-        orientation_starts ("search"): anchored restarts (0: none, which also turns the turn search off).
+        orientation_min: the orientation score of an orientation-preserving solution.
+        orientation_margin: an alternative may be this much (relative) less probable than the first.
+        orientation_starts: anchored restarts (0: none, which also turns the turn search off).
         polish: region counts of the large-neighbourhood search after LBP (``()``: off).
         turn_search: judge orientation-preserving candidates by curvature (the 180-degree turn);
             off, only the orientation score chooses.
@@ -102,7 +104,7 @@ class MatcherSettings:
     sigma_d: float = 0.05
     descriptor_cap: float | None = 0.2
     turn_search: bool = True
-    turn_margin: float = 0.06
+    turn_margin: float = 0.05
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,

@@ -1,6 +1,6 @@
 """Where templates (and labels) are cached on disk, and under which keys.
 
-Building a template (all-pairs exact geodesics, samples, symmetry) costs about a minute at
+Building a template (all-pairs exact geodesics, samples, its modes) costs about a minute at
 3,000 vertices; matching against a cached one costs seconds. ``pgse match`` and ``pgse label``
 cache templates by default in :func:`default_cache_dir`; the Python API caches where
 ``PGSEMatcher.from_mesh(cache_dir=...)`` says.
@@ -34,7 +34,7 @@ __all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir
 CACHE_VERSION = 1
 #: raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings, so labels cached by an older version are not reused (:func:`label_key`)
-ALGORITHM_VERSION = 3
+ALGORITHM_VERSION = 4
 #: environment variable that overrides :func:`default_cache_dir`
 CACHE_ENV = "PGSE_CACHE_DIR"
 
@@ -81,9 +81,10 @@ def write_state(state: dict, path) -> None:
 
 
 def label_key(matcher) -> str:
-    """Hash of the template tensors, the settings that change labels and :data:`ALGORITHM_VERSION`."""
+    """Hash of the template tensors (its modes included), the settings that change labels and
+    :data:`ALGORITHM_VERSION`."""
     h = hashlib.sha1(f"algorithm {ALGORITHM_VERSION}\n".encode())
-    for name in ("geodesics", "samples", "model_index", "model_faces"):
+    for name in ("geodesics", "samples", "model_index", "model_faces", "modes"):
         h.update(getattr(matcher, name).numpy().tobytes())
     settings = {k: v for k, v in matcher.settings().items() if k not in ("max_memory", "kernel")}
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())

@@ -128,10 +128,18 @@ def test_pick_candidate_takes_the_side_then_the_best_fit():
     rev4 = [False, False, True, True]
     assert pick_candidate([0.8, 0.75, 0.3, 0.2], [1.0, 0.96, nan, nan], rev4, 0.5, [0, 2], 0.06) == 0
     assert pick_candidate([0.8, 0.75, 0.3, 0.2], [1.0, 0.9, nan, nan], rev4, 0.5, [0, 2], 0.06) == 1
-    assert pick_candidate([0.3, 0.3, 0.71, 0.72], [nan, nan, 9.1, 8.63], rev4, 0.5, [0, 2], 0.06) == 2
+    assert pick_candidate([0.3, 0.3, 0.71, 0.72], [nan, nan, 9.1, 8.8], rev4, 0.5, [0, 2], 0.06) == 2
     assert pick_candidate([0.2, 0.3, 0.79, 0.71], [nan, nan, 1.65, 1.33], rev4, 0.5, [0, 2], 0.06) == 3
     # the side's own candidate scoring mirrored is not judged: the best fit of the rest
     assert pick_candidate([0.2, 0.3, 0.45, 0.71], [nan, nan, nan, 2.0], rev4, 0.5, [0, 2], 0.06) == 3
+
+
+def test_a_turn_needs_the_curvature_and_the_crf_or_a_clear_curvature_verdict():
+    from pgse_torch.handedness.decision import turn_confirmed
+    assert turn_confirmed(0.93, -10.0, 1.0, -10.0, 0.05)  # 7% better, as probable
+    assert not turn_confirmed(0.93, -10.1, 1.0, -10.0, 0.05)  # 7% better, less probable
+    assert turn_confirmed(0.85, -10.1, 1.0, -10.0, 0.05)  # 15% better: the curvature decides
+    assert not turn_confirmed(0.97, -9.0, 1.0, -10.0, 0.05)  # 3% better: not enough, however probable
 
 
 def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):

@@ -1,12 +1,14 @@
 """Handedness: keep the map from being mirrored or turned (the stage after the rounds).
 
 Geodesics and the WKS are intrinsic, so the CRF cannot tell a solution from its mirror image
-(left/right swapped) or from the turn (front/back and left/right swapped). The default
-(``orientation="modes"``): the template's own near-isometries are found once when it is built
-(:mod:`.modes`); a pair's first answer and its images under them are scored for orientation
-(:mod:`.score`) and judged by curvature (:mod:`.curvature`), and the one taken is polished
-(:mod:`.polish`): :mod:`.decision`. The older per-pair search (``orientation="search"``):
-alternatives for a mirrored answer (:mod:`.search`) and the turn search (:mod:`.turn`).
+(left/right swapped) or from the turn (front/back and left/right swapped). Every answer is
+scored for orientation (:mod:`.score`); one scoring under ``orientation_min`` gets alternatives,
+and the most probable one that keeps the orientation is taken and polished (:mod:`.search`,
+:mod:`.polish`). Then the default (``orientation="modes"``): the template's own near-isometries,
+found once when it is built (:mod:`.modes`), carry the answer to its twins (the turn above all),
+which are judged by orientation and curvature (:mod:`.curvature`): :mod:`.decision`. The older
+design (``orientation="search"``) looks for the turn on every pair with restarts instead
+(:mod:`.turn`).
 Every threshold is in :class:`~.settings.HandednessSettings`.
 """
 
@@ -32,10 +34,11 @@ def decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list) -> tuple[n
     B = len(preps)
     scores = np.array([solution_orientation(p, ctx.template, sol.v2[i]) for i, p in enumerate(preps)])
     first = scores.copy()
+    searched, flipped, anchored = orientation_search(ctx, sol, batch, preps, scores)
     if ctx.settings.mode == "modes":
         infos = decide_by_modes(ctx, sol, batch, preps, scores)
-        return scores, [{"orientation_first": float(first[i]), **infos[i]} for i in range(B)]
-    searched, flipped, anchored = orientation_search(ctx, sol, batch, preps, scores)
+        return scores, [{"orientation_first": float(first[i]), "orientation_searched": bool(searched[i]),
+                         **infos[i]} for i in range(B)]
     turn = [{} for _ in range(B)]
     if ctx.settings.turn_search:
         for i in range(B):

@@ -1,6 +1,9 @@
 """The handedness decision by the template's modes (``orientation="modes"``, the default).
 
-The first answer ``v`` (both rounds and the polish) and its images under the template's modes
+The answer ``v`` (both rounds and the polish, and the orientation search's pick if the first
+answer scored under ``orientation_min``: :mod:`.search`; without it, templates on which no mirror
+is found, the cats of TOSCA, keep mirrored answers, and on E4 the curvature cannot tell a
+mirrored answer's two oriented images apart) and its images under the template's modes
 (:mod:`.modes`: the mirror S, the turn T, the front/back mirror; each solved again in its basin)
 are the candidates. Every one is a near-isometric twin of ``v``, so the CRF cannot choose
 between them, but the surfaces are oriented and embedded:
@@ -15,7 +18,9 @@ between them, but the surfaces are oriented and embedded:
    whose dense map carries the data's curvature clearly (``turn_margin``) better: the turn of
    the first answer, or the front/back mirror of a front/back-mirrored one.
 
-A candidate that is taken is polished like the first answer; if the polish takes it to the
+A candidate that is taken is polished like the first answer. A turn (any candidate but the
+side's own) must then be confirmed (:func:`turn_confirmed`: by the curvature again, and by the
+CRF where the curvature's verdict is narrow), else the side's own candidate is taken. If the polish takes it to the
 mirror (a mixture of two modes) while the first answer kept the orientation, the first answer
 stays. If no candidate keeps the
 orientation, the first answer stays, scored (and flagged) as mirrored. With ``turn_search`` off
@@ -36,7 +41,7 @@ from .modes import mode_images, mode_orientations
 from .polish import polish_mesh
 from .score import solution_orientation
 
-__all__ = ["decide_by_modes", "pick_candidate"]
+__all__ = ["decide_by_modes", "pick_candidate", "turn_confirmed"]
 
 
 def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray) -> list[dict]:
@@ -56,28 +61,58 @@ def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, s
         cands += [(alt.v1[r], alt.v2[r], alt.conf[r]) for r in range(i * n, (i + 1) * n)]
         ori = [float(scores[i])] + [solution_orientation(prep, ctx.template, c[1]) for c in cands[1:]]
         fit = [float("nan")] * len(cands)
+        side = _side(ori, reversing)
         if s.turn_search:
             judge = CurvatureJudge(prep, ctx.template, s.curvature_time, s.curvature_tolerance, ctx.dense_tau)
-            side = _side(ori, reversing)
             fit = [judge(c[1]) if reversing[j] == side and ori[j] >= s.mirrored else float("nan")
                    for j, c in enumerate(cands)]
         j = pick_candidate(ori, fit, reversing, s.mirrored, own, s.turn_margin)
-        reverted = False
+        mine = next((t for t in own if reversing[t] == side and not np.isnan(fit[t])), j)
+        first = [x.clone() for x in cands[0]]  # cands[0] are views of the answer, which changes
+        cands[0] = tuple(first)
+        reverted = confirmed = False
         if j > 0:
-            first = [x.clone() for x in cands[0]]
-            sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
-            polish_mesh(ctx, sol, i, prep, batch)
+            _take(ctx, sol, i, prep, batch, cands[j])
             scores[i] = solution_orientation(prep, ctx.template, sol.v2[i])
+            if j != mine and s.turn_search:  # a turn: confirmed after its polish, or not taken
+                confirmed = turn_confirmed(judge(sol.v2[i]), batch.score(sol.v2[i], i), fit[mine],
+                                           batch.score(cands[mine][1], i), s.turn_margin)
+                if not confirmed:
+                    j = mine
+                    sol.v1[i], sol.v2[i], sol.conf[i] = first
+                    if j > 0:
+                        _take(ctx, sol, i, prep, batch, cands[j])
+                    scores[i] = solution_orientation(prep, ctx.template, sol.v2[i])
             if scores[i] < s.mirrored <= ori[0]:  # a mixture that its polish took to the mirror: not taken
                 sol.v1[i], sol.v2[i], sol.conf[i] = first
                 scores[i], j, reverted = ori[0], 0, True
         infos.append({"handedness_candidates": len(cands), "handedness_choice": int(j),
                       "handedness_switched": bool(j > 0), "handedness_reverted": reverted,
+                      "handedness_turn_confirmed": confirmed,
                       "handedness_orientations": [round(o, 4) for o in ori],
                       "handedness_reversing": reversing,
                       "handedness_discrepancies": [round(f, 5) for f in fit],
                       "curvature_discrepancy": fit[j]})
     return infos
+
+
+def _take(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch, cand) -> None:
+    """Make ``cand = (v1, v2, conf)`` mesh ``i``'s answer and polish it."""
+    sol.v1[i], sol.v2[i], sol.conf[i] = cand
+    polish_mesh(ctx, sol, i, prep, batch)
+
+
+def turn_confirmed(fit: float, crf: float, own_fit: float, own_crf: float, margin: float) -> bool:
+    """Whether a polished turn candidate (curvature discrepancy ``fit``, CRF log-score ``crf``)
+    replaces its side's own answer (``own_fit``, ``own_crf``).
+
+    The curvature alone is not decisive where the data's body differs from the template's (on E4,
+    SCAPE's template against TOSCA's michael, turns fit 4-7% better than a right answer, and right
+    turns 7-15% better than a wrong one). The turn is taken if it fits more than ``margin`` better
+    and is at least as probable under the CRF, or fits more than twice ``margin`` better whatever
+    the CRF says (a front/back swap the curvature sees clearly).
+    """
+    return (fit < (1 - margin) * own_fit and crf >= own_crf) or fit < (1 - 2 * margin) * own_fit
 
 
 def _side(orientation: list, reversing: list) -> bool:

@@ -32,7 +32,7 @@ def orientation_search(ctx: Context, sol: Solution, batch: CRFBatch, preps: list
     searched, flipped = np.zeros(B, bool), np.zeros(B, bool)
     anchored: dict = {}
     redo = [i for i in range(B) if scores[i] < s.orientation_min]
-    if s.mode not in ("search", "symmetry") or not redo:
+    if s.mode not in ("modes", "search", "symmetry") or not redo:
         return searched, flipped, anchored
     searched[redo] = True
     ri = torch.tensor(redo)

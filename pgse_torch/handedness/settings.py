@@ -28,10 +28,9 @@ class HandednessSettings:
     polish: tuple = (2, 3)
     #: run the turn search on every mesh
     turn_search: bool = True
-    #: a turn candidate must fit the curvature this much (relative) better than the side's own answer
-    #: (tuned: E4 with orientation="modes", where michael2's front/back-mirrored candidate fits 5.1%
-    #: better and is wrong, michael19's turn 7.5% better and right: a narrow window)
-    turn_margin: float = 0.06
+    #: a turn candidate must fit the curvature this much (relative) better than the answer (the
+    #: mirror's image, on its side) (tuned: E2 SCAPE, E4, for the turn search; kept for the modes)
+    turn_margin: float = 0.05
 
     #: under this a solution scores mirrored (more triples flipped than kept)
     mirrored: float = 0.5
