@@ -114,6 +114,8 @@ def test_pick_candidate_takes_the_side_then_the_best_fit():
     assert pick_candidate([0.8, 0.75, 0.3], [1.0, 2.0, nan], rev, 0.5) == 0
     # a mirror's image scoring 0.57 does not beat a first answer scoring 0.81, however it fits
     assert pick_candidate([0.81, 0.4, 0.57], [1.5, nan, 1.2], rev, 0.5) == 0
+    # a half-mirrored answer (near 0.5) keeps its side: its images are mixtures too
+    assert pick_candidate([0.51, 0.42, 0.54, 0.57], [1.0, nan, 0.5, 0.4], [False, False, True, True], 0.5) == 0
     # a mirrored first answer: the mirror's side wins, fit or not
     assert pick_candidate([0.3, 0.35, 0.7], [nan, nan, 9.0], rev, 0.5) == 2
     assert pick_candidate([0.3, 0.35, 0.7], [nan, nan, nan], rev, 0.5) == 2

@@ -9,9 +9,9 @@ are the candidates. Every one is a near-isometric twin of ``v``, so the CRF cann
 between them, but the surfaces are oriented and embedded:
 
 1. the side: ``v`` and the images under the orientation-preserving modes keep ``v``'s
-   orientation, the images under the reversing ones swap it; the side whose best orientation
-   score is higher is kept (the orientation score, :mod:`.score`, is near 1 for a map that keeps
-   left and right and near 0 for a mirrored one);
+   orientation, the images under the reversing ones swap it; the reversing side is taken if
+   ``v`` scores mirrored and one of its images scores higher (the orientation score,
+   :mod:`.score`, is near 1 for a map that keeps left and right and near 0 for a mirrored one);
 2. of that side's candidates not scoring mirrored, the side's own one (the first answer, or
    its image under the mirror) stays unless the curvature judge
    (:class:`~.curvature.CurvatureJudge`: extrinsic, it tells a chest from a back) finds another
@@ -61,7 +61,7 @@ def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, s
         cands += [(alt.v1[r], alt.v2[r], alt.conf[r]) for r in range(i * n, (i + 1) * n)]
         ori = [float(scores[i])] + [solution_orientation(prep, ctx.template, c[1]) for c in cands[1:]]
         fit = [float("nan")] * len(cands)
-        side = _side(ori, reversing)
+        side = _side(ori, reversing, s.mirrored)
         if s.turn_search:
             judge = CurvatureJudge(prep, ctx.template, s.curvature_time, s.curvature_tolerance, ctx.dense_tau)
             fit = [judge(c[1]) if reversing[j] == side and ori[j] >= s.mirrored else float("nan")
@@ -115,10 +115,12 @@ def turn_confirmed(fit: float, crf: float, own_fit: float, own_crf: float, margi
     return (fit < (1 - margin) * own_fit and crf >= own_crf) or fit < (1 - 2 * margin) * own_fit
 
 
-def _side(orientation: list, reversing: list) -> bool:
-    """Whether the reversing side (the images that swap the first answer's orientation) wins."""
+def _side(orientation: list, reversing: list, mirrored: float) -> bool:
+    """Whether the reversing side (the images that swap the answer's orientation) wins: only if the
+    answer scores mirrored (a half-mirrored mixture, near 0.5, has mixtures as images, and their
+    scores differ by noise) and an image scores higher."""
     other = [o for o, r in zip(orientation, reversing) if r]
-    return bool(other) and max(other) > orientation[0]
+    return bool(other) and orientation[0] < mirrored and max(other) > orientation[0]
 
 
 def pick_candidate(orientation: list, fit: list, reversing: list, mirrored: float, own: list = (0,),
@@ -133,7 +135,7 @@ def pick_candidate(orientation: list, fit: list, reversing: list, mirrored: floa
     curvature more than ``margin`` (relative) better; with no fits, the best oriented one (the
     first answer on its own side). With none scoring at least ``mirrored``, the first answer.
     """
-    side = _side(orientation, reversing)
+    side = _side(orientation, reversing, mirrored)
     ok = [j for j, (o, r) in enumerate(zip(orientation, reversing)) if r == side and o >= mirrored]
     if not ok:
         return 0
