@@ -30,9 +30,10 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                    help="simplify meshes with more vertices to this count; 0 keeps them (default %(default)s)")
     p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
     p.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
-    p.add_argument("--orientation", choices=["modes", "search", "symmetry", "report"], default="modes",
-                   help="handedness: the answer's images under the template's own mirror and turn (found once per "
-                        "template); the older per-pair search; that search plus the template's mirror; or only report "
+    p.add_argument("--orientation", choices=["search", "modes", "symmetry", "report"], default="search",
+                   help="handedness: search again when mirrored, then the turn search; the same search, then the "
+                        "answer's images under the template's own mirror and turn instead of the turn search (2-3x "
+                        "faster, slightly less accurate); the search plus the template's mirror; or only report "
                         "(default %(default)s)")
     p.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                    help="judge the candidates that keep the orientation (the answer and its turn) by surface curvature "

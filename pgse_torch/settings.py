@@ -51,14 +51,13 @@ class MatcherSettings:
         max_domain: the round-2 domain size: at most this many model vertices per marker.
 
     Handedness (:mod:`pgse_torch.handedness`):
-        orientation: "modes" (default): a solution scoring under ``orientation_min`` gets
+        orientation: "search" (default): a solution scoring under ``orientation_min`` gets
             alternatives (an exclusion search and anchored restarts) and the most probable
-            oriented one wins; then its images under the template's own near-isometries (its
-            mirror and turn, found once per template) are candidates, judged by orientation and
-            curvature;
-            "search": a solution scoring under ``orientation_min`` gets alternatives (an
-            exclusion search and anchored restarts) and the most probable oriented one wins,
-            then the turn search; "symmetry": "search" plus the mirror image through the
+            oriented one wins, then the turn search (restarts judged by curvature); "modes":
+            the same search, then instead of the turn search the answer's images under the
+            template's own near-isometries (its mirror and turn, found once per template),
+            judged by orientation and curvature: about 2-3x faster, slightly less accurate
+            (BENCHMARKS.md); "symmetry": "search" plus the mirror image through the
             template's symmetry; "report": only score it.
         orientation_min: the orientation score of an orientation-preserving solution.
         orientation_margin: an alternative may be this much (relative) less probable than the first.
@@ -95,7 +94,7 @@ class MatcherSettings:
     radius_factor: float = 0.5
     dense: bool = True
     dense_tau: float = 0.15
-    orientation: str = "modes"
+    orientation: str = "search"
     orientation_margin: float = 0.02
     orientation_min: float = 0.7
     orientation_starts: int = 4

@@ -4,8 +4,8 @@
 
 The turn (front/back and left/right swapped) and the mirror of a solution are properties of the
 template. Here they are looked for on the template alone: its first ``--markers`` samples are
-matched to the template itself with one anchor held at a partner sample (as
-``handedness.symmetry.find_symmetry`` does) and, new, every other marker kept at least ``--move``
+matched to the template itself with one anchor held at a partner sample (as the symmetry search
+of algorithm 3 did) and, new, every other marker kept at least ``--move``
 from where it is (no near-identity), so LBP has to return a mode that moves the whole body. The
 low-distortion answers are extended to every template vertex (geodesic trilateration). That
 returns the turn T (orientation-preserving). The mirror S then comes from the turn search's
@@ -17,7 +17,8 @@ Then, per pair: the first answer (both rounds + polish, as the matcher starts) a
 image of it (round 2 only, no polish). Printed per candidate: orientation score, curvature
 discrepancy (the turn search's judge: lower fits better), mean geodesic distance to the default
 matcher's final answer (0: the same answer) and CRF log-score relative to the first answer's.
-Templates at 2,000 working vertices (the protocol's). A study, not part of the product.
+Templates at 2,000 working vertices (the protocol's). A study, not part of the product: the
+product's version is ``pgse_torch.handedness.modes`` (algorithm 4).
 """
 
 from __future__ import annotations

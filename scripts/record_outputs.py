@@ -4,7 +4,7 @@
     python scripts/record_outputs.py --compare results/outputs_ref.json      # compare (exit 1 on a difference)
 
 Pairs: the built-in synthetic hand pair of ``pgse demo`` (its template built here, including
-the symmetry search) and, where ``../shared/data`` is present, TOSCA cat1 -> cat0, TOSCA
+its modes; its symmetry is recorded) and, where ``../shared/data`` is present, TOSCA cat1 -> cat0, TOSCA
 michael2 -> michael0 and SCAPE mesh010 -> mesh000 at the default 3,000 vertices (templates cached
 in ``--cache-dir``). For each: markers, model vertices, round-1 vertices, confidence, dense labels,
 the orientation score and the info entries that describe the solution (iterations, searches,
@@ -27,6 +27,9 @@ from benchmarks import DATA
 ROOT = Path(__file__).resolve().parents[1]
 # info entries that are costs or sizes of the implementation, not part of the answer
 COST_KEYS = {"lbp_chunk", "lbp_work_bytes"}
+# info entries that describe the template's own search (its symmetry before algorithm 4, its modes
+# since), not this pair's answer: not compared
+TEMPLATE_KEYS = {"template_symmetry", "template_modes"}
 
 
 def digest(a) -> str:
@@ -35,7 +38,7 @@ def digest(a) -> str:
 
 
 def describe(result) -> dict:
-    info = {k: v for k, v in result.info.items() if k not in COST_KEYS}
+    info = {k: v for k, v in result.info.items() if k not in COST_KEYS | TEMPLATE_KEYS}
     return {
         "markers": digest(result.markers), "model_vertices": digest(result.model_vertices),
         "round1_model_vertices": digest(result.round1_model_vertices), "confidence": digest(result.confidence),
@@ -85,6 +88,9 @@ def main(argv=None) -> int:
         Path(args.out).write_text(json.dumps(record, indent=1))
     if args.compare:
         ref = json.loads(Path(args.compare).read_text())["pairs"]
+        for r in ref.values():  # records written before TEMPLATE_KEYS were left out
+            if "info" in r:
+                r["info"] = {k: v for k, v in r["info"].items() if k not in TEMPLATE_KEYS}
         bad = [n for n in record["pairs"] if n in ref and record["pairs"][n] != ref[n]]
         for n in bad:
             for k, v in record["pairs"][n].items():

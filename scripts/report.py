@@ -64,7 +64,9 @@ def _source(d: dict, label: str) -> str:
 
 
 def _run_tag(d: dict) -> str:
-    """What tells tables of the same experiment apart in their headings: commit(s), turn search."""
+    """What tells tables of the same experiment apart in their headings: commit(s), handedness design."""
+    if d["settings"].get("orientation") == "modes":
+        return f" ({d['machine']['commit']}, orientation=\"modes\")"
     turn = ", turn search" if d["settings"].get("turn_search") else ""
     return f" ({d['machine']['commit']}{turn})"
 
@@ -423,6 +425,10 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
         if d.get("pyfm"):
             row += f" {d['pyfm'][i]['pyfm_s']:.1f} s |"
         out.append(row)
+    modes = d["current"].get("modes", [])
+    if modes:
+        out += ["", "`orientation=\"modes\"` (the template's modes instead of the turn search), the same pairs: "
+                + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in modes) + "."]
     fast = d["current"].get("fast", [])
     if fast:
         out += ["", "Fast mode (`geodesic_backend=\"dijkstra\"`), the same pairs: "

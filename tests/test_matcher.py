@@ -143,7 +143,7 @@ def test_orientation_kept_on_an_asymmetric_shape(hand_pair, hand_matcher):
     _, data, _ = hand_pair
     res = hand_matcher(data)
     assert res.orientation > 0.9
-    assert not res.info["handedness_switched"] and res.info["handedness_choice"] == 0
+    assert not res.info["orientation_searched"]
 
 
 def test_mirrored_solution_is_detected():

@@ -88,8 +88,8 @@ def test_tolerant_discrepancy_forgives_a_small_shift_not_the_turn():
 
 def test_the_modes_decision_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     model, data, truth = hand_pair
-    m = hand_matcher
-    assert m.settings()["orientation"] == "modes" and m.settings()["turn_search"] is True  # the defaults
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="modes")
+    assert m.settings()["turn_search"] is True  # the default
     res = m(data)
     n = res.info["handedness_candidates"]
     assert n == 1 + m.modes.shape[0] == res.info["template_modes"] + 1
@@ -100,7 +100,7 @@ def test_the_modes_decision_keeps_a_right_answer_and_reports(hand_pair, hand_mat
     assert res.info["curvature_discrepancy"] == pytest.approx(res.info["handedness_discrepancies"][0], abs=1e-5)
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
     assert err.mean() < MEAN_BOUND, err
-    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_search=False)(data)
+    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="modes", turn_search=False)(data)
     assert all(np.isnan(f) for f in off.info["handedness_discrepancies"])  # no curvature judge
     assert np.array_equal(off.model_vertices, res.model_vertices)
 
@@ -146,8 +146,8 @@ def test_a_turn_needs_the_curvature_and_the_crf_or_a_clear_curvature_verdict():
 
 def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     model, data, truth = hand_pair
-    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search")
-    assert m.settings()["turn_search"] is True  # on by default
+    m = hand_matcher
+    assert m.settings()["orientation"] == "search" and m.settings()["turn_search"] is True  # the defaults
     res = m(data)
     assert res.info["turn_searched"] and res.info["turn_candidates"] >= 0
     assert set(res.info) >= {"turn_switched", "turn_ratio", "curvature_discrepancy", "orientation_before_turn",

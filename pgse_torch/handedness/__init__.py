@@ -4,11 +4,11 @@ Geodesics and the WKS are intrinsic, so the CRF cannot tell a solution from its 
 (left/right swapped) or from the turn (front/back and left/right swapped). Every answer is
 scored for orientation (:mod:`.score`); one scoring under ``orientation_min`` gets alternatives,
 and the most probable one that keeps the orientation is taken and polished (:mod:`.search`,
-:mod:`.polish`). Then the default (``orientation="modes"``): the template's own near-isometries,
-found once when it is built (:mod:`.modes`), carry the answer to its twins (the turn above all),
-which are judged by orientation and curvature (:mod:`.curvature`): :mod:`.decision`. The older
-design (``orientation="search"``) looks for the turn on every pair with restarts instead
-(:mod:`.turn`).
+:mod:`.polish`). Then the default (``orientation="search"``) looks for the turn on every pair with
+restarts judged by curvature (:mod:`.turn`, :mod:`.curvature`). The faster option
+(``orientation="modes"``): the template's own near-isometries, found once when it is built
+(:mod:`.modes`), carry the answer to its twins (the turn above all), judged by orientation and
+curvature: :mod:`.decision`.
 Every threshold is in :class:`~.settings.HandednessSettings`.
 """
 

@@ -1,4 +1,5 @@
-"""The handedness decision by the template's modes (``orientation="modes"``, the default).
+"""The handedness decision by the template's modes (``orientation="modes"``; the default is
+``"search"``, whose turn search costs 2-3x more and is slightly more accurate: BENCHMARKS.md).
 
 The answer ``v`` (both rounds and the polish, and the orientation search's pick if the first
 answer scored under ``orientation_min``: :mod:`.search`; without it, templates on which no mirror
