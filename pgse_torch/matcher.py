@@ -64,9 +64,11 @@ class PGSEMatcher(nn.Module):
         model_faces: ``(F_X, 3) int64``.
         model_num_original: ``() int64`` vertex count of the template as given.
         modes: ``(n, N_X) int64`` the template's near-isometric self-maps (its mirror, its turn;
-            n = 0 if it has none; found by :meth:`find_modes` when not given).
+            n = 0 if it has none). Found by :meth:`ensure_modes` when a setting needs them
+            (``orientation="modes"`` or ``"symmetry"``, or :attr:`symmetry` is read), once.
         modes_version: ``() int64`` the version of the modes' search
-            (:data:`~pgse_torch.handedness.modes.MODES_VERSION`); other versions' modes are found again.
+            (:data:`~pgse_torch.handedness.modes.MODES_VERSION`), -1 while they are not searched;
+            other versions' modes are searched again when needed.
 
     Settings: the keyword arguments, declared in :class:`~pgse_torch.settings.MatcherSettings`
     (``matcher.config``; each also an attribute, ``matcher.num_markers``); saved as the module's
@@ -105,11 +107,15 @@ class PGSEMatcher(nn.Module):
         self.register_buffer("model_num_original", torch.tensor(int(model_num_original), dtype=torch.int64))
         self._build_derived()
         self.register_buffer("modes", no_modes(n))
-        self.register_buffer("modes_version", torch.tensor(MODES_VERSION, dtype=torch.int64))
-        modes = self.find_modes() if modes is None else torch.as_tensor(modes, dtype=torch.int64)
-        if modes.dim() != 2 or modes.shape[1] != n or (modes.numel() and (modes.min() < 0 or modes.max() >= n)):
-            raise ValueError(f"modes must be (n, {n}) int64 vertex ids, got shape {tuple(modes.shape)}")
-        self.modes = modes
+        self.register_buffer("modes_version", torch.tensor(NOT_SEARCHED, dtype=torch.int64))
+        if modes is not None:
+            modes = torch.as_tensor(modes, dtype=torch.int64)
+            if modes.dim() != 2 or modes.shape[1] != n or (modes.numel() and (modes.min() < 0 or modes.max() >= n)):
+                raise ValueError(f"modes must be (n, {n}) int64 vertex ids, got shape {tuple(modes.shape)}")
+            self.modes = modes
+            self.modes_version.fill_(MODES_VERSION)
+        elif self.config.orientation in MODE_USERS:
+            self.ensure_modes()
 
     # ------------------------------------------------------------------ state
 
@@ -133,6 +139,7 @@ class PGSEMatcher(nn.Module):
     def symmetry(self) -> torch.Tensor:
         """``(N_X,) int64`` the template's left/right symmetry among its modes, or empty
         (:func:`~pgse_torch.handedness.modes.symmetry_of`)."""
+        self.ensure_modes()
         if self._symmetry is None or self._symmetry[0] is not self.modes:
             self._symmetry = (self.modes, symmetry_of(self.template, self.modes, HandednessSettings()))
         return self._symmetry[1]
@@ -164,14 +171,15 @@ class PGSEMatcher(nn.Module):
         if prefix + "symmetry" in unexpected_keys:  # the symmetry buffer of older versions: now a mode
             unexpected_keys.remove(prefix + "symmetry")
         version = prefix + "modes_version"
-        if version in missing_keys:
-            missing_keys.remove(version)
-        if key in missing_keys or int(state_dict.get(version, -1)) != MODES_VERSION:
-            # a state dict from before the modes, or from another version of their search: find them
-            if key in missing_keys:
-                missing_keys.remove(key)
-            self.modes = self.find_modes()
-            self.modes_version.fill_(MODES_VERSION)
+        for k in (key, version):
+            if k in missing_keys:
+                missing_keys.remove(k)
+        if int(state_dict.get(version, NOT_SEARCHED)) != MODES_VERSION or key not in state_dict:
+            # from before the modes, not searched, or from another version of their search
+            self.modes = no_modes(self.num_model_vertices)
+            self.modes_version = torch.tensor(NOT_SEARCHED, dtype=torch.int64)
+            if self.config.orientation in MODE_USERS:
+                self.ensure_modes()
 
     @classmethod
     def from_state_dict(cls, state_dict: dict, **overrides) -> "PGSEMatcher":
@@ -230,8 +238,8 @@ class PGSEMatcher(nn.Module):
             state = read_state(key)
             if state is not None:
                 matcher = cls.from_state_dict(state, **settings)
-                if current_modes(state) is None:  # written before these modes existed: add them
-                    matcher.save(key)
+                if current_modes(state) is None and int(matcher.modes_version) == MODES_VERSION:
+                    matcher.save(key)  # written without these modes, which this matcher searched: add them
                 return matcher
         t = build_template(mesh, num_model_samples, model_target_vertices, template_backend, template_seed,
                            progress=progress, workers=workers, dtype=dtype)
@@ -258,6 +266,8 @@ class PGSEMatcher(nn.Module):
 
     def handedness_context(self) -> Context:
         settings = HandednessSettings.from_matcher(self.config)
+        if settings.mode in MODE_USERS:
+            self.ensure_modes()
         symmetry = self.symmetry if settings.mode == "symmetry" else torch.empty(0, dtype=torch.int64)
         return Context(self.template, self.rounds(), settings, symmetry, self.modes, self.config.dense_tau)
 
@@ -269,8 +279,17 @@ class PGSEMatcher(nn.Module):
     @torch.no_grad()
     def find_modes(self) -> torch.Tensor:
         """The template's near-isometric self-maps (:func:`pgse_torch.handedness.modes.find_modes`)."""
-        return find_modes(self.handedness_context(), self.unary_terms(), self.config.sigma_ratio,
-                          self.config.sigma_floor)
+        empty = torch.empty(0, dtype=torch.int64)
+        ctx = Context(self.template, self.rounds(), HandednessSettings.from_matcher(self.config), empty,
+                      no_modes(self.num_model_vertices), self.config.dense_tau)
+        return find_modes(ctx, self.unary_terms(), self.config.sigma_ratio, self.config.sigma_floor)
+
+    def ensure_modes(self) -> torch.Tensor:
+        """The template's modes, searched now if they have not been (a few seconds, once)."""
+        if int(self.modes_version) != MODES_VERSION:
+            self.modes = self.find_modes()
+            self.modes_version = torch.tensor(MODES_VERSION, dtype=torch.int64)
+        return self.modes
 
     def prepare(self, data, name: str | None = None) -> DataPrep:
         """Clean/simplify a data mesh, sample K markers and compute their geodesics (stage 1)."""
@@ -351,7 +370,7 @@ class PGSEMatcher(nn.Module):
             "lbp_chunk": r1.chunk_size,
             "lbp_work_bytes": max(r1.work_bytes, r2.work_bytes if r2 is not None else 0),
             "repairs": list(prep.prepared.repairs),
-            "template_modes": int(self.modes.shape[0]),
+            "template_modes": int(self.modes.shape[0]) if int(self.modes_version) == MODES_VERSION else None,
         }
 
 
@@ -366,6 +385,12 @@ def _setting_property(name: str) -> property:
 
 for _name in SETTING_NAMES:
     setattr(PGSEMatcher, _name, _setting_property(_name))
+
+
+#: orientation settings that use the template's modes
+MODE_USERS = ("modes", "symmetry")
+#: ``modes_version`` of a template whose modes were not searched
+NOT_SEARCHED = -1
 
 
 def current_modes(state: dict):

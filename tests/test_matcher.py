@@ -202,27 +202,35 @@ def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientatio
     assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
 
 
-def test_old_state_dicts_get_their_modes_found_again(symmetric_matcher):
+def test_modes_are_searched_once_when_needed_and_kept_in_the_state(symmetric_matcher, hand_matcher):
     _, _, m = symmetric_matcher
+    # the default (orientation="search") does not use them: a template is built without the search
+    fresh = PGSEMatcher.from_state_dict({k: v for k, v in m.state_dict().items() if k not in ("modes", "modes_version")})
+    assert int(fresh.modes_version) == -1 and fresh.modes.shape == (0, m.num_model_vertices)
+    assert fresh(hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)[0]).info["template_modes"] is None
+    modes = m.ensure_modes()
     sd = m.state_dict()
-    assert m.modes.shape[0] > 0 and int(sd["modes_version"]) == MODES_VERSION
+    assert modes.shape[0] > 0 and int(sd["modes_version"]) == MODES_VERSION
+    assert torch.equal(fresh.ensure_modes(), modes)  # searched when asked, the same as any other search
     # written before the modes existed (with the symmetry buffer of older versions), or by another
-    # version of their search: found again, the same as a fresh build
+    # version of their search: searched again where a setting needs them
     old = {k: v for k, v in sd.items() if k not in ("modes", "modes_version")}
     old["symmetry"] = m.symmetry
-    again = PGSEMatcher.from_state_dict(old)
-    assert torch.equal(again.modes, m.modes) and torch.equal(again.symmetry, m.symmetry)
+    again = PGSEMatcher.from_state_dict(old, orientation="modes")
+    assert torch.equal(again.modes, modes) and torch.equal(again.symmetry, m.symmetry)
     other = {**sd, "modes": sd["modes"][:0], "modes_version": torch.tensor(MODES_VERSION - 1)}
-    assert torch.equal(PGSEMatcher.from_state_dict(other).modes, m.modes)
+    assert torch.equal(PGSEMatcher.from_state_dict(other, orientation="modes").modes, modes)
     loaded = PGSEMatcher.from_state_dict(sd)
+    assert torch.equal(loaded.modes, modes)  # stored modes of this version are used as they are
     loaded.load_state_dict(old, strict=True)  # no unexpected "symmetry", no missing "modes"
-    assert torch.equal(loaded.modes, m.modes)
+    assert int(loaded.modes_version) == -1 and torch.equal(loaded.ensure_modes(), modes)
     empty = PGSEMatcher.from_state_dict({**sd, "modes": sd["modes"][:0]})  # "none found" is (0, N_X)
     assert empty.modes.shape == (0, m.num_model_vertices) and empty.symmetry.numel() == 0
     empty.load_state_dict(sd)  # shapes differ (their number varies): loads all the same
-    assert torch.equal(empty.modes, m.modes)
+    assert torch.equal(empty.modes, modes)
     with pytest.raises(ValueError, match="modes"):
         PGSEMatcher.from_state_dict({**sd, "modes": sd["modes"][:, :5]})
+    assert hand_matcher.symmetry.numel() == 0
 
 
 def _polish(m, prep, v1, v2, conf):
