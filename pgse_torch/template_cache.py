@@ -1,6 +1,6 @@
 """Where templates (and labels) are cached on disk, and under which keys.
 
-Building a template (all-pairs exact geodesics, samples, its modes) costs about a minute at
+Building a template (all-pairs exact geodesics, samples; its modes where a setting needs them) costs about a minute at
 3,000 vertices; matching against a cached one costs seconds. ``pgse match`` and ``pgse label``
 cache templates by default in :func:`default_cache_dir`; the Python API caches where
 ``PGSEMatcher.from_mesh(cache_dir=...)`` says.
