@@ -32,8 +32,8 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
     p.add_argument("--orientation", choices=["search", "modes", "symmetry", "report"], default="search",
                    help="handedness: search again when mirrored, then the turn search; the same search, then the "
-                        "answer's images under the template's own mirror and turn instead of the turn search (2-3x "
-                        "faster, slightly less accurate); the search plus the template's mirror; or only report "
+                        "answer's images under the template's own mirror and turn instead of the turn search (about "
+                        "1.6x faster, less accurate on SCAPE); the search plus the template's mirror; or only report "
                         "(default %(default)s)")
     p.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                    help="judge the candidates that keep the orientation (the answer and its turn) by surface curvature "

@@ -15,8 +15,8 @@ The pipeline, one module per stage (:meth:`PGSEMatcher.match_prepared`):
 1. prepare (:mod:`.markers`): clean and simplify Z, K markers, their geodesics and descriptors;
 2. rounds (:mod:`.rounds`): the CRF (:class:`.potentials.CRFBatch`) solved by LBP (:mod:`.lbp`)
    over the L samples, then over each marker's M nearby vertices;
-3. handedness (:mod:`.handedness`): polish, the first answer's images under the template's own
-   modes (found once per template), judged by orientation and curvature;
+3. handedness (:mod:`.handedness`): polish, orientation search, turn search (or, with
+   ``orientation="modes"``, the answer's images under the template's own modes);
 4. dense (:mod:`.dense`): a model vertex for every data vertex;
 5. result (:mod:`.result`): everything on the caller's original vertex ids.
 """
@@ -116,6 +116,11 @@ class PGSEMatcher(nn.Module):
             self.modes_version.fill_(MODES_VERSION)
         elif self.config.orientation in MODE_USERS:
             self.ensure_modes()
+
+    @property
+    def modes_searched(self) -> bool:
+        """Whether :attr:`modes` come from this version's search (else they are searched when needed)."""
+        return int(self.modes_version) == MODES_VERSION
 
     # ------------------------------------------------------------------ state
 
@@ -238,7 +243,7 @@ class PGSEMatcher(nn.Module):
             state = read_state(key)
             if state is not None:
                 matcher = cls.from_state_dict(state, **settings)
-                if current_modes(state) is None and int(matcher.modes_version) == MODES_VERSION:
+                if current_modes(state) is None and matcher.modes_searched:
                     matcher.save(key)  # written without these modes, which this matcher searched: add them
                 return matcher
         t = build_template(mesh, num_model_samples, model_target_vertices, template_backend, template_seed,
@@ -266,10 +271,14 @@ class PGSEMatcher(nn.Module):
 
     def handedness_context(self) -> Context:
         settings = HandednessSettings.from_matcher(self.config)
-        if settings.mode in MODE_USERS:
-            self.ensure_modes()
+        if settings.mode not in MODE_USERS:
+            return self._context(settings, torch.empty(0, dtype=torch.int64), self.modes)
+        self.ensure_modes()
         symmetry = self.symmetry if settings.mode == "symmetry" else torch.empty(0, dtype=torch.int64)
-        return Context(self.template, self.rounds(), settings, symmetry, self.modes, self.config.dense_tau)
+        return self._context(settings, symmetry, self.modes)
+
+    def _context(self, settings: HandednessSettings, symmetry: torch.Tensor, modes: torch.Tensor) -> Context:
+        return Context(self.template, self.rounds(), settings, symmetry, modes, self.config.dense_tau)
 
     def crf_batch(self, preps: list[DataPrep]) -> CRFBatch:
         """The CRF of prepared data meshes against this template."""
@@ -279,14 +288,13 @@ class PGSEMatcher(nn.Module):
     @torch.no_grad()
     def find_modes(self) -> torch.Tensor:
         """The template's near-isometric self-maps (:func:`pgse_torch.handedness.modes.find_modes`)."""
-        empty = torch.empty(0, dtype=torch.int64)
-        ctx = Context(self.template, self.rounds(), HandednessSettings.from_matcher(self.config), empty,
-                      no_modes(self.num_model_vertices), self.config.dense_tau)
+        ctx = self._context(HandednessSettings.from_matcher(self.config), torch.empty(0, dtype=torch.int64),
+                            no_modes(self.num_model_vertices))  # the search needs no modes of its own
         return find_modes(ctx, self.unary_terms(), self.config.sigma_ratio, self.config.sigma_floor)
 
     def ensure_modes(self) -> torch.Tensor:
         """The template's modes, searched now if they have not been (a few seconds, once)."""
-        if int(self.modes_version) != MODES_VERSION:
+        if not self.modes_searched:
             self.modes = self.find_modes()
             self.modes_version = torch.tensor(MODES_VERSION, dtype=torch.int64)
         return self.modes
@@ -370,7 +378,7 @@ class PGSEMatcher(nn.Module):
             "lbp_chunk": r1.chunk_size,
             "lbp_work_bytes": max(r1.work_bytes, r2.work_bytes if r2 is not None else 0),
             "repairs": list(prep.prepared.repairs),
-            "template_modes": int(self.modes.shape[0]) if int(self.modes_version) == MODES_VERSION else None,
+            "template_modes": int(self.modes.shape[0]) if self.modes_searched else None,
         }
 
 

@@ -56,8 +56,8 @@ class MatcherSettings:
             oriented one wins, then the turn search (restarts judged by curvature); "modes":
             the same search, then instead of the turn search the answer's images under the
             template's own near-isometries (its mirror and turn, found once per template),
-            judged by orientation and curvature: about 2-3x faster, slightly less accurate
-            (BENCHMARKS.md); "symmetry": "search" plus the mirror image through the
+            judged by orientation and curvature: matches about 1.6x faster, less accurate on
+            SCAPE (BENCHMARKS.md); "symmetry": "search" plus the mirror image through the
             template's symmetry; "report": only score it.
         orientation_min: the orientation score of an orientation-preserving solution.
         orientation_margin: an alternative may be this much (relative) less probable than the first.

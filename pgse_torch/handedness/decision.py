@@ -1,5 +1,6 @@
 """The handedness decision by the template's modes (``orientation="modes"``; the default is
-``"search"``, whose turn search costs 2-3x more and is slightly more accurate: BENCHMARKS.md).
+``"search"``, whose turn search makes a match about 1.6x slower and is more accurate on SCAPE:
+BENCHMARKS.md).
 
 The answer ``v`` (both rounds and the polish, and the orientation search's pick if the first
 answer scored under ``orientation_min``: :mod:`.search`; without it, templates on which no mirror
@@ -21,10 +22,10 @@ between them, but the surfaces are oriented and embedded:
 
 A candidate that is taken is polished like the first answer. A turn (any candidate but the
 side's own) must then be confirmed (:func:`turn_confirmed`: by the curvature again, and by the
-CRF where the curvature's verdict is narrow), else the side's own candidate is taken. If the polish takes it to the
-mirror (a mixture of two modes) while the first answer kept the orientation, the first answer
-stays. If no candidate keeps the
-orientation, the first answer stays, scored (and flagged) as mirrored. With ``turn_search`` off
+CRF where the curvature's verdict is narrow), else the side's own candidate is taken. If the
+polish takes it to the mirror (a mixture of two modes) while the first answer kept the
+orientation, the first answer stays. If no candidate keeps the orientation, the first answer
+stays, scored (and flagged) as mirrored. With ``turn_search`` off
 step 2 is skipped (the side's best oriented candidate, ``v`` on its own side). Cost per mesh:
 one LBP solve per mode (one batch for all meshes and modes), a dense map per judged candidate,
 and a polish when the answer changes.
@@ -68,7 +69,8 @@ def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, s
             fit = [judge(c[1]) if reversing[j] == side and ori[j] >= s.mirrored else float("nan")
                    for j, c in enumerate(cands)]
         j = pick_candidate(ori, fit, reversing, s.mirrored, own, s.turn_margin)
-        mine = next((t for t in own if reversing[t] == side and not np.isnan(fit[t])), j)
+        mine = _own_candidate(own, fit, _eligible(ori, reversing, side, s.mirrored))
+        mine = j if mine is None else mine
         first = [x.clone() for x in cands[0]]  # cands[0] are views of the answer, which changes
         cands[0] = tuple(first)
         reverted = confirmed = False
@@ -136,15 +138,24 @@ def pick_candidate(orientation: list, fit: list, reversing: list, mirrored: floa
     curvature more than ``margin`` (relative) better; with no fits, the best oriented one (the
     first answer on its own side). With none scoring at least ``mirrored``, the first answer.
     """
-    side = _side(orientation, reversing, mirrored)
-    ok = [j for j, (o, r) in enumerate(zip(orientation, reversing)) if r == side and o >= mirrored]
+    ok = _eligible(orientation, reversing, _side(orientation, reversing, mirrored), mirrored)
     if not ok:
         return 0
     judged = [j for j in ok if not np.isnan(fit[j])]
     if not judged:
         return 0 if 0 in ok else max(ok, key=lambda j: (orientation[j], -j))
     best = min(judged, key=lambda j: (fit[j], j))
-    mine = [j for j in own if j in judged]
-    if mine and fit[best] >= (1 - margin) * fit[mine[0]]:
-        return mine[0]
+    mine = _own_candidate(own, fit, ok)
+    if mine is not None and fit[best] >= (1 - margin) * fit[mine]:
+        return mine
     return best
+
+
+def _eligible(orientation: list, reversing: list, side: bool, mirrored: float) -> list[int]:
+    """The candidates on ``side`` that do not score mirrored."""
+    return [j for j, (o, r) in enumerate(zip(orientation, reversing)) if r == side and o >= mirrored]
+
+
+def _own_candidate(own, fit: list, eligible: list):
+    """The first of the sides' own candidates that is eligible and judged, or None."""
+    return next((j for j in own if j in eligible and not np.isnan(fit[j])), None)

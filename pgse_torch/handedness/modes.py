@@ -20,8 +20,9 @@ An answer is kept if it is nearly isometric (mean change of the geodesics under
 involution (a mirror and a turn undo themselves; the mixtures LBP also returns mostly do not),
 and if it is distinct from those kept before. The mirror composed with the turn, the front/back
 mirror, is added: a first answer can be front/back mirrored (it then lies only a body's
-thickness from the truth, and its mirror image is the turn). A pair then pays one LBP solve per mode, held near the mode's image of
-its answer (:func:`mode_images`), instead of the restarts that would find the same modes again.
+thickness from the truth, and its mirror image is the turn). A pair then pays one LBP solve per
+mode, held near the mode's image of its answer (:func:`mode_images`), instead of the restarts
+that would find the same modes again.
 """
 
 from __future__ import annotations
@@ -44,12 +45,29 @@ logger = logging.getLogger(__name__)
 #: new ones (its geodesics are kept)
 MODES_VERSION = 4
 
-__all__ = ["MODES_VERSION", "find_modes", "mode_images", "mode_stats", "mode_orientations", "guided_masks", "symmetry_of", "no_modes"]
+__all__ = ["MODES_VERSION", "find_modes", "mode_images", "mode_markers", "mode_stats", "mode_orientations",
+           "guided_masks", "involution_error", "symmetry_of", "no_modes"]
 
 
 def no_modes(num_vertices: int) -> torch.Tensor:
     """The empty ``(0, N_X) int64`` mode set."""
     return torch.empty(0, num_vertices, dtype=torch.int64)
+
+
+def mode_markers(template, settings) -> torch.Tensor:
+    """The template samples that stand for the template in the modes' search and their statistics."""
+    return template.samples[:min(settings.mode_markers, template.num_samples // 2)]
+
+
+def involution_error(geodesics: torch.Tensor, g: torch.Tensor) -> float:
+    """Mean geodesic distance from ``g(g(x))`` to ``x`` over the template's vertices (0: an involution)."""
+    return float(geodesics[g[g], torch.arange(len(g))].mean())
+
+
+def _best_turn(found: list):
+    """Of ``found`` ``(map, orientation, distortion)``, all orientation-preserving, the map that
+    scores highest for its distortion: the turn."""
+    return max(found, key=lambda m: m[1] - 10 * m[2])[0]
 
 
 def _self_crf(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_floor: float, k: int):
@@ -85,7 +103,7 @@ def find_modes(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_
     """
     s, tpl = ctx.settings, ctx.template
     G, S, L = tpl.geodesics, tpl.samples, tpl.num_samples
-    k = min(s.mode_markers, L // 2)
+    k = len(mode_markers(tpl, s))
     if k < s.mode_min_markers:
         return no_modes(tpl.num_vertices)
     A, dz, one = _self_crf(ctx, unary_terms, sigma_ratio, sigma_floor, k)
@@ -110,7 +128,7 @@ def find_modes(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_
                  [lambda ori: ori < s.symmetry_reversing] * len(free) + [lambda ori: True] * len(moved))
     preserving = [m for m in found if m[1] >= s.mirrored]
     if preserving:  # around the turn: its front/back flip
-        T = max(preserving, key=lambda m: m[1] - 10 * m[2])[0]
+        T = _best_turn(preserving)
         d = G[T[A]][:, S]
         flips = [flip_restart_mask(d, anchor, int(d[anchor].argmin()), *s.turn_annulus)
                  for anchor in range(min(s.mode_flip_anchors, k))]
@@ -132,14 +150,13 @@ def _collect(ctx: Context, one: CRFBatch, A: torch.Tensor, masks: list, found: l
     s, tpl = ctx.settings, ctx.template
     G = tpl.geodesics
     sol = ctx.rounds.solve(one.expand(len(masks)), state_mask=torch.stack(masks))
-    every = torch.arange(tpl.num_vertices)
     for j in range(len(masks)):
         v = sol.v2[j]
         ori, dist = mode_stats(tpl, A, v)
         if dist >= s.mode_max_distortion or float(G[v, A].mean()) < s.same_basin or not accept[j](ori):
             continue
         g, _ = solution_labels(G[A], G, v)
-        if float(G[g[g], every].mean()) >= s.symmetry_max_involution:
+        if involution_error(G, g) >= s.symmetry_max_involution:
             continue
         if all(float(G[g, h].mean()) > s.same_basin for h, _, _ in found):
             found.append((g, ori, dist))
@@ -155,7 +172,7 @@ def _compose(tpl, A: torch.Tensor, found: list, s) -> None:
     if not rev or not pre:
         return
     S = min(rev, key=lambda m: m[1] + 10 * m[2])[0]
-    T = max(pre, key=lambda m: m[1] - 10 * m[2])[0]
+    T = _best_turn(pre)
     F = S[T]
     ori, dist = mode_stats(tpl, A, F[A])
     if (dist < s.mode_max_distortion and ori < s.mirrored and float(G[F[A], A].mean()) >= s.same_basin
@@ -167,7 +184,7 @@ def mode_orientations(template, modes: torch.Tensor, settings) -> list[tuple[flo
     """Each mode's ``(orientation score, displacement)`` on the template: under ``mirrored`` it swaps
     left and right; the displacement is how far it moves the template's samples on average (a
     mirror moves a limb to its partner, a front/back mirror only across the body)."""
-    A = template.samples[:min(settings.mode_markers, template.num_samples // 2)]
+    A = mode_markers(template, settings)
     return [(mode_stats(template, A, g[A])[0], float(template.geodesics[g[A], A].mean())) for g in modes]
 
 
@@ -195,13 +212,10 @@ def mode_images(ctx: Context, sol: Solution, batch, modes: torch.Tensor) -> Solu
 def symmetry_of(template, modes: torch.Tensor, settings) -> torch.Tensor:
     """The template's left/right symmetry among its ``modes``: the first orientation-reversing,
     nearly isometric involution (``symmetry_*`` settings), ``(N_X,) int64``, or empty."""
-    k = min(settings.mode_markers, template.num_samples // 2)
-    A = template.samples[:k]
-    n = template.num_vertices
+    A = mode_markers(template, settings)
     for g in modes:
         ori, dist = mode_stats(template, A, g[A])
-        involution = float(template.geodesics[g[g], torch.arange(n)].mean())
         if (ori < settings.symmetry_reversing and dist < settings.symmetry_max_distortion
-                and involution < settings.symmetry_max_involution):
+                and involution_error(template.geodesics, g) < settings.symmetry_max_involution):
             return g.clone()
     return torch.empty(0, dtype=torch.int64)
