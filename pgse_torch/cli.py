@@ -40,6 +40,8 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                         "(default on; off, a turned answer stays)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
+    p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
+                   help="sharpen the dense labels by ZoomOut in both meshes' Laplace-Beltrami spectra (default on)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache-dir", default=None,
                    help="template cache folder (default: $PGSE_CACHE_DIR, else ~/.cache/pgse_torch)")
@@ -54,6 +56,7 @@ def _matcher_kwargs(args) -> dict:
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search,
+        **({} if args.refine else {"zoomout": ()}),
     )
 
 
@@ -79,7 +82,7 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"descriptor {t.get('descriptor', 0.0):.2f}s, "
         f"handedness{' (turn search)' if i.get('turn_searched') else ''} {t['orientation']:.2f}s"
         f"{' (uncertain: searched again)' if i.get('orientation_searched') else ''}, "
-        f"dense {t['dense']:.2f}s, total {total_s:.2f}s",
+        f"dense {t['dense']:.2f}s, refine {t.get('refine', 0.0):.2f}s, total {total_s:.2f}s",
         f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
         f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "
         "(1: orientation kept, 0: mirrored)" + (" FLAGGED: the labels may be mirrored, check them" if result.flagged else ""),

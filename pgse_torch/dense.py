@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["dense_labels", "solution_labels"]
+__all__ = ["dense_labels", "solution_labels", "labels_confidence"]
 
 
 def dense_labels(fields: torch.Tensor, model_rows: torch.Tensor, tau: float = 0.15, confidence_scale: float = 0.02,
@@ -58,3 +58,15 @@ def solution_labels(fields: torch.Tensor, geodesics: torch.Tensor, v: torch.Tens
     """The dense map of a solution: :func:`dense_labels` with the model rows of the matched
     vertices ``v (K,)`` (working ids) taken from the model's ``geodesics (N_X, N_X)``."""
     return dense_labels(fields, geodesics[v], tau=tau)
+
+
+def labels_confidence(fields: torch.Tensor, model_rows: torch.Tensor, labels: torch.Tensor, tau: float = 0.15,
+                      confidence_scale: float = 0.02) -> torch.Tensor:
+    """``(N_Z,) float32`` the confidence of :func:`dense_labels` for given ``labels (N_Z,)`` (model
+    working vertices, e.g. refined ones): the same weighted mismatch, at those labels."""
+    F = fields.to(torch.float64)
+    G = model_rows.to(torch.float64)[:, labels]  # (K, N_Z)
+    w = torch.exp(-(F * F) / (2 * tau * tau))
+    w = w / w.sum(0, keepdim=True)
+    r2 = (w * (G - F) ** 2).sum(0)
+    return torch.exp(-r2 / (2 * confidence_scale**2)).to(torch.float32)

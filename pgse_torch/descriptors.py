@@ -21,6 +21,8 @@ an RMS of log-ratios (0 at identical points, about 1 between unrelated ones).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import sparse
 from scipy.sparse import linalg as splinalg
@@ -28,7 +30,8 @@ from scipy.sparse import linalg as splinalg
 from .errors import MeshError
 from .mesh import vertex_areas
 
-__all__ = ["cotangent_laplacian", "laplacian_eigenpairs", "wave_kernel_signature", "descriptor_distance"]
+__all__ = ["cotangent_laplacian", "laplacian_eigenpairs", "Spectrum", "unit_area_spectrum", "SPECTRUM_SIZE",
+           "wave_kernel_signature", "descriptor_distance"]
 
 
 def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray):
@@ -67,9 +70,28 @@ def laplacian_eigenpairs(vertices: np.ndarray, faces: np.ndarray, num_eigen: int
     return np.maximum(lam[order], 0.0), phi[:, order]
 
 
-def wave_kernel_signature(vertices: np.ndarray, faces: np.ndarray, num_eigen: int = 100, num_energies: int = 32,
-                          variance: float = 6.0, name: str = "<mesh>") -> np.ndarray:
-    """``(N, num_energies) float32`` log-normalized WKS of every vertex (see the module docstring)."""
+#: Laplace-Beltrami eigenpairs computed per mesh (the WKS's and the spectral refinement's basis)
+SPECTRUM_SIZE = 100
+
+
+@dataclass
+class Spectrum:
+    """The smallest eigenpairs of a mesh scaled to unit area.
+
+    Attributes:
+        values: ``(k,) float64`` eigenvalues, ascending (the first is 0).
+        vectors: ``(N, k) float64`` eigenfunctions, orthonormal under ``mass``.
+        mass: ``(N,) float64`` lumped vertex areas of the unit-area mesh.
+    """
+
+    values: np.ndarray
+    vectors: np.ndarray
+    mass: np.ndarray
+
+
+def unit_area_spectrum(vertices: np.ndarray, faces: np.ndarray, num_eigen: int = SPECTRUM_SIZE,
+                       name: str = "<mesh>") -> Spectrum:
+    """The :class:`Spectrum` of the mesh translated to its centroid and scaled to unit area."""
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
     area = vertex_areas(v, f)
@@ -78,13 +100,23 @@ def wave_kernel_signature(vertices: np.ndarray, faces: np.ndarray, num_eigen: in
         raise MeshError(name, "mesh has zero area")
     v = (v - v.mean(axis=0)) / np.sqrt(total)  # unit area: spectra compare across scales
     lam, phi = laplacian_eigenpairs(v, f, num_eigen, name)
-    lam, phi = lam[1:], phi[:, 1:]  # the constant eigenfunction carries no information
+    return Spectrum(lam, phi, area / total)
+
+
+def wave_kernel_signature(vertices: np.ndarray, faces: np.ndarray, num_eigen: int = SPECTRUM_SIZE,
+                          num_energies: int = 32, variance: float = 6.0, name: str = "<mesh>",
+                          spectrum: Spectrum | None = None) -> np.ndarray:
+    """``(N, num_energies) float32`` log-normalized WKS of every vertex (see the module docstring);
+    ``spectrum``: the mesh's :func:`unit_area_spectrum`, if already computed."""
+    if spectrum is None:
+        spectrum = unit_area_spectrum(vertices, faces, num_eigen, name)
+    lam, phi = spectrum.values[1:], spectrum.vectors[:, 1:]  # the constant eigenfunction carries no information
     loge = np.log(np.maximum(lam, 1e-12))
     e = np.linspace(loge[0], loge[-1] / 1.02, num_energies)
     sigma = (e[1] - e[0]) * variance
     weights = np.exp(-((e[:, None] - loge[None, :]) ** 2) / (2 * sigma * sigma))  # (E, k)
     wks = (phi * phi) @ weights.T / weights.sum(axis=1)[None, :]
-    a = area / total
+    a = spectrum.mass
     mean = (a[:, None] * wks).sum(axis=0)
     return np.log(np.maximum(wks, 1e-12) / np.maximum(mean, 1e-12)[None, :]).astype(np.float32)
 

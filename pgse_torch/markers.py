@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .descriptors import wave_kernel_signature
+from .descriptors import Spectrum, unit_area_spectrum, wave_kernel_signature
 from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
@@ -37,6 +37,8 @@ class DataPrep:
         gz: ``(K,) float64`` geodesic signatures of the markers.
         wz: ``(K, E) float32`` local shape descriptors (WKS) of the markers, or None
             (``descriptor="none"``).
+        spectrum: the working mesh's Laplace-Beltrami eigenpairs (the WKS's; the spectral
+            refinement's basis), or None (neither is used).
         timings: seconds per stage.
     """
 
@@ -47,6 +49,7 @@ class DataPrep:
     gz: np.ndarray
     timings: dict = field(default_factory=dict)
     wz: np.ndarray | None = None
+    spectrum: Spectrum | None = None
 
     @property
     def name(self) -> str:
@@ -60,8 +63,9 @@ class DataPrep:
 
 
 def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 3000, backend: str = "exact",
-                 seed: int = 0, descriptor: str = "wks") -> DataPrep:
-    """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics."""
+                 seed: int = 0, descriptor: str = "wks", spectrum: bool = False) -> DataPrep:
+    """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics (and
+    the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it)."""
     t0 = time.perf_counter()
     prepared = prepare_mesh(mesh, target_vertices)
     n = prepared.num_vertices
@@ -84,9 +88,12 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
     np.fill_diagonal(dz, 0.0)
     gz = fields.mean(axis=1)
     t2 = time.perf_counter()
-    wz = None
+    wz = spec = None
+    if descriptor == "wks" or spectrum:
+        spec = unit_area_spectrum(prepared.vertices, prepared.faces, name=mesh.name)
     if descriptor == "wks":
-        wz = wave_kernel_signature(prepared.vertices, prepared.faces, name=mesh.name)[markers]
+        wz = wave_kernel_signature(prepared.vertices, prepared.faces, name=mesh.name, spectrum=spec)[markers]
     t3 = time.perf_counter()
     return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz, wz=wz,
+                    spectrum=spec,
                     timings={"prepare": t1 - t0, "geodesics": t2 - t1, "descriptor": t3 - t2})

@@ -17,8 +17,9 @@ The pipeline, one module per stage (:meth:`PGSEMatcher.match_prepared`):
    over the L samples, then over each marker's M nearby vertices;
 3. handedness (:mod:`.handedness`): polish, orientation search, turn search (or, with
    ``orientation="modes"``, the answer's images under the template's own modes);
-4. dense (:mod:`.dense`): a model vertex for every data vertex;
-5. result (:mod:`.result`): everything on the caller's original vertex ids.
+4. dense (:mod:`.dense`): a model vertex for every data vertex, trilaterated from the markers;
+5. refine (:mod:`.refine`): the dense map sharpened by ZoomOut in both meshes' spectra;
+6. result (:mod:`.result`): everything on the caller's original vertex ids.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import torch
 from torch import nn
 
 from . import handedness
+from .dense import labels_confidence, solution_labels
 from .errors import PGSEError
 from .handedness import Context, HandednessSettings
 from .handedness.polish import polish_mesh
@@ -38,7 +40,8 @@ from .handedness.modes import MODES_VERSION, find_modes, no_modes, symmetry_of
 from .markers import DataPrep, prepare_data
 from .mesh import Mesh, as_mesh
 from .potentials import CRFBatch, UnaryTerms
-from .result import MatchResult, dense_on_original, make_result
+from .refine import refine_dense
+from .result import MatchResult, labels_on_original, make_result
 from .rounds import Rounds
 from .settings import SETTING_NAMES, MatcherSettings
 from .template import Template, build_template
@@ -303,7 +306,7 @@ class PGSEMatcher(nn.Module):
         """Clean/simplify a data mesh, sample K markers and compute their geodesics (stage 1)."""
         c = self.config
         return prepare_data(as_mesh(data, name), c.num_markers, c.target_vertices, c.geodesic_backend, c.seed,
-                            c.descriptor)
+                            c.descriptor, spectrum=bool(c.dense and c.zoomout))
 
     # ------------------------------------------------------------------ inference
 
@@ -349,17 +352,38 @@ class PGSEMatcher(nn.Module):
         scores, infos = handedness.decide(ctx, sol, batch, preps)
         t2 = time.perf_counter()
         model_index = self.model_index.numpy()
-        dense = [dense_on_original(p, self.geodesics, model_index, sol.v2[i], self.config.dense_tau)
-                 if self.config.dense else (None, None) for i, p in enumerate(preps)]
+        dense = [self.dense_map(p, sol.v2[i], scores[i]) if self.config.dense else ((None, None), {}, 0.0)
+                 for i, p in enumerate(preps)]
         t3 = time.perf_counter()
         B = len(preps)
         out = []
         for i, p in enumerate(preps):
-            info = {**self._solution_info(p, sol, i), "polish_moves": int(polished[i]), **infos[i]}
-            timings = {**p.timings, "lbp": (t1 - t0) / B, "orientation": (t2 - t1) / B, "dense": (t3 - t2) / B}
+            info = {**self._solution_info(p, sol, i), "polish_moves": int(polished[i]), **infos[i], **dense[i][1]}
+            timings = {**p.timings, "lbp": (t1 - t0) / B, "orientation": (t2 - t1) / B,
+                       "dense": (t3 - t2) / B - dense[i][2], "refine": dense[i][2]}
             out.append(make_result(p, model_index, sol.v1[i], sol.v2[i], sol.conf[i], scores[i], info, timings,
-                                   dense[i]))
+                                   dense[i][0]))
         return out
+
+    def dense_map(self, prep: DataPrep, v: torch.Tensor, orientation: float):
+        """Stage 5: the dense map of the solution ``v (K,)`` (trilaterated, then refined by ZoomOut
+        unless ``zoomout=()``), on original ids: ``((labels, confidence), info, seconds of the refinement)``."""
+        c = self.config
+        fields = torch.from_numpy(prep.fields)
+        labels, conf = solution_labels(fields, self.geodesics, v, c.dense_tau)
+        info: dict = {"refinement": "off"}
+        t0 = time.perf_counter()
+        if c.zoomout:
+            if prep.spectrum is None:
+                raise ValueError(f"{prep.name}: the refinement needs the mesh's spectrum, but the DataPrep has none "
+                                 "(prepared with zoomout=() and descriptor='none')")
+            r = refine_dense(prep, self.template, labels, c.zoomout, orientation)
+            info = {"refinement": "zoomout" if r.taken else "kept: refined map scores mirrored",
+                    "refined_orientation": r.orientation}
+            if r.taken:
+                labels = r.labels
+                conf = labels_confidence(fields, self.geodesics[v], labels, c.dense_tau)
+        return labels_on_original(prep, self.model_index.numpy(), labels, conf), info, time.perf_counter() - t0
 
     def _solution_info(self, prep: DataPrep, sol, i: int) -> dict:
         """Sizes, LBP iterations and convergence, repairs: the info entries of mesh ``i``."""

@@ -10,7 +10,7 @@ import torch
 from .dense import solution_labels
 from .handedness.settings import HandednessSettings
 
-__all__ = ["MatchResult", "make_result", "dense_on_original", "MIRRORED_FLAG", "is_flagged"]
+__all__ = ["MatchResult", "make_result", "dense_on_original", "labels_on_original", "MIRRORED_FLAG", "is_flagged"]
 
 #: an answer whose orientation score falls under this is flagged as possibly mirrored: more of its
 #: marker triples flip their sense of rotation than keep it (the handedness stage's own line,
@@ -81,8 +81,14 @@ def dense_on_original(prep, geodesics: torch.Tensor, model_index: np.ndarray, v:
     """The dense map of the solution ``v (K,)`` on data mesh ``prep``, on original ids at both ends:
     ``(labels (N_Z,) int64 model vertex per original data vertex, confidence (N_Z,) float32)``."""
     lab, conf = solution_labels(torch.from_numpy(prep.fields), geodesics, v, tau)
+    return labels_on_original(prep, model_index, lab, conf)
+
+
+def labels_on_original(prep, model_index: np.ndarray, labels: torch.Tensor, confidence: torch.Tensor):
+    """A dense map on working ids (``labels (N_Z,)`` model working vertex per data working vertex,
+    and its confidence) on original ids at both ends: ``(labels (N_Z_original,) int64, confidence)``."""
     to_w = prep.prepared.to_working
-    return model_index[lab.numpy()[to_w]].astype(np.int64), conf.numpy()[to_w]
+    return model_index[labels.numpy()[to_w]].astype(np.int64), confidence.numpy()[to_w]
 
 
 def make_result(prep, model_index: np.ndarray, v1, v2, conf, orientation: float, info: dict, timings: dict,

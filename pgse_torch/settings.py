@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from .descriptors import SPECTRUM_SIZE
 from .geodesics import BACKENDS
 from .lbp import KERNELS, parse_memory
 
@@ -73,6 +74,9 @@ class MatcherSettings:
         seed: farthest-point start on data meshes.
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
+        zoomout: spectral refinement of the dense labels (:mod:`pgse_torch.refine`):
+            ``(start, stop, step)`` Laplace-Beltrami eigenfunctions (at most
+            :data:`~pgse_torch.descriptors.SPECTRUM_SIZE`); ``()``: off.
     """
 
     num_markers: int = 100
@@ -94,6 +98,7 @@ class MatcherSettings:
     radius_factor: float = 0.5
     dense: bool = True
     dense_tau: float = 0.15
+    zoomout: tuple = (20, 100, 4)
     orientation: str = "search"
     orientation_margin: float = 0.02
     orientation_min: float = 0.7
@@ -114,6 +119,7 @@ class MatcherSettings:
         for name, kind in conv.items():
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))
+        object.__setattr__(self, "zoomout", tuple(int(n) for n in self.zoomout))
         if self.descriptor_cap is not None:
             object.__setattr__(self, "descriptor_cap", float(self.descriptor_cap))
         self._validate()
@@ -130,6 +136,10 @@ class MatcherSettings:
             raise ValueError(f"orientation must be one of {ORIENTATION_MODES}, got {self.orientation!r}")
         if any(n < 2 for n in self.polish):
             raise ValueError(f"polish region counts must be at least 2, got {self.polish!r}")
+        if self.zoomout and not (len(self.zoomout) == 3 and 1 <= self.zoomout[0] <= self.zoomout[1] <= SPECTRUM_SIZE
+                                 and self.zoomout[2] >= 1):
+            raise ValueError(f"zoomout must be () or (start, stop, step) with 1 <= start <= stop <= {SPECTRUM_SIZE} "
+                             f"and step >= 1, got {self.zoomout!r}")
         if self.descriptor not in DESCRIPTORS:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
         if self.descriptor_cap is not None and not self.descriptor_cap > 0:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .descriptors import wave_kernel_signature
+from .descriptors import Spectrum, unit_area_spectrum, wave_kernel_signature
 from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.curvature import curvature_range, mean_curvature
@@ -91,6 +91,7 @@ class Template:
         self.vertices = vertices.double().numpy()
         self.faces = faces.numpy()
         self._wks: torch.Tensor | None = None
+        self._spectrum: Spectrum | None = None
         self._normals: np.ndarray | None = None
         self._curvature: dict = {}
         self._curvature_range: dict = {}
@@ -103,10 +104,16 @@ class Template:
     def num_vertices(self) -> int:
         return int(self.geodesics.shape[0])
 
+    def spectrum(self) -> Spectrum:
+        """The Laplace-Beltrami eigenpairs of the working mesh (unit area; :func:`~pgse_torch.descriptors.unit_area_spectrum`)."""
+        if self._spectrum is None:
+            self._spectrum = unit_area_spectrum(self.vertices, self.faces, name="template")
+        return self._spectrum
+
     def wks(self) -> torch.Tensor:
         """``(N_X, E)`` wave kernel signature of every vertex, in the geodesics' dtype."""
         if self._wks is None:
-            w = wave_kernel_signature(self.vertices, self.faces, name="template")
+            w = wave_kernel_signature(self.vertices, self.faces, name="template", spectrum=self.spectrum())
             self._wks = torch.from_numpy(w).to(self.geodesics.dtype)
         return self._wks
 

@@ -21,12 +21,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 from benchmarks import SHARED, corrs, cut_holes, dense_errors, e1_pairs, machine, protocol_pairs
 
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.baselines import GMDSMatcher
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.mesh import face_areas
+from pgse_torch.result import dense_on_original
 from pgse_torch.metrics import feature_point_errors, summarize, voronoi_error
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,6 +65,7 @@ def main(argv=None):
     ap.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's turn_search (180-degree turn check on every pair; default on, as in the matcher)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
+    ap.add_argument("--zoomout", default="20:100:4", help="the refinement's start:stop:step ('off': none)")
     ap.add_argument("--samples", type=int, default=150)
     ap.add_argument("--target-vertices", type=int, default=3000)
     ap.add_argument("--dense-samples", type=int, default=1000, help="dense no-flip error at this many source samples (0: skip)")
@@ -102,7 +105,8 @@ def main(argv=None):
                     descriptor=args.descriptor, sigma_d=args.sigma_d,
                     descriptor_cap=args.descriptor_cap if args.descriptor_cap > 0 else None, orientation_min=args.orientation_min,
                     orientation_starts=args.orientation_starts, turn_search=args.turn_search,
-                    polish=tuple(int(x) for x in args.polish.split(",") if x))
+                    polish=tuple(int(x) for x in args.polish.split(",") if x),
+                    zoomout=() if args.zoomout == "off" else tuple(int(x) for x in args.zoomout.split(":")))
     if args.sigma_ratio is not None:
         settings["sigma_ratio"] = args.sigma_ratio
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
@@ -164,6 +168,10 @@ def main(argv=None):
             return out
 
         ev = evaluate(res, res.dense)
+        if matcher.zoomout:  # the same answer without the refinement, to show the stage's gain
+            v2 = torch.tensor([model_working[int(v)] for v in res.model_vertices])
+            plain = dense_on_original(prep, matcher.geodesics, matcher.model_index.numpy(), v2, matcher.dense_tau)[0]
+            ev["unrefined"] = {k: v for k, v in evaluate(None, plain).items() if k != "errors_flip_allowed"}
         row = {
             "source": src, "target": tgt, "class": cls, **({vkind: vval} if vkind else {}),
             **({"removed_area": removed_area} if kept is not None else {}), **ev, "orientation": res.orientation,
@@ -176,6 +184,8 @@ def main(argv=None):
         line = (f"[{i + 1}/{len(jobs)}] {src}->{tgt}" + (f" {vkind}={vval}" if vkind else "") + ":"
                 + (f" flip-allowed {ev['feature_flip_allowed']['mean']:.4f} no-flip {ev['feature_no_flip']['mean']:.4f} "
                    f"(flipped={ev['flipped']})" if "flipped" in ev else "")
+                + (f" (unrefined {ev['unrefined']['feature_flip_allowed']['mean']:.4f})"
+                   if "flipped" in ev and "unrefined" in ev else "")
                 + (f" T_e {ev['T_e']:.3f}" if "T_e" in ev else "") + f"; match {t2 - t1:.1f}s")
         if args.gmds:
             tg = time.perf_counter()

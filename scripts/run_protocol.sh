@@ -7,6 +7,8 @@
 #
 #   nohup bash scripts/run_protocol.sh > results/protocol.log 2>&1 &
 #   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only (~70 min)
+#   nohup bash scripts/run_protocol.sh precision > results/protocol.log 2>&1 &   # E2 (pyFM beside on SCAPE),
+#                                                      # E4, and the 6-pair E3 / E5 subsets (~80 min)
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,6 +23,16 @@ if [ "${1:-}" = core ]; then
     $B --dataset scape --out "$OUT/e2_scape.json" ) > "$OUT/stream_b.log" 2>&1 &
   wait
   echo "protocol E2 + E4 at $C done: $OUT"
+  exit 0
+fi
+if [ "${1:-}" = precision ]; then
+  ( $B --dataset tosca --out "$OUT/e2_tosca.json"
+    $B --dataset e3 --every 23 --dense-samples 0 --out "$OUT/e3.json" ) > "$OUT/stream_a.log" 2>&1 &
+  ( $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"
+    $B --dataset scape --pyfm --out "$OUT/e2_scape.json"
+    $B --dataset e5 --every 23 --dense-samples 0 --out "$OUT/e5.json" ) > "$OUT/stream_b.log" 2>&1 &
+  wait
+  echo "protocol E2 + E4 + E3/E5 subsets at $C done: $OUT"
   exit 0
 fi
 (

@@ -1,0 +1,77 @@
+"""Stage 5: spectral refinement of the dense labels (ZoomOut; Melzi et al., SIGGRAPH Asia 2019).
+
+The rounds put each marker on one of the model's L samples and then on a working vertex near it,
+and the dense labels trilaterate every data vertex from those K markers: the map is in the right
+basin but coarse (a marker is off by a fraction of the sample spacing, and its error spreads to
+the vertices around it). ZoomOut sharpens such a map without leaving its basin: the point map
+``T`` (data vertex -> model vertex) gives a functional map ``C = Phi_Z^T M_Z Phi_X[T]`` in the
+first ``k`` Laplace-Beltrami eigenfunctions of both meshes, and ``C`` a new point map, each data
+vertex going to the model vertex whose spectral embedding ``Phi_X[x] C^T`` is nearest to its own
+``Phi_Z[z]``; ``k`` grows from ``start`` to ``stop`` by ``step``. Starting at ``start = 20``
+keeps the PGSE map's large-scale layout (its handedness included): a smaller start re-decides the
+coarse layout from the spectrum and flipped a limb on one SCAPE pair in the probe
+(``scripts/probe_refine.py``). The eigenpairs are the WKS descriptor's (computed once per mesh).
+
+:func:`refine_dense` adds the one guard the stage needs: a refined map whose orientation score
+(at the markers) falls under the mirrored line while the PGSE answer's did not is not taken.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .descriptors import Spectrum
+from .handedness.score import solution_orientation
+from .result import MIRRORED_FLAG
+
+__all__ = ["zoomout", "refine_dense", "Refined"]
+
+
+def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, stop: int, step: int,
+            chunk: int = 4096) -> torch.Tensor:
+    """ZoomOut from the point map ``labels (N_Z,) int64`` (data working vertex -> model working vertex).
+
+    Returns the refined ``(N_Z,) int64`` map after the last size ``k <= stop``.
+    """
+    phi_z = torch.from_numpy(data.vectors)
+    mass_z = torch.from_numpy(data.mass)
+    phi_x = torch.from_numpy(model.vectors)
+    T = labels
+    for k in range(start, stop + 1, step):
+        pz, px = phi_z[:, :k], phi_x[:, :k]
+        C = pz.T @ (mass_z[:, None] * px[T])  # (k, k): functions on X -> functions on Z
+        emb = (px @ C.T).to(torch.float32)  # (N_X, k): each model vertex's delta, carried to Z
+        q = pz.to(torch.float32)
+        T = torch.cat([torch.cdist(q[s:s + chunk], emb).argmin(dim=1) for s in range(0, len(q), chunk)])
+    return T
+
+
+@dataclass
+class Refined:
+    """The refinement of one dense map.
+
+    Attributes:
+        labels: ``(N_Z,) int64`` model working vertex per data working vertex (the refined map, or
+            the input where the guard kept it).
+        taken: whether the refined map was taken.
+        orientation: the refined map's orientation score at the markers.
+    """
+
+    labels: torch.Tensor
+    taken: bool
+    orientation: float
+
+
+def refine_dense(prep, template, labels: torch.Tensor, schedule: tuple, orientation: float) -> Refined:
+    """ZoomOut (``schedule = (start, stop, step)``) from the dense map ``labels`` of data mesh ``prep``
+    (a :class:`~pgse_torch.markers.DataPrep` with its spectrum) onto ``template``; the PGSE answer's
+    orientation score ``orientation`` decides the guard (see the module docstring)."""
+    start, stop, step = schedule
+    refined = zoomout(prep.spectrum, template.spectrum(), labels, start, stop, step)
+    score = solution_orientation(prep, template, refined[torch.from_numpy(prep.markers)])
+    mirrored = not score >= MIRRORED_FLAG
+    if mirrored and orientation >= MIRRORED_FLAG:
+        return Refined(labels, False, score)
+    return Refined(refined, True, score)

@@ -1,0 +1,91 @@
+"""Stage 5, the spectral refinement (:mod:`pgse_torch.refine`): ZoomOut sharpens a coarse map of a
+bent shape, keeps a map's handedness, and the guard refuses a refined map that turned mirrored."""
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial import cKDTree
+
+from pgse_torch import PGSEMatcher
+from pgse_torch.descriptors import unit_area_spectrum, wave_kernel_signature
+from pgse_torch.markers import prepare_data
+from pgse_torch.refine import refine_dense, zoomout
+from pgse_torch.synthetic import bend, hand, mirror
+from pgse_torch.template import Template
+
+
+def _coarse(points: np.ndarray, truth: np.ndarray, neighbours: int, seed: int) -> torch.Tensor:
+    """``truth`` with every vertex sent to a random one of its ``neighbours`` nearest model vertices."""
+    near = cKDTree(points).query(points[truth], k=neighbours)[1]
+    pick = np.random.default_rng(seed).integers(neighbours, size=len(truth))
+    return torch.from_numpy(near[np.arange(len(truth)), pick].astype(np.int64))
+
+
+def _error(points, labels, truth):
+    return float(np.linalg.norm(points[labels] - points[truth], axis=1).mean())
+
+
+def test_zoomout_sharpens_a_coarse_map_of_a_bent_shape():
+    model, rx = hand(0.1)
+    data = bend(model, rx)  # same vertices moved: vertex i corresponds to vertex i
+    truth = np.arange(len(model.vertices))
+    coarse = _coarse(rx, truth, 12, seed=0)
+    sz = unit_area_spectrum(data.vertices, data.faces)
+    sx = unit_area_spectrum(model.vertices, model.faces)
+    refined = zoomout(sz, sx, coarse, 20, 60, 4)
+    assert refined.shape == coarse.shape and refined.dtype == torch.int64
+    before, after = _error(rx, coarse.numpy(), truth), _error(rx, refined.numpy(), truth)
+    assert after < 0.5 * before, (before, after)
+
+
+def test_wks_from_a_given_spectrum_is_the_same_descriptor():
+    model, _ = hand(0.1)
+    spec = unit_area_spectrum(model.vertices, model.faces)
+    np.testing.assert_array_equal(wave_kernel_signature(model.vertices, model.faces),
+                                  wave_kernel_signature(model.vertices, model.faces, spectrum=spec))
+    np.testing.assert_allclose(spec.mass.sum(), 1.0)
+
+
+def test_the_guard_keeps_a_map_whose_refinement_turns_mirrored(hand_matcher):
+    """The identity from a mirrored copy of the template is orientation-reversing: refined, it stays
+    mirrored, so it is refused for an answer that scored oriented and taken for one that did not."""
+    template: Template = hand_matcher.template
+    mesh = hand_matcher.model_vertices.double().numpy(), hand_matcher.model_faces.numpy()
+    from pgse_torch.mesh import Mesh
+
+    flipped = mirror(Mesh(mesh[0], mesh[1], "template"))
+    prep = prepare_data(flipped, 30, None, spectrum=True, descriptor="none")
+    labels = torch.from_numpy(prep.prepared.index.astype(np.int64))  # working data vertex -> the same template vertex
+    kept = refine_dense(prep, template, labels, (20, 60, 4), orientation=0.9)
+    assert not kept.taken and kept.orientation < 0.2 and torch.equal(kept.labels, labels)
+    taken = refine_dense(prep, template, labels, (20, 60, 4), orientation=0.1)
+    assert taken.taken
+
+
+def test_refinement_lowers_the_dense_error_and_can_be_switched_off(hand_pair, hand_matcher):
+    _, data, truth = hand_pair
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict())
+    prep = m.prepare(data)
+    refined = m(prep)
+    m.zoomout = ()
+    plain = m(prep)
+    assert refined.info["refinement"] == "zoomout" and plain.info["refinement"] == "off"
+    np.testing.assert_array_equal(refined.model_vertices, plain.model_vertices)  # the markers are LBP's
+    rx = m.model_vertices.double().numpy()
+    to_working = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    # error on the template's own (working) positions, truth taken as its nearest working vertex
+    tw = cKDTree(rx).query(hand_pair[0].vertices[truth])[1]
+    w_ref = np.array([to_working[int(o)] for o in refined.dense])
+    w_plain = np.array([to_working[int(o)] for o in plain.dense])
+    e_ref, e_plain = _error(rx, w_ref, tw), _error(rx, w_plain, tw)
+    assert e_ref < e_plain, (e_ref, e_plain)
+    assert refined.dense_confidence.shape == refined.dense.shape
+    assert np.all((refined.dense_confidence >= 0) & (refined.dense_confidence <= 1))
+
+
+@pytest.mark.parametrize("bad", [(0, 10, 1), (20, 101, 4), (30, 20, 2), (20, 60, 0), (20, 60)])
+def test_bad_zoomout_settings_are_refused(bad):
+    from pgse_torch.settings import MatcherSettings
+
+    with pytest.raises(ValueError, match="zoomout"):
+        MatcherSettings(zoomout=bad)
