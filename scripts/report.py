@@ -103,6 +103,15 @@ def e2_table(d: dict, label: str) -> list[str]:
             out.append(f"| {label} | {fa.mean():.4f} | {np.mean(fa < 0.1):.0%} | {np.mean(pts < 0.05):.1%} | {np.mean(pts < 0.10):.1%} | "
                        f"{np.mean(pts < 0.25):.1%} |")
             out.append(f"| {label.split(' (')[0]}, no flip allowed | {nf.mean():.4f} | {np.mean(nf < 0.1):.0%} | | | |")
+    un = [r["unrefined"] for r in rows if "unrefined" in r and "feature_flip_allowed" in r["unrefined"]]
+    if len(un) == len(rows):  # the same answers before stage 5 (the refinement)
+        fa = np.array([x["feature_flip_allowed"]["mean"] for x in un])
+        nf = np.array([x["feature_no_flip"]["mean"] for x in un])
+        n = np.array([x["feature_flip_allowed"]["n"] for x in un])
+        lt = {k: np.sum([x["feature_flip_allowed"][k] for x in un] * n) / n.sum() for k in ("lt_0.05", "lt_0.10", "lt_0.25")}
+        out.append(f"| PGSE before the refinement (same answers, stage 5 off) | {fa.mean():.4f} | {np.mean(fa < 0.1):.0%} | "
+                   f"{lt['lt_0.05']:.1%} | {lt['lt_0.10']:.1%} | {lt['lt_0.25']:.1%} |")
+        out.append(f"| PGSE before the refinement, no flip allowed | {nf.mean():.4f} | {np.mean(nf < 0.1):.0%} | | | |")
     for key, label in ALGS:
         vals = np.array([r["published"].get(key, np.nan) for r in rows])
         if np.all(np.isnan(vals)):
@@ -113,6 +122,10 @@ def e2_table(d: dict, label: str) -> list[str]:
         dm = np.array([r["dense_no_flip"]["mean"] for r in dense])
         out.append(f"| PGSE (ours), dense labels at ~1,000 source samples, no flip (Dijkstra distances) | {dm.mean():.4f} | "
                    f"{np.mean(dm < 0.1):.0%} | | | |")
+        du = [r["unrefined"]["dense_no_flip"] for r in dense if r.get("unrefined", {}).get("dense_no_flip")]
+        if len(du) == len(dense):
+            du = np.array([x["mean"] for x in du])
+            out.append(f"| PGSE before the refinement, dense labels, no flip | {du.mean():.4f} | {np.mean(du < 0.1):.0%} | | | |")
         for key, label in ALGS[:1]:
             pub = [r.get("published_dense", {}).get(key) for r in dense]
             if all(p is not None for p in pub):
@@ -127,6 +140,14 @@ def e2_table(d: dict, label: str) -> list[str]:
         wins = int(np.sum(ours[ok] < gmds[ok]))
         out.append(f"Wilcoxon signed-rank test, ours vs published GMDS over {ok.sum()} per-pair means: "
                    f"p = {stat.pvalue:.2g}; ours lower on {wins} of {ok.sum()} pairs.")
+    bim = np.array([r["published"].get("BlendedMap", np.nan) for r in rows])
+    ok = ~np.isnan(bim)
+    if ok.sum() >= 5:
+        from scipy.stats import wilcoxon
+
+        stat = wilcoxon(ours[ok], bim[ok])
+        out.append(f"Wilcoxon signed-rank test, ours vs published Blended Intrinsic Maps over {ok.sum()} per-pair means: "
+                   f"p = {stat.pvalue:.2g}; ours lower on {int(np.sum(ours[ok] < bim[ok]))} of {ok.sum()} pairs.")
     if all("gmds" in r for r in rows) and len(rows) >= 5:
         from scipy.stats import wilcoxon
 
