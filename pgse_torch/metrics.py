@@ -105,17 +105,19 @@ class FeatureErrors:
 
 
 def feature_point_errors(solver: GeodesicSolver, pred: np.ndarray, truth: np.ndarray, sym: np.ndarray,
-                         area: float | None = None) -> FeatureErrors:
+                         area: float | None = None, fields: dict | None = None) -> FeatureErrors:
     """Errors at feature points, flip allowed.
 
     Args:
         pred: ``(P,)`` predicted target vertex of each source feature point.
         truth: ``(P,)`` true target vertex of each feature point.
         sym: ``(P,)`` left/right swap permutation (:func:`symmetry_permutation`).
+        fields: optional cache of the truth's distance fields (see :func:`geodesic_errors`), to
+            evaluate several maps of one pair.
     """
     pred = np.asarray(pred, np.int64)
     truth = np.asarray(truth, np.int64)
-    cache: dict = {}
+    cache: dict = {} if fields is None else fields
     direct = geodesic_errors(solver, pred, truth, area, cache)
     swapped = geodesic_errors(solver, pred, truth[np.asarray(sym)], area, cache)
     flipped = bool(swapped.mean() < direct.mean())

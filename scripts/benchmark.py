@@ -145,18 +145,21 @@ def main(argv=None):
             vor["data"] = GeodesicSolver(prep.prepared.vertices, prep.prepared.faces, name=src)
             vor["model"] = GeodesicSolver(matcher.model_vertices.double().numpy(), matcher.model_faces.numpy(), name=tgt)
 
+        fields_cache: dict = {}  # the truth's geodesic fields and the dense samples' fields, shared by every map of the pair
+        dense_cache: dict = {}
+
         def evaluate(result, dense_map):
             """Errors of one method's map (dense_map: target original id per source original vertex)."""
             te = time.perf_counter()
             out = {}
             if not args.no_features:
-                fe = feature_point_errors(solver, tw[dense_map[pid_s]], tw[pid_t], sym, area)
+                fe = feature_point_errors(solver, tw[dense_map[pid_s]], tw[pid_t], sym, area, fields_cache)
                 if kept is not None:  # E5: only the feature points that remain on the cut mesh
                     keep = kept[pid_s]
                     fe.errors, fe.direct = fe.errors[keep], fe.direct[keep]
                 out = {"feature_flip_allowed": summarize(fe.errors), "feature_no_flip": summarize(fe.direct), "flipped": fe.flipped,
                        "errors_flip_allowed": fe.errors.round(5).tolist()}
-            dense = dense_errors(Xp, Z, tw[dense_map], area, args.dense_samples, tw) if args.dense_samples and same_ids else None
+            dense = dense_errors(Xp, Z, tw[dense_map], area, args.dense_samples, tw, dense_cache) if args.dense_samples and same_ids else None
             out["dense_no_flip"] = summarize(dense) if dense is not None else None
             if vor and result is not None:
                 dm = prep.prepared.to_working[result.markers]

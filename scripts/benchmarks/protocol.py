@@ -39,13 +39,17 @@ def corrs(dataset: str, name: str):
     return cls, pid, symmetry_permutation(len(pid), pairs)
 
 
-def dense_errors(Xp, Z, dense, area, n, to_working):
+def dense_errors(Xp, Z, dense, area, n, to_working, cache: dict | None = None):
     """Dense no-flip error at ``n`` farthest-point samples of the source (ids correspond within a class).
 
     The samples are Euclidean farthest points (seeded); distances on the full-resolution target
     are edge-graph Dijkstra (exact geodesics from 1,000 sources would take ~30 min per pair here;
-    the "dijkstra" backend's overestimate is reported in the README).
+    the "dijkstra" backend's overestimate is reported in the README). ``cache``: a dict kept between
+    calls for one pair (the samples and their distance fields do not depend on the map).
     """
+    if cache is not None and cache.get("n") == n:
+        pick, dist = cache["pick"], cache["dist"]
+        return dist[np.arange(len(pick)), dense[pick]] / np.sqrt(area)
     from scipy.sparse import csgraph
 
     v = Z.vertices
@@ -58,6 +62,8 @@ def dense_errors(Xp, Z, dense, area, n, to_working):
     pick = np.asarray(pick)
     g = GeodesicSolver(Xp.vertices, Xp.faces, "dijkstra").edge_graph
     dist = csgraph.dijkstra(g, directed=False, indices=to_working[pick])
+    if cache is not None:
+        cache.update(n=n, pick=pick, dist=dist)
     return dist[np.arange(len(pick)), dense[pick]] / np.sqrt(area)
 
 
