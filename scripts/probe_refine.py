@@ -23,34 +23,13 @@ from benchmarks import SHARED, corrs, machine, protocol_pairs, truth_markers
 
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.dense import solution_labels
+from pgse_torch.descriptors import unit_area_spectrum
+from pgse_torch.refine import zoomout
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.mesh import face_areas
 from pgse_torch.metrics import geodesic_errors
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def spectrum(vertices, faces, k=100):
-    """Eigenpairs of the mesh scaled to unit area (A-orthonormal), and its vertex masses."""
-    from pgse_torch.descriptors import laplacian_eigenpairs
-    from pgse_torch.mesh import vertex_areas
-    v = np.asarray(vertices, np.float64)
-    total = float(vertex_areas(v, faces).sum())
-    v = (v - v.mean(0)) / np.sqrt(total)
-    _, phi = laplacian_eigenpairs(v, faces, k)
-    return torch.from_numpy(phi), torch.from_numpy(vertex_areas(v, faces))
-
-
-def zoomout(phi_z, mass_z, phi_x, T, k0, k1, step):
-    """ZoomOut (Melzi et al. 2019) from the point map ``T`` (data vertex -> model vertex): the map
-    C (functions on X -> on Z) grown from k0 to k1; each point map: Phi_Z[z] nearest to Phi_X[x] C^T."""
-    for k in range(k0, k1 + 1, step):
-        pz, px = phi_z[:, :k], phi_x[:, :k]
-        C = pz.T @ (mass_z[:, None] * px[T])
-        emb = (px @ C.T).float()
-        q = pz.float()
-        T = torch.cat([torch.cdist(q[s:s + 4096], emb).argmin(1) for s in range(0, len(q), 4096)])
-    return T
 
 
 def main(argv=None) -> int:
@@ -122,15 +101,15 @@ def main(argv=None) -> int:
             for tau in taus:
                 row[f"r2_{passes}_{scale}_{mdom}_tau{tau}"] = {**score(v[0], tau), "time_s": dt, "passes": done}
         if args.zoomout:
-            phi_z, mass_z = spectrum(prep.prepared.vertices, prep.prepared.faces)
-            phi_x, _ = spectrum(m.model_vertices.double().numpy(), m.model_faces.numpy())
+            sz = unit_area_spectrum(prep.prepared.vertices, prep.prepared.faces)
+            sx = m.template.spectrum()
             for sched in args.zoomout.split(","):
                 k0, k1, st = (int(x) for x in sched.split(":"))
                 for name, vv in (("base", v2), ("last", v[0])):
                     for tau in taus:
                         lab0 = solution_labels(fields, m.geodesics, vv, tau)[0]
                         t0 = time.perf_counter()
-                        lab = zoomout(phi_z, mass_z, phi_x, lab0, k0, k1, st)
+                        lab = zoomout(sz, sx, lab0, k0, k1, st)
                         row[f"zo_{sched}_{name}_tau{tau}"] = {**score(None, tau, lab), "time_s": time.perf_counter() - t0}
         rows.append(row)
         print(json.dumps({k: (round(v["flip_allowed"], 4) if isinstance(v, dict) else v) for k, v in row.items()}), flush=True)
