@@ -18,6 +18,7 @@ import os
 import resource
 import sys
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,14 @@ from pgse_torch.result import dense_on_original
 from pgse_torch.metrics import feature_point_errors, summarize, voronoi_error
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def job_key(row: dict) -> tuple:
+    """(source, target, variant kind, variant value) of a result row (the variant of E3, E5, E7)."""
+    for kind in ("data_vertices", "holes"):
+        if kind in row:
+            return row["source"], row["target"], kind, row[kind]
+    return row["source"], row["target"], None, None
 
 
 def main(argv=None):
@@ -52,6 +61,8 @@ def main(argv=None):
     ap.add_argument("--offset", type=int, default=0, help="with --every n: start at this pair (0..n-1), e.g. the other half")
     ap.add_argument("--pairs", default="", help="only these pairs, e.g. mesh012:mesh060,cat0:cat6")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the rows of --out if it was written at this commit with these settings, and run only the missing pairs")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
     ap.add_argument("--orientation", default="search", choices=["search", "modes", "symmetry", "report"],
@@ -112,9 +123,26 @@ def main(argv=None):
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}
-    t_start = time.perf_counter()
+    done, resumed_s = set(), 0.0
+    if args.resume and out_path.exists():
+        old = json.loads(out_path.read_text())
+        same = (old["machine"]["commit"] == record["machine"]["commit"] and not old["machine"]["dirty"]
+                and not record["machine"]["dirty"] and old["settings"] == json.loads(json.dumps(record["settings"]))
+                and old["methods"] == record["methods"])
+        if not same:
+            sys.exit(f"--resume: {out_path} was written at another commit, with other settings or from a dirty tree; "
+                     "move it away or drop --resume")
+        record["pairs"] = old["pairs"]
+        record["when"] = old["when"]
+        record["resumed"] = old.get("resumed", []) + [time.strftime("%Y-%m-%d %H:%M:%S")]
+        done, resumed_s = {job_key(r) for r in old["pairs"]}, old.get("total_s", 0.0)
+        print(f"--resume: {len(done)} of {len(jobs)} rows already in {out_path}", flush=True)
+    t_start = time.perf_counter() - resumed_s
+    truth_fields: OrderedDict = OrderedDict()  # target -> its truth's geodesic fields, shared by the pairs of that target
     for i, (p, (vkind, vval)) in enumerate(jobs):
         src, tgt = p["source"], p["target"]
+        if (src, tgt, vkind, vval) in done:
+            continue
         t0 = time.perf_counter()
         X = load_mesh(tgt_dir / f"{tgt}.off")
         Z = load_mesh(src_dir / f"{src}.off")
@@ -145,8 +173,13 @@ def main(argv=None):
             vor["data"] = GeodesicSolver(prep.prepared.vertices, prep.prepared.faces, name=src)
             vor["model"] = GeodesicSolver(matcher.model_vertices.double().numpy(), matcher.model_faces.numpy(), name=tgt)
 
-        fields_cache: dict = {}  # the truth's geodesic fields and the dense samples' fields, shared by every map of the pair
-        dense_cache: dict = {}
+        # the truth's geodesic fields on the full-resolution target depend on the target only: shared by
+        # every map of the pair and by the other pairs of the same target (E4-E7: one target, E5: 3 cuts)
+        fields_cache = truth_fields.setdefault(tgt, {})
+        truth_fields.move_to_end(tgt)
+        while len(truth_fields) > 4:
+            truth_fields.popitem(last=False)
+        dense_cache: dict = {}  # the dense samples' fields: shared by every map of the pair
 
         def evaluate(result, dense_map):
             """Errors of one method's map (dense_map: target original id per source original vertex)."""

@@ -1,21 +1,26 @@
 #!/usr/bin/env bash
-# The whole protocol (../shared/benchmarks/PROTOCOL.md) at one commit, default settings, data and
-# templates at 2,000 working vertices, into results/protocol_<commit>/ (each JSON written as it goes).
-# Needs ../shared. Two streams side by side, one thread each (the labels do not depend on the thread
-# count); templates are cached in results/cache. About 2 hours on 2 cores, most of it building the
-# 95 templates the first time.
+# The whole protocol (../shared/benchmarks/PROTOCOL.md) and the untuned experiments E6/E7 at one
+# commit, default settings, data and templates at 2,000 working vertices, into
+# results/protocol_<commit>/ (each JSON written row by row). Needs ../shared. Two streams side by
+# side, one thread each (the labels do not depend on the thread count). Templates are cached in
+# $PGSE_BENCH_CACHE (default results/cache). With cached templates about 2 h 15 min on 2 cores.
+# Every benchmark runs with --resume: started again at the same commit, it runs only the rows that
+# are missing (so a run cut short by a session's end is finished, not restarted).
 #
-#   nohup bash scripts/run_protocol.sh > results/protocol.log 2>&1 &
+#   nohup bash scripts/run_protocol.sh > results/protocol.log 2>&1 &        # E1-E7
 #   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only (~70 min)
-#   nohup bash scripts/run_protocol.sh precision > results/protocol.log 2>&1 &   # E2 (pyFM beside on SCAPE),
-#                                                      # E4, and the 6-pair E3 / E5 subsets (~80 min)
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
+#
+# To keep working while it runs, run it from a worktree of the commit it measures
+# (git worktree add ../run_<commit> <commit>; PGSE_BENCH_CACHE=$PWD/results/cache bash ../run_<commit>/scripts/run_protocol.sh):
+# the checkout's own package is measured (PYTHONPATH), not the editable install's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=$(git rev-parse --short HEAD)
 OUT=results/protocol_$C
 mkdir -p "$OUT"
-B="python scripts/benchmark.py --target-vertices 2000"
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+B="python scripts/benchmark.py --target-vertices 2000 --resume --cache-dir ${PGSE_BENCH_CACHE:-results/cache}"
 export OMP_NUM_THREADS=1
 if [ "${1:-}" = core ]; then
   $B --dataset tosca --out "$OUT/e2_tosca.json" > "$OUT/stream_a.log" 2>&1 &
@@ -25,27 +30,18 @@ if [ "${1:-}" = core ]; then
   echo "protocol E2 + E4 at $C done: $OUT"
   exit 0
 fi
-if [ "${1:-}" = precision ]; then
-  ( $B --dataset tosca --out "$OUT/e2_tosca.json"
-    $B --dataset e3 --every 23 --dense-samples 0 --out "$OUT/e3.json" ) > "$OUT/stream_a.log" 2>&1 &
-  ( $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"
-    $B --dataset scape --pyfm --out "$OUT/e2_scape.json"
-    $B --dataset e5 --every 23 --dense-samples 0 --out "$OUT/e5.json" ) > "$OUT/stream_b.log" 2>&1 &
-  wait
-  echo "protocol E2 + E4 + E3/E5 subsets at $C done: $OUT"
-  exit 0
-fi
 (
-  $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"
   $B --dataset tosca --out "$OUT/e2_tosca.json"
-  $B --dataset e1 --dense-samples 0 --out "$OUT/e1.json"
+  $B --dataset e3 --every 23 --dense-samples 0 --out "$OUT/e3.json"               # 6 pairs x 3
+  $B --dataset e3 --every 23 --offset 11 --dense-samples 0 --out "$OUT/e3_b.json"  # resolutions
+  $B --dataset e6 --dense-samples 0 --out "$OUT/e6.json"
+  $B --dataset e7 --resolutions 1000,2000,4000 --dense-samples 0 --out "$OUT/e7.json"
 ) > "$OUT/stream_a.log" 2>&1 &
 (
-  $B --dataset scape --out "$OUT/e2_scape.json"
-  $B --dataset e3 --every 23 --dense-samples 0 --out "$OUT/e3.json"              # the 6 pairs of the
-  $B --dataset e3 --every 23 --offset 11 --dense-samples 0 --out "$OUT/e3_b.json" # earlier E3 / E5 runs
-  $B --dataset e5 --every 23 --dense-samples 0 --out "$OUT/e5.json"
-  $B --dataset e5 --every 23 --offset 11 --dense-samples 0 --out "$OUT/e5_b.json"
+  $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"
+  $B --dataset scape --pyfm --out "$OUT/e2_scape.json"
+  $B --dataset e5 --holes 0.01,0.03,0.05 --dense-samples 0 --out "$OUT/e5.json"   # all 69 pairs x 3
+  $B --dataset e1 --dense-samples 0 --out "$OUT/e1.json"
 ) > "$OUT/stream_b.log" 2>&1 &
 wait
 echo "protocol at $C done: $OUT"
