@@ -30,7 +30,7 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                    help="simplify meshes with more vertices to this count; 0 keeps them (default %(default)s)")
     p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
     p.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
-    p.add_argument("--orientation", choices=["search", "modes", "symmetry", "report"], default="search",
+    p.add_argument("--orientation", choices=["search", "isometry", "modes", "symmetry", "report"], default="search",
                    help="handedness: search again when mirrored, then the turn search; the same search, then the "
                         "answer's images under the template's own mirror and turn instead of the turn search (about "
                         "1.6x faster, less accurate on SCAPE); the search plus the template's mirror; or only report "

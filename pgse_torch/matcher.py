@@ -281,7 +281,8 @@ class PGSEMatcher(nn.Module):
         return self._context(settings, symmetry, self.modes)
 
     def _context(self, settings: HandednessSettings, symmetry: torch.Tensor, modes: torch.Tensor) -> Context:
-        return Context(self.template, self.rounds(), settings, symmetry, modes, self.config.dense_tau)
+        refinement = self.config.zoomout or MatcherSettings().zoomout  # isometry decides on refined maps
+        return Context(self.template, self.rounds(), settings, symmetry, modes, self.config.dense_tau, refinement)
 
     def crf_batch(self, preps: list[DataPrep]) -> CRFBatch:
         """The CRF of prepared data meshes against this template."""
@@ -306,7 +307,7 @@ class PGSEMatcher(nn.Module):
         """Clean/simplify a data mesh, sample K markers and compute their geodesics (stage 1)."""
         c = self.config
         return prepare_data(as_mesh(data, name), c.num_markers, c.target_vertices, c.geodesic_backend, c.seed,
-                            c.descriptor, spectrum=bool(c.dense and c.zoomout))
+                            c.descriptor, spectrum=bool(c.dense and c.zoomout) or c.orientation == "isometry")
 
     # ------------------------------------------------------------------ inference
 
@@ -420,7 +421,7 @@ for _name in SETTING_NAMES:
 
 
 #: orientation settings that use the template's modes
-MODE_USERS = ("modes", "symmetry")
+MODE_USERS = ("isometry", "modes", "symmetry")
 #: ``modes_version`` of a template whose modes were not searched
 NOT_SEARCHED = -1
 

@@ -26,7 +26,7 @@ from .descriptors import Spectrum
 from .handedness.score import solution_orientation
 from .result import MIRRORED_FLAG
 
-__all__ = ["zoomout", "refine_dense", "Refined"]
+__all__ = ["zoomout", "map_residual", "spectral_residual", "refine_dense", "Refined"]
 
 
 def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, stop: int, step: int,
@@ -46,6 +46,30 @@ def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, s
         q = pz.to(torch.float32)
         T = torch.cat([torch.cdist(q[s:s + chunk], emb).argmin(dim=1) for s in range(0, len(q), chunk)])
     return T
+
+
+def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 4096) -> float:
+    """How far the point map ``labels`` (data working vertex -> model working vertex) is from an
+    isometry at the scale of ``k`` eigenfunctions: its functional map ``C`` there, then the mean
+    distance from each data vertex's spectral embedding ``Phi_Z[z]`` to the nearest carried model
+    vertex ``Phi_X[x] C^T``, over ``sqrt(k)`` (ZoomOut's own residual at its fixed point). A near
+    isometry (the truth, and on a symmetric shape its mirror) leaves a small residual; a map far
+    from one at that scale (a body turned front to back: toes onto heels) a larger one. Compared
+    between candidate maps of one pair, never against a fixed level."""
+    phi_z = torch.from_numpy(data.vectors[:, :k])
+    phi_x = torch.from_numpy(model.vectors[:, :k])
+    C = phi_z.T @ (torch.from_numpy(data.mass)[:, None] * phi_x[labels])
+    emb = (phi_x @ C.T).to(torch.float32)
+    q = phi_z.to(torch.float32)
+    d = torch.cat([torch.cdist(q[s:s + chunk], emb).min(dim=1).values for s in range(0, len(q), chunk)])
+    return float(d.mean()) / k ** 0.5
+
+
+def spectral_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int) -> float:
+    """:func:`map_residual` at ``k`` of the map ZoomOut makes of ``labels`` up to ``k`` (start 20,
+    step 4, as the refinement; at ``k <= 20`` the map itself)."""
+    start = min(20, k)
+    return map_residual(data, model, zoomout(data, model, labels, start, k, 4) if k > start else labels, k)
 
 
 @dataclass

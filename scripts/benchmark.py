@@ -65,7 +65,7 @@ def main(argv=None):
                     help="keep the rows of --out if it was written at this commit with these settings, and run only the missing pairs")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
-    ap.add_argument("--orientation", default="search", choices=["search", "modes", "symmetry", "report"],
+    ap.add_argument("--orientation", default="search", choices=["search", "isometry", "modes", "symmetry", "report"],
                     help="the matcher's orientation mode (default search, as in the matcher)")
     ap.add_argument("--descriptor", default="wks", choices=["wks", "none"], help="the matcher's unary descriptor (default wks; none: the paper's)")
     ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")
@@ -95,6 +95,7 @@ def main(argv=None):
     else:
         pairs, src_set, tgt_set = protocol_pairs(args.dataset)
     src_dir, tgt_dir = SHARED / "data" / src_set, SHARED / "data" / tgt_set
+    position = {(p["source"], p["target"]): n for n, p in enumerate(pairs)}  # in the experiment's full list
     if args.pairs:
         want = [tuple(x.split(":")) for x in args.pairs.split(",")]
         pairs = [p for p in pairs if (p["source"], p["target"]) in want]
@@ -149,7 +150,9 @@ def main(argv=None):
         kept = None
         if vkind == "holes" and vval > 0:
             full_area = float(face_areas(Z.vertices, Z.faces).sum())
-            Z, kept = cut_holes(Z, vval, seed=i)
+            # seeded by the row's place in the experiment's full run, so a subset (--every, --pairs)
+            # cuts the same holes as the full run
+            Z, kept = cut_holes(Z, vval, seed=position[(src, tgt)] * len(variants) + variants.index((vkind, vval)))
             removed_area = 1 - float(face_areas(Z.vertices, Z.faces).sum()) / full_area
         over = {"target_vertices": vval} if vkind == "data_vertices" else {}
         matcher = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, num_model_samples=args.samples,

@@ -180,7 +180,7 @@ def test_template_symmetry_found_on_a_symmetric_shape(symmetric_matcher, hand_ma
     assert hand_matcher.symmetry.numel() == 0  # the asymmetric hand has none
 
 
-@pytest.mark.parametrize("orientation", ["modes", "symmetry"])
+@pytest.mark.parametrize("orientation", ["modes", "symmetry", "isometry"])
 @pytest.mark.parametrize("mirrored", [False, True])
 def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientation):
     """On a mirror-symmetric shape the CRF cannot choose; the orientation must.

@@ -4,12 +4,13 @@ bent shape, keeps a map's handedness, and the guard refuses a refined map that t
 import numpy as np
 import pytest
 import torch
+import trimesh
 from scipy.spatial import cKDTree
 
 from pgse_torch import PGSEMatcher
 from pgse_torch.descriptors import unit_area_spectrum, wave_kernel_signature
 from pgse_torch.markers import prepare_data
-from pgse_torch.refine import refine_dense, zoomout
+from pgse_torch.refine import refine_dense, spectral_residual, zoomout
 from pgse_torch.synthetic import bend, hand, mirror
 from pgse_torch.template import Template
 
@@ -89,3 +90,28 @@ def test_bad_zoomout_settings_are_refused(bad):
 
     with pytest.raises(ValueError, match="zoomout"):
         MatcherSettings(zoomout=bad)
+
+
+def _bumped_ellipsoid(height=0.35, width=0.35):
+    """An ellipsoid with a bump on its +z side only: mirroring y keeps it (an isometry), the
+    180-degree turn about the x axis moves the bump onto the flat side (not an isometry)."""
+    s = trimesh.creation.icosphere(subdivisions=3)
+    v, f = np.asarray(s.vertices, np.float64), np.asarray(s.faces, np.int64)
+    base = v * np.array([2.0, 1.0, 1.0])
+    d2 = ((v - np.array([0.0, 0.0, 1.0])) ** 2).sum(1)
+    return base + height * np.exp(-d2 / (2 * width**2))[:, None] * v, f, base
+
+
+def test_spectral_residual_tells_an_isometry_from_the_turn():
+    v, f, base = _bumped_ellipsoid()
+    spec = unit_area_spectrum(v, f)
+    tree = cKDTree(base)
+    ident = torch.arange(len(v))
+    flip = torch.from_numpy(tree.query(base * np.array([1.0, -1.0, 1.0]))[1])  # keeps the bump
+    turn = torch.from_numpy(tree.query(base * np.array([1.0, -1.0, -1.0]))[1])  # bump onto the flat side
+    r = {name: spectral_residual(spec, spec, t, 40) for name, t in (("identity", ident), ("mirror", flip),
+                                                                    ("turn", turn))}
+    assert r["identity"] < 0.02 and r["mirror"] < 2 * r["identity"] + 0.02, r
+    assert r["turn"] > 1.3 * r["mirror"], r
+    # k at or under ZoomOut's start: the map's own residual, no iteration
+    assert spectral_residual(spec, spec, ident, 20) < 0.02

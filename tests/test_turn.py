@@ -210,3 +210,34 @@ def test_flip_restart_mask_keeps_markers_in_the_annulus():
                           [False, True, True, False],
                           [True, True, False, True],
                           [False, True, True, False]]
+
+
+def test_the_isometry_decision_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
+    model, data, truth = hand_pair
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="isometry")
+    res = m(data)
+    n = res.info["handedness_candidates"]
+    assert n == 1 + m.modes.shape[0] == res.info["template_modes"] + 1
+    assert len(res.info["handedness_orientations"]) == len(res.info["handedness_residuals"]) == n
+    assert len(res.info["handedness_markers_orientations"]) == n
+    assert res.info["handedness_choice"] == 0 and not res.info["handedness_switched"]
+    assert not res.info["orientation_searched"] and "turn_searched" not in res.info  # no turn search
+    # the answer's score is its refined map's, and the refinement is the decision's own map
+    assert res.orientation == pytest.approx(res.info["handedness_orientations"][0], abs=1e-4)
+    assert res.orientation == pytest.approx(res.info["refined_orientation"]) and res.info["refinement"] == "zoomout"
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
+    assert err.mean() < MEAN_BOUND, err
+
+
+def test_pick_isometric_takes_the_oriented_candidate_nearest_an_isometry():
+    from pgse_torch.handedness.isometry import pick_isometric
+    nan = float("nan")
+    # the mirror's image is out (orientation), of the rest the smaller residual wins: a turned answer
+    assert pick_isometric([0.8, 0.75, 0.3], [0.27, 0.25, nan], 0.5) == 1
+    assert pick_isometric([0.8, 0.75, 0.3], [0.25, 0.27, nan], 0.5) == 0
+    # a mirrored first answer: its mirror image and that image's turn; the nearer isometry wins
+    assert pick_isometric([0.3, 0.35, 0.7, 0.69], [nan, nan, 0.27, 0.30], 0.5) == 2
+    # ties go to the earlier candidate; nothing keeps the orientation: -1 (the search's turn)
+    assert pick_isometric([0.8, 0.8], [0.2, 0.2], 0.5) == 0
+    assert pick_isometric([0.3, 0.2, 0.4], [nan, nan, nan], 0.5) == -1
+    assert pick_isometric([0.9], [0.3], 0.5) == 0  # a template without modes

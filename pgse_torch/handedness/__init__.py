@@ -8,7 +8,9 @@ and the most probable one that keeps the orientation is taken and polished (:mod
 restarts judged by curvature (:mod:`.turn`, :mod:`.curvature`). The faster option
 (``orientation="modes"``): the template's own near-isometries, found once when it is built
 (:mod:`.modes`), carry the answer to its twins (the turn above all), judged by orientation and
-curvature: :mod:`.decision`.
+curvature: :mod:`.decision`; with ``orientation="isometry"`` the same twins are judged by
+orientation and by how nearly isometric their refined maps are, no turn search, no curvature:
+:mod:`.isometry`.
 Every threshold is in :class:`~.settings.HandednessSettings`.
 """
 
@@ -20,6 +22,7 @@ from ..potentials import CRFBatch
 from ..rounds import Solution
 from .context import Context
 from .decision import decide_by_modes
+from .isometry import decide_by_isometry
 from .score import solution_orientation
 from .search import orientation_search
 from .settings import HandednessSettings
@@ -34,6 +37,9 @@ def decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list) -> tuple[n
     B = len(preps)
     scores = np.array([solution_orientation(p, ctx.template, sol.v2[i]) for i, p in enumerate(preps)])
     first = scores.copy()
+    if ctx.settings.mode == "isometry":
+        infos = decide_by_isometry(ctx, sol, batch, preps, scores)
+        return scores, [{"orientation_first": float(first[i]), **infos[i]} for i in range(B)]
     searched, flipped, anchored = orientation_search(ctx, sol, batch, preps, scores)
     if ctx.settings.mode == "modes":
         infos = decide_by_modes(ctx, sol, batch, preps, scores)

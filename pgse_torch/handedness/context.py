@@ -21,7 +21,9 @@ class Context:
     """template: the model side; rounds: LBP's two rounds on it; settings: the thresholds;
     symmetry: ``(N_X,) int64`` the template's left/right self-map (empty if none; orientation="symmetry");
     modes: ``(n, N_X) int64`` the template's near-isometric self-maps (:mod:`.modes`; n may be 0);
-    dense_tau: the dense map's width (the curvature judge maps solutions densely)."""
+    dense_tau: the dense map's width (the curvature judge maps solutions densely);
+    refinement: the ZoomOut schedule ``(start, stop, step)`` that refines candidates
+    (orientation="isometry"; the matcher's ``zoomout``, or its default where that is off)."""
 
     template: Template
     rounds: Rounds
@@ -29,3 +31,4 @@ class Context:
     symmetry: torch.Tensor
     modes: torch.Tensor
     dense_tau: float = 0.15
+    refinement: tuple = (20, 100, 4)

@@ -16,7 +16,7 @@ __all__ = ["HandednessSettings"]
 
 @dataclass(frozen=True)
 class HandednessSettings:
-    #: "modes", "search", "symmetry" or "report" (MatcherSettings.orientation)
+    #: "isometry", "modes", "search", "symmetry" or "report" (MatcherSettings.orientation)
     mode: str = "search"
     #: a solution scoring at least this keeps the orientation (tuned: E2, where true answers score 0.7-0.95)
     orientation_min: float = 0.7

@@ -1,0 +1,137 @@
+"""The handedness decision on refined maps (``orientation="isometry"``).
+
+Geodesics and the WKS are intrinsic, so every answer ``v`` of the CRF has twins of nearly the same
+probability: its images under the template's near-isometries (:mod:`.modes`, found once per
+template: the mirror S, the turn T, the front/back mirror). The candidates are ``v`` and those
+images, each solved again in its basin (one LBP batch for all meshes and modes,
+:func:`~.modes.mode_images`). Each candidate's dense map is refined as stage 5 refines the answer
+(ZoomOut, :mod:`pgse_torch.refine`), and two properties of the refined maps choose:
+
+1. orientation: the surfaces are oriented, and a map that keeps left and right keeps the sense of
+   rotation of most marker triples (:mod:`.score`), measured on the refined map at the markers.
+   That is far more decisive than the same score of the CRF's markers, which sit on coarse
+   samples (on the probed pairs, ``scripts/probe_candidates.py``: right answers 0.69-0.90,
+   mirrored ones 0.08-0.24, where the CRF's markers gave 0.51 to a right answer and 0.54 to its
+   mirror). Candidates under ``mirrored`` (more triples reversed than kept) are out.
+2. isometry: of the rest, the one whose refined map leaves the smallest spectral residual
+   (:func:`~pgse_torch.refine.map_residual` at the refinement's last size): the truth and the turn
+   both keep the orientation, but the turn of a body (toes onto heels, the face onto the back
+   of the head) is farther from an isometry. The residuals are compared within the pair.
+
+No threshold but the mirrored line (a majority of triples) and the refinement's own schedule.
+Where no candidate keeps the orientation (a template without modes, the cats of TOSCA, or a
+half-mirrored mixture whose images are mixtures too), the orientation search (:mod:`.search`)
+gives alternatives and the decision is made again among them and their images. The answer's
+orientation score is then its refined map's.
+
+Cost per mesh: one LBP solve per mode (one batch for all meshes and modes) and a dense map and a
+ZoomOut per candidate. No turn search, no curvature, no polish of the candidates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..dense import solution_labels
+from ..potentials import CRFBatch
+from ..refine import map_residual, zoomout
+from ..rounds import Solution
+from .context import Context
+from .modes import mode_images
+from .score import solution_orientation
+from .search import orientation_search
+
+__all__ = ["decide_by_isometry", "pick_isometric", "refined_candidate", "RefinedCandidate"]
+
+
+@dataclass
+class RefinedCandidate:
+    """A candidate answer's refined dense map and what the decision reads of it.
+
+    Attributes:
+        labels: ``(N_Z,) int64`` model working vertex per data working vertex (after ZoomOut).
+        orientation: the orientation score of ``labels`` at the markers.
+        residual: :func:`~pgse_torch.refine.map_residual` of ``labels`` at the schedule's last size.
+    """
+
+    labels: torch.Tensor
+    orientation: float
+    residual: float
+
+
+def refined_candidate(ctx: Context, prep, v: torch.Tensor, schedule: tuple) -> RefinedCandidate:
+    """The dense map of the solution ``v (K,)`` of data mesh ``prep``, refined by ZoomOut
+    (``schedule = (start, stop, step)``), with its orientation score and spectral residual."""
+    labels, _ = solution_labels(torch.from_numpy(prep.fields), ctx.template.geodesics, v, ctx.dense_tau)
+    start, stop, step = schedule
+    data, model = prep.spectrum, ctx.template.spectrum()
+    T = zoomout(data, model, labels, start, stop, step)
+    k = start + (stop - start) // step * step  # the last size ZoomOut used
+    ori = solution_orientation(prep, ctx.template, T[torch.from_numpy(prep.markers)])
+    return RefinedCandidate(T, ori, map_residual(data, model, T, k))
+
+
+def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray) -> list[dict]:
+    """Choose each mesh's answer among its first answer and its mode images (in place in ``sol``
+    and ``scores``: a mesh's score becomes its refined map's); returns each mesh's info entries.
+    The candidates are refined with ``ctx.refinement``, the matcher's ZoomOut schedule."""
+    schedule = ctx.refinement
+    infos = _decide(ctx, sol, batch, preps, scores, range(len(preps)), schedule)
+    lost = [i for i, info in enumerate(infos) if info["handedness_choice"] < 0]
+    searched = np.zeros(len(preps), bool)
+    if lost:  # no candidate keeps the orientation: the orientation search's alternatives, then again
+        marks = np.full(len(preps), np.inf)  # the others are not searched
+        marks[lost] = -1.0  # under any orientation_min: searched
+        searched, _, _ = orientation_search(ctx, sol, batch, preps, marks)
+        again = _decide(ctx, sol, batch, preps, scores, lost, schedule)
+        for i, info in zip(lost, again):
+            infos[i] = {**info, "handedness_first_orientations": infos[i]["handedness_orientations"]}
+    for i, info in enumerate(infos):
+        info["orientation_searched"] = bool(searched[i])
+    return infos
+
+
+def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray, rows,
+            schedule: tuple) -> list[dict]:
+    s, modes = ctx.settings, ctx.modes
+    rows = list(rows)
+    n = len(modes)
+    alt = None
+    if n and rows:
+        sub = Solution(sol.v1[rows], sol.v2[rows], sol.conf[rows], sol.r1, sol.r2)
+        alt = mode_images(ctx, sub, batch.take(torch.tensor(rows)), modes)
+    infos = []
+    for r, i in enumerate(rows):
+        prep = preps[i]
+        cands = [(sol.v1[i].clone(), sol.v2[i].clone(), sol.conf[i].clone())]
+        if alt is not None:
+            cands += [(alt.v1[t], alt.v2[t], alt.conf[t]) for t in range(r * n, (r + 1) * n)]
+        refined = [refined_candidate(ctx, prep, c[1], schedule) for c in cands]
+        ori = [c.orientation for c in refined]
+        residual = [c.residual for c in refined]
+        j = pick_isometric(ori, residual, s.mirrored)
+        if j > 0:
+            sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
+        scores[i] = ori[max(j, 0)]
+        infos.append({"handedness_candidates": len(cands), "handedness_choice": int(j),
+                      "handedness_switched": bool(j > 0),
+                      "handedness_markers_orientations": [round(solution_orientation(prep, ctx.template, c[1]), 4)
+                                                          for c in cands],
+                      "handedness_orientations": [round(o, 4) for o in ori],
+                      "handedness_residuals": [round(x, 5) for x in residual]})
+    return infos
+
+
+def pick_isometric(orientation: list, residual: list, mirrored: float) -> int:
+    """Index of the candidate to keep (0: the first answer), or -1 if none keeps the orientation.
+
+    Of the candidates whose refined map scores at least ``mirrored``, the one with the smallest
+    residual; ties go to the earlier candidate, the first answer first.
+    """
+    ok = [j for j, o in enumerate(orientation) if o >= mirrored and not np.isnan(residual[j])]
+    if not ok:
+        return -1
+    return min(ok, key=lambda j: (residual[j], j))
