@@ -11,7 +11,8 @@ Run by hand on a quiet machine (never a test): it records wall times.
   call, compilation included, is in its figures). The baseline runs from a temporary git
   worktree at ``--baseline`` (its own code, its own default kernel). Pairs: TOSCA cat1 -> cat0,
   michael2 -> michael0, SCAPE mesh010 -> mesh000 (``../shared``), else the built-in hand pair.
-* ``orientation="modes"`` (the template's modes instead of the turn search), the same pairs.
+* ``orientation="modes"`` (the template's modes instead of the turn search), the same pairs, and
+  ``orientation="isometry"`` (the modes' images judged on refined maps).
 * The fast mode: the same pairs with ``geodesic_backend="dijkstra"`` (data geodesics along edges).
 * One round-1 sweep (K = 100, L = 150) of the native sequential sweep and of the eager kernel,
   against the ceiling: every message of a sweep as one fused max-plus expression under
@@ -167,8 +168,8 @@ def main(argv=None) -> int:
             # build (or find) the templates once, outside the timed runs
             from pgse_torch import PGSEMatcher, load_mesh
 
-            for m, _, _ in pairs:
-                PGSEMatcher.from_mesh(load_mesh(m), cache_dir=args.cache_dir)
+            for m, _, _ in pairs:  # with the template's modes (searched once, stored in the cache)
+                PGSEMatcher.from_mesh(load_mesh(m), cache_dir=args.cache_dir, orientation="modes")
         for label, root in versions:
             env = dict(os.environ, PYTHONPATH=str(root))
             entry = {"root": str(root)}
@@ -181,6 +182,9 @@ def main(argv=None) -> int:
                     entry["modes"] = run_worker(root, pairs, args.cache_dir, {"orientation": "modes"}, env)
                     for r in entry["modes"]:
                         print(f"{label} orientation=modes: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
+                    entry["isometry"] = run_worker(root, pairs, args.cache_dir, {"orientation": "isometry"}, env)
+                    for r in entry["isometry"]:
+                        print(f"{label} orientation=isometry: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
                     entry["fast"] = run_worker(root, pairs, args.cache_dir, {"geodesic_backend": "dijkstra"}, env)
                     for r in entry["fast"]:
                         print(f"{label} fast mode: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)

@@ -65,8 +65,8 @@ def _source(d: dict, label: str) -> str:
 
 def _run_tag(d: dict) -> str:
     """What tells tables of the same experiment apart in their headings: commit(s), handedness design."""
-    if d["settings"].get("orientation") == "modes":
-        return f" ({d['machine']['commit']}, orientation=\"modes\")"
+    if d["settings"].get("orientation") in ("modes", "isometry"):
+        return f" ({d['machine']['commit']}, orientation=\"{d['settings']['orientation']}\")"
     turn = ", turn search" if d["settings"].get("turn_search") else ""
     return f" ({d['machine']['commit']}{turn})"
 
@@ -446,6 +446,10 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
         if d.get("pyfm"):
             row += f" {d['pyfm'][i]['pyfm_s']:.1f} s |"
         out.append(row)
+    iso = d["current"].get("isometry", [])
+    if iso:
+        out += ["", "`orientation=\"isometry\"` (the modes' images judged on refined maps, no turn search), the same pairs: "
+                + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in iso) + "."]
     modes = d["current"].get("modes", [])
     if modes:
         out += ["", "`orientation=\"modes\"` (the template's modes instead of the turn search), the same pairs: "
@@ -487,21 +491,25 @@ def summary_table(runs: list[tuple[dict, str, str]]) -> list[str]:
     return out
 
 
-def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.6, 0.7, 0.8, 0.85)) -> list[str]:
+def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.6, 0.7, 0.8, 0.85), refined: bool = False) -> list[str]:
     """Can ``result.orientation`` flag the mirrored answers? The score of every mirrored and every
-    correct answer over all pairs of ``runs``, and the share of each a threshold would flag."""
+    correct answer over all pairs of ``runs``, and the share of each a threshold would flag.
+    ``refined``: the refined map's score at the markers (``info["refined_orientation"]``) instead."""
     good, bad = [], []
     for d, label, _ in runs:
         for p in d["pairs"]:
-            if "flipped" not in p or p.get("orientation") is None:
+            score = p["info"].get("refined_orientation") if refined else p.get("orientation")
+            if "flipped" not in p or score is None:
                 continue
             tag = f"{d['experiment']} {p['source']}->{p['target']}" + "".join(
                 f" {k}={p[k]}" for k in ("data_vertices", "holes") if k in p)
-            (bad if p["flipped"] else good).append((float(p["orientation"]), tag))
+            (bad if p["flipped"] else good).append((float(score), tag))
     if not good:
         return []
     g = np.array([x for x, _ in good])
-    out = ["### The orientation score as a flag", "",
+    title = ("### The refined map's orientation score as a flag (not yet `result.orientation`)" if refined
+             else "### The orientation score as a flag")
+    out = [title, "",
            f"Over {len(good) + len(bad)} answers of the runs above ({len(bad)} mirrored). Correct answers' scores: "
            f"min {g.min():.3f}, 5% {np.quantile(g, 0.05):.3f}, median {np.median(g):.3f}. Mirrored answers: "
            + (", ".join(f"{t} {x:.3f}" for x, t in sorted(bad)) if bad else "none") + ".", "",
@@ -556,6 +564,7 @@ def main(argv=None):
         lines += ablation_table(args.ablation)
     if args.flags:
         lines += flag_table(runs)
+        lines += flag_table(runs, refined=True)
     lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]
     if args.speed and Path(args.speed).exists():
         lines += speed_section(Path(args.speed), Path(args.labelling))

@@ -36,12 +36,13 @@ fi
   $B --dataset e3 --every 23 --offset 11 --dense-samples 0 --out "$OUT/e3_b.json"  # resolutions
   $B --dataset e6 --dense-samples 0 --out "$OUT/e6.json"
   $B --dataset e7 --resolutions 1000,2000,4000 --dense-samples 0 --out "$OUT/e7.json"
-) > "$OUT/stream_a.log" 2>&1 &
+  $B --dataset e1 --dense-samples 0 --every 2 --offset 1 --out "$OUT/e1_b.json"   # E1 in two halves,
+) > "$OUT/stream_a.log" 2>&1 &                                                     # one per stream
 (
   $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"
   $B --dataset scape --pyfm --out "$OUT/e2_scape.json"
   $B --dataset e5 --holes 0.01,0.03,0.05 --dense-samples 0 --out "$OUT/e5.json"   # all 69 pairs x 3
-  $B --dataset e1 --dense-samples 0 --out "$OUT/e1.json"
+  $B --dataset e1 --dense-samples 0 --every 2 --offset 0 --out "$OUT/e1.json"
 ) > "$OUT/stream_b.log" 2>&1 &
 wait
 echo "protocol at $C done: $OUT"
