@@ -31,10 +31,10 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
     p.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
     p.add_argument("--orientation", choices=["search", "isometry", "modes", "symmetry", "report"], default="search",
-                   help="handedness: search again when mirrored, then the turn search; the same search, then the "
-                        "answer's images under the template's own mirror and turn instead of the turn search (about "
-                        "1.6x faster, less accurate on SCAPE); the search plus the template's mirror; or only report "
-                        "(default %(default)s)")
+                   help="handedness: search (again when mirrored, then the turn search); isometry (experimental: "
+                        "the answer's images under the template's own mirror and turn, judged on their refined maps); "
+                        "modes (the same images judged by curvature; about 1.6x faster, less accurate on SCAPE); "
+                        "symmetry (the search plus the template's mirror); or report only (default %(default)s)")
     p.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                    help="judge the candidates that keep the orientation (the answer and its turn) by surface curvature "
                         "(default on; off, a turned answer stays)")
