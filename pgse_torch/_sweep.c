@@ -46,10 +46,14 @@ static void barrier_wait(barrier_t *b) {
 
 typedef struct {
     float *messages, *beliefs;
-    const float *a, *b, *dist, *blocks;
+    const float *a, *b, *dist, *blocks, *tblocks;
+    const int64_t *offsets; /* compact blocks: offsets[b * P + pair] into blocks / tblocks */
     const int64_t *domains;
     int64_t nx;
     const uint8_t *mask;
+    /* per (active mesh, marker), from the mask: its valid states xs (n of them) and the range
+     * [y0, y1) that holds them; work on the other states is skipped (see pgse_sequential_sweep) */
+    const int64_t *xs, *nxs, *y0, *y1;
     float keep, take;
     int damped;
     const int64_t *act;
@@ -66,12 +70,19 @@ typedef struct {
 #define CLONES
 #endif
 
-CLONES static void max_plus(const float *cav, float ak, float bk, const float *dist, int64_t L, float *out) {
+/* out[y] = max over the sender's valid states x (xs[0..n)) of ((a D[x, y]) + b) D[x, y] + cav[x],
+ * for y in [y0, y1); NEG elsewhere. Skipping the sender's invalid states changes no bit: their
+ * cavity is NEG (a masked state's unary is NEG and its incoming messages 0), so they never win a
+ * max while one valid state exists; the receiver's states outside [y0, y1) are invalid and are
+ * overwritten with NEG by the caller in any case. */
+CLONES static void max_plus(const float *cav, float ak, float bk, const float *dist, int64_t L, const int64_t *xs,
+                            int64_t n, int64_t y0, int64_t y1, float *out) {
     for (int64_t y = 0; y < L; y++) out[y] = NEG;
-    for (int64_t x = 0; x < L; x++) {
+    for (int64_t i = 0; i < n; i++) {
+        const int64_t x = xs[i];
         const float cx = cav[x];
         const float *dr = dist + x * L;
-        for (int64_t y = 0; y < L; y++) {
+        for (int64_t y = y0; y < y1; y++) {
             float d = dr[y];
             float t = d * ak;
             t = t + bk;
@@ -83,12 +94,14 @@ CLONES static void max_plus(const float *cav, float ak, float bk, const float *d
 }
 
 CLONES static void max_plus_gather(const float *cav, float ak, float bk, const float *dist, int64_t nx,
-                                   const int64_t *rows, const int64_t *cols, int64_t L, float *out) {
+                                   const int64_t *rows, const int64_t *cols, int64_t L, const int64_t *xs, int64_t n,
+                                   int64_t y0, int64_t y1, float *out) {
     for (int64_t y = 0; y < L; y++) out[y] = NEG;
-    for (int64_t x = 0; x < L; x++) {
+    for (int64_t i = 0; i < n; i++) {
+        const int64_t x = xs[i];
         const float cx = cav[x];
         const float *dr = dist + rows[x] * nx;
-        for (int64_t y = 0; y < L; y++) {
+        for (int64_t y = y0; y < y1; y++) {
             float d = dr[cols[y]];
             float t = d * ak;
             t = t + bk;
@@ -99,43 +112,65 @@ CLONES static void max_plus_gather(const float *cav, float ak, float bk, const f
     }
 }
 
-static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *tbuf) {
+/* The same on a compact block (rows: the sender's valid states in order, ``m`` columns: the
+ * receiver's valid states ys in order): outc[j] for the j-th valid receiver state, then
+ * scattered into out (NEG elsewhere). Same values, same order of the max as max_plus. */
+CLONES static void max_plus_compact(const float *cav, float ak, float bk, const float *blk, const int64_t *xs, int64_t n,
+                                    const int64_t *ys, int64_t m, int64_t L, float *outc, float *out) {
+    for (int64_t y = 0; y < m; y++) outc[y] = NEG;
+    for (int64_t i = 0; i < n; i++) {
+        const float cx = cav[xs[i]];
+        const float *dr = blk + i * m;
+        for (int64_t y = 0; y < m; y++) {
+            float d = dr[y];
+            float t = d * ak;
+            t = t + bk;
+            t = t * d;
+            t = t + cx;
+            outc[y] = t > outc[y] ? t : outc[y];
+        }
+    }
+    for (int64_t y = 0; y < L; y++) out[y] = NEG;
+    for (int64_t y = 0; y < m; y++) out[ys[y]] = outc[y];
+}
+
+static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *outc) {
     const int64_t K = j->K, L = j->L;
     for (int64_t r = j->r0; r < j->r1; r++) {
         const int64_t jj = r / K, l = r % K;
         if (l == k) continue; /* no self-message: its update is exactly zero */
         const int64_t bi = j->act[jj];
+        const int64_t *xs = j->xs + (jj * K + k) * L, n = j->nxs[jj * K + k];
+        const int64_t y0 = j->y0[jj * K + l], y1 = j->y1[jj * K + l];
         const float *bel_k = j->beliefs + (bi * K + k) * L;
         const float *msg_lk = j->messages + ((bi * K + l) * K + k) * L;
-        for (int64_t x = 0; x < L; x++) cav[x] = bel_k[x] - msg_lk[x];
+        for (int64_t i = 0; i < n; i++) cav[xs[i]] = bel_k[xs[i]] - msg_lk[xs[i]]; /* only valid x are read */
         const float ak = j->a[(bi * K + k) * K + l], bk = j->b[(bi * K + k) * K + l];
         if (j->blocks) {
-            /* blocks hold each unordered pair once (k < l, rows: k's states); the other
-             * direction reads the transpose, made here in a buffer that stays in cache */
+            /* compact blocks, each unordered pair once (k < l: rows k's valid states, columns
+             * l's) in blocks and its transpose in tblocks: the sender's rows either way */
             const int64_t lo = k < l ? k : l, hi = k < l ? l : k;
-            const float *blk = j->blocks + (bi * (K * (K - 1) / 2) + lo * K - lo * (lo + 1) / 2 + (hi - lo - 1)) * L * L;
-            if (k < l) {
-                max_plus(cav, ak, bk, blk, L, out);
-            } else {
-                for (int64_t x = 0; x < L; x++)
-                    for (int64_t y = 0; y < L; y++) tbuf[x * L + y] = blk[y * L + x];
-                max_plus(cav, ak, bk, tbuf, L, out);
-            }
+            const int64_t off = j->offsets[bi * (K * (K - 1) / 2) + lo * K - lo * (lo + 1) / 2 + (hi - lo - 1)];
+            max_plus_compact(cav, ak, bk, (k < l ? j->blocks : j->tblocks) + off, xs, n, j->xs + (jj * K + l) * L,
+                             j->nxs[jj * K + l], L, outc, out);
         } else if (j->domains)
-            max_plus_gather(cav, ak, bk, j->dist, j->nx, j->domains + (bi * K + k) * L, j->domains + (bi * K + l) * L, L, out);
+            max_plus_gather(cav, ak, bk, j->dist, j->nx, j->domains + (bi * K + k) * L, j->domains + (bi * K + l) * L, L,
+                            xs, n, y0, y1, out);
         else
-            max_plus(cav, ak, bk, j->dist, L, out);
+            max_plus(cav, ak, bk, j->dist, L, xs, n, y0, y1, out);
+        /* the receiver's states outside [y0, y1) are invalid: their message is 0 and stays 0
+         * (an invalid state's new message is 0, damped or not), so they are not touched */
         const uint8_t *valid = j->mask ? j->mask + (bi * K + l) * L : NULL;
         if (valid)
-            for (int64_t y = 0; y < L; y++)
+            for (int64_t y = y0; y < y1; y++)
                 if (!valid[y]) out[y] = NEG;
-        float m = out[0];
-        for (int64_t y = 1; y < L; y++)
+        float m = out[y0];
+        for (int64_t y = y0 + 1; y < y1; y++)
             if (out[y] > m) m = out[y];
         float *msg = j->messages + ((bi * K + k) * K + l) * L;
         float *bel = j->beliefs + (bi * K + l) * L;
         float worst = j->row_res[r];
-        for (int64_t y = 0; y < L; y++) {
+        for (int64_t y = y0; y < y1; y++) {
             float v = out[y] - m;
             if (valid && !valid[y]) v = 0.0f;
             const float old = msg[y];
@@ -157,8 +192,7 @@ static void *run_job(void *arg) {
     const int parties = __atomic_load_n(&j->barrier->parties, __ATOMIC_ACQUIRE);
     j->r0 = rows * j->index / parties;
     j->r1 = rows * (j->index + 1) / parties;
-    const size_t tl = j->blocks ? (size_t)j->L * (size_t)j->L : 0;
-    float *buf = (float *)malloc((2 * (size_t)j->L + tl) * sizeof(float));
+    float *buf = (float *)malloc(3 * (size_t)j->L * sizeof(float));
     for (int64_t k = 0; k < j->K; k++) {
         if (buf) rows_of_sender(j, k, buf, buf + j->L, buf + 2 * j->L);
         barrier_wait(j->barrier);
@@ -170,17 +204,40 @@ static void *run_job(void *arg) {
 /* Returns 0 on success, -1 if memory or threads could not be had (nothing changed then
  * only if it failed before the first sender; the caller falls back and reports it). */
 int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const float *b, const float *dist,
-                          const float *blocks, const int64_t *domains, int64_t nx, const uint8_t *mask, double damping, const int64_t *act,
+                          const float *blocks, const float *tblocks, const int64_t *offsets, const int64_t *domains, int64_t nx, const uint8_t *mask, double damping, const int64_t *act,
                           int64_t A, int64_t K, int64_t L, float *res, int nthreads) {
     const int64_t rows = A * K;
     float *row_res = (float *)calloc((size_t)rows, sizeof(float));
-    if (!row_res) return -1;
+    int64_t *xs = (int64_t *)malloc((size_t)rows * (size_t)L * sizeof(int64_t));
+    int64_t *ranges = (int64_t *)malloc(3 * (size_t)rows * sizeof(int64_t));
+    if (!row_res || !xs || !ranges) {
+        free(row_res); free(xs); free(ranges);
+        return -1;
+    }
+    int64_t *nxs = ranges, *y0 = ranges + rows, *y1 = ranges + 2 * rows;
+    for (int64_t jj = 0; jj < A; jj++)
+        for (int64_t k = 0; k < K; k++) {
+            const int64_t r = jj * K + k;
+            const uint8_t *valid = mask ? mask + (act[jj] * K + k) * L : NULL;
+            int64_t n = 0, lo = L, hi = 0;
+            for (int64_t x = 0; x < L; x++)
+                if (!valid || valid[x]) {
+                    xs[r * L + n++] = x;
+                    if (x < lo) lo = x;
+                    hi = x + 1;
+                }
+            if (n == 0) { /* no valid state (never made by the matcher): every state, as before */
+                for (int64_t x = 0; x < L; x++) xs[r * L + x] = x;
+                n = L; lo = 0; hi = L;
+            }
+            nxs[r] = n; y0[r] = lo; y1[r] = hi;
+        }
     if (nthreads < 1) nthreads = 1;
     if (nthreads > rows) nthreads = (int)rows;
     job_t *jobs = (job_t *)calloc((size_t)nthreads, sizeof(job_t));
     pthread_t *threads = (pthread_t *)calloc((size_t)nthreads, sizeof(pthread_t));
     if (!jobs || !threads) {
-        free(row_res); free(jobs); free(threads);
+        free(row_res); free(xs); free(ranges); free(jobs); free(threads);
         return -1;
     }
     barrier_t barrier;
@@ -189,8 +246,9 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
     barrier.generation = 0;
     for (int t = 0; t < nthreads; t++) {
         job_t *j = &jobs[t];
-        j->messages = messages; j->beliefs = beliefs; j->a = a; j->b = b; j->dist = dist; j->blocks = blocks;
+        j->messages = messages; j->beliefs = beliefs; j->a = a; j->b = b; j->dist = dist; j->blocks = blocks; j->tblocks = tblocks; j->offsets = offsets;
         j->domains = domains; j->nx = nx; j->mask = mask;
+        j->xs = xs; j->nxs = nxs; j->y0 = y0; j->y1 = y1;
         j->keep = (float)damping; j->take = (float)(1.0 - damping); j->damped = damping > 0;
         j->act = act; j->A = A; j->K = K; j->L = L; j->row_res = row_res;
         j->index = t; j->barrier = &barrier;
@@ -209,26 +267,44 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
             if (row_res[jj * K + l] > m) m = row_res[jj * K + l];
         res[jj] = m;
     }
-    free(row_res); free(jobs); free(threads);
+    free(row_res); free(xs); free(ranges); free(jobs); free(threads);
     return 0;
 }
 
-/* Round 2's distance blocks, each unordered marker pair once: for k < l (pairs in row-major
- * order of the upper triangle) out[b, pair, x, y] = dist[domains[b, k, x], domains[b, l, y]]. */
-void pgse_gather_blocks(const float *dist, int64_t nx, const int64_t *domains, int64_t B, int64_t K, int64_t L, float *out) {
-    float *o = out;
-    for (int64_t b = 0; b < B; b++)
-        for (int64_t k = 0; k < K; k++) {
-            const int64_t *rows = domains + (b * K + k) * L;
-            for (int64_t l = k + 1; l < K; l++) {
-                const int64_t *cols = domains + (b * K + l) * L;
-                for (int64_t x = 0; x < L; x++) {
-                    const float *dr = dist + rows[x] * nx;
-                    for (int64_t y = 0; y < L; y++) o[x * L + y] = dr[cols[y]];
-                }
-                o += L * L;
-            }
+/* Round 2's compact distance blocks, each unordered marker pair once: for k < l (pairs in
+ * row-major order of the upper triangle), at offsets[b * P + pair] (P = K (K - 1) / 2), the
+ * n_k x n_l matrix out[i, j] = dist[domains[b, k, xs_k[i]], domains[b, l, xs_l[j]]] over the
+ * valid states xs (mask NULL: all) in order, and in tout at the same offset its transpose. */
+int pgse_gather_blocks(const float *dist, int64_t nx, const int64_t *domains, const uint8_t *mask, int64_t B, int64_t K,
+                       int64_t L, const int64_t *offsets, float *out, float *tout) {
+    int64_t *rows = (int64_t *)malloc((size_t)K * (size_t)L * sizeof(int64_t));
+    int64_t *cnt = (int64_t *)malloc((size_t)K * sizeof(int64_t));
+    if (!rows || !cnt) { free(rows); free(cnt); return -1; }
+    const int64_t P = K * (K - 1) / 2;
+    for (int64_t b = 0; b < B; b++) {
+        for (int64_t k = 0; k < K; k++) { /* each marker's valid states' model vertices */
+            int64_t n = 0;
+            for (int64_t x = 0; x < L; x++)
+                if (!mask || mask[(b * K + k) * L + x]) rows[k * L + n++] = domains[(b * K + k) * L + x];
+            if (n == 0) /* no valid state: every state, as the sweep does */
+                for (; n < L; n++) rows[k * L + n] = domains[(b * K + k) * L + n];
+            cnt[k] = n;
         }
+        int64_t p = 0;
+        for (int64_t k = 0; k < K; k++)
+            for (int64_t l = k + 1; l < K; l++, p++) {
+                float *o = out + offsets[b * P + p], *t = tout + offsets[b * P + p];
+                const int64_t nk = cnt[k], nl = cnt[l];
+                for (int64_t x = 0; x < nk; x++) {
+                    const float *dr = dist + rows[k * L + x] * nx;
+                    for (int64_t y = 0; y < nl; y++) o[x * nl + y] = dr[rows[l * L + y]];
+                }
+                for (int64_t x = 0; x < nk; x++)
+                    for (int64_t y = 0; y < nl; y++) t[y * nk + x] = o[x * nl + y];
+            }
+    }
+    free(rows); free(cnt);
+    return 0;
 }
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sweep_native", "native LBP sweep (called through ctypes)", -1, NULL};

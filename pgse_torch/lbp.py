@@ -265,18 +265,23 @@ class _Problem:
         per_row = 5 * L * esize  # cavity, new message, old, update, mask (per receiver row of a sender)
         per_row += L * L * esize  # the eager kernel's (C, L, L) temporary (counted for compiled too: fallback)
         self.blocks = None
-        if self.use_native:  # the native sweep has no temporaries but two rows per thread
-            per_row = 2 * L * esize
+        if self.use_native:  # the native sweep has no temporaries but three rows per thread
+            per_row = 3 * L * esize
+            fixed += B * K * (L + 3) * 8  # its valid-state lists and ranges
         if self.domains is not None:
             # round-2 distance blocks, gathered once for all sweeps (the native sweep keeps each
-            # unordered pair once and transposes in a per-thread buffer)
-            block_bytes = B * (K * (K - 1) // 2 if self.use_native else K * K) * L * L * esize
-            if fixed + block_bytes + K * (per_row + L * L * esize) <= budget:
+            # unordered pair's valid states once, compact, and the transpose beside it)
+            mask = self.state_mask.contiguous().numpy() if self.padded else None
+            if self.use_native:
+                block_bytes = 2 * _sweep.block_offsets(mask, B, K, L)[1] * esize
+            else:
+                block_bytes = B * K * K * L * L * esize
+            if fixed + block_bytes + K * (per_row if self.use_native else per_row + L * L * esize) <= budget:
                 fixed += block_bytes
                 square = self.flat_dist.reshape(self.n_x, self.n_x)
                 if self.use_native:
-                    self.blocks = torch.from_numpy(_sweep.gather_blocks(square.contiguous().numpy(),
-                                                                        self.domains.to(torch.int64).contiguous().numpy()))
+                    self.blocks = _sweep.gather_blocks(square.contiguous().numpy(),
+                                                       self.domains.to(torch.int64).contiguous().numpy(), mask)
                 else:
                     self.blocks = _gather_blocks(square, self.domains)
             elif not self.use_native:
@@ -385,7 +390,7 @@ class _Problem:
         return dict(msg=self.messages.numpy(), a=self.a.to(self.dtype).contiguous().numpy(),
                     b=self.b.to(self.dtype).contiguous().numpy(), dist=dist.contiguous().numpy(),
                     dom=None if self.domains is None else self.domains.to(torch.int64).contiguous().numpy(),
-                    blocks=None if self.blocks is None else self.blocks.numpy(),
+                    blocks=self.blocks if self.use_native else None,
                     mask=self.state_mask.contiguous().numpy() if self.padded else None, threads=threads)
 
     def sweep_native(self, beliefs, act, arrays: dict):

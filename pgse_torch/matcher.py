@@ -350,11 +350,13 @@ class PGSEMatcher(nn.Module):
         sol = ctx.rounds.solve(batch)
         polished = [polish_mesh(ctx, sol, i, p, batch) for i, p in enumerate(preps)]
         t1 = time.perf_counter()
-        scores, infos = handedness.decide(ctx, sol, batch, preps)
+        scores, infos, decided = handedness.decide(ctx, sol, batch, preps)
         t2 = time.perf_counter()
         model_index = self.model_index.numpy()
-        dense = [self.dense_map(p, sol.v2[i], scores[i]) if self.config.dense else ((None, None), {}, 0.0)
-                 for i, p in enumerate(preps)]
+        # the decision's own refined map of the answer, where it made one with stage 5's schedule
+        same = tuple(self.config.zoomout) == tuple(ctx.refinement)
+        dense = [self.dense_map(p, sol.v2[i], scores[i], decided[i].labels if same and decided[i] is not None else None)
+                 if self.config.dense else ((None, None), {}, 0.0) for i, p in enumerate(preps)]
         t3 = time.perf_counter()
         B = len(preps)
         out = []
@@ -366,9 +368,10 @@ class PGSEMatcher(nn.Module):
                                    dense[i][0]))
         return out
 
-    def dense_map(self, prep: DataPrep, v: torch.Tensor, orientation: float):
+    def dense_map(self, prep: DataPrep, v: torch.Tensor, orientation: float, refined: torch.Tensor | None = None):
         """Stage 5: the dense map of the solution ``v (K,)`` (trilaterated, then refined by ZoomOut
-        unless ``zoomout=()``), on original ids: ``((labels, confidence), info, seconds of the refinement)``."""
+        unless ``zoomout=()``; ``refined``: that ZoomOut's result where the handedness decision made
+        it), on original ids: ``((labels, confidence), info, seconds of the refinement)``."""
         c = self.config
         fields = torch.from_numpy(prep.fields)
         labels, conf = solution_labels(fields, self.geodesics, v, c.dense_tau)
@@ -378,7 +381,7 @@ class PGSEMatcher(nn.Module):
             if prep.spectrum is None:
                 raise ValueError(f"{prep.name}: the refinement needs the mesh's spectrum, but the DataPrep has none "
                                  "(prepared with zoomout=() and descriptor='none')")
-            r = refine_dense(prep, self.template, labels, c.zoomout, orientation)
+            r = refine_dense(prep, self.template, labels, c.zoomout, orientation, refined)
             info = {"refinement": "zoomout" if r.taken else "kept: refined map scores mirrored",
                     "refined_orientation": r.orientation}
             if r.taken:

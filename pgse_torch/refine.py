@@ -26,7 +26,7 @@ from .descriptors import Spectrum
 from .handedness.score import solution_orientation
 from .result import MIRRORED_FLAG
 
-__all__ = ["zoomout", "map_residual", "spectral_residual", "refine_dense", "Refined"]
+__all__ = ["zoomout", "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
 
 
 def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, stop: int, step: int,
@@ -48,6 +48,18 @@ def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, s
     return T
 
 
+def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 4096) -> torch.Tensor:
+    """``(N_Z,)``: each data vertex's distance from its spectral embedding ``Phi_Z[z]`` to the nearest
+    model vertex carried by the functional map of ``labels`` at ``k`` eigenfunctions (see
+    :func:`map_residual`, their mean over ``sqrt(k)``)."""
+    phi_z = torch.from_numpy(data.vectors[:, :k])
+    phi_x = torch.from_numpy(model.vectors[:, :k])
+    C = phi_z.T @ (torch.from_numpy(data.mass)[:, None] * phi_x[labels])
+    emb = (phi_x @ C.T).to(torch.float32)
+    q = phi_z.to(torch.float32)
+    return torch.cat([torch.cdist(q[s:s + chunk], emb).min(dim=1).values for s in range(0, len(q), chunk)])
+
+
 def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 4096) -> float:
     """How far the point map ``labels`` (data working vertex -> model working vertex) is from an
     isometry at the scale of ``k`` eigenfunctions: its functional map ``C`` there, then the mean
@@ -56,13 +68,7 @@ def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, 
     isometry (the truth, and on a symmetric shape its mirror) leaves a small residual; a map far
     from one at that scale (a body turned front to back: toes onto heels) a larger one. Compared
     between candidate maps of one pair, never against a fixed level."""
-    phi_z = torch.from_numpy(data.vectors[:, :k])
-    phi_x = torch.from_numpy(model.vectors[:, :k])
-    C = phi_z.T @ (torch.from_numpy(data.mass)[:, None] * phi_x[labels])
-    emb = (phi_x @ C.T).to(torch.float32)
-    q = phi_z.to(torch.float32)
-    d = torch.cat([torch.cdist(q[s:s + chunk], emb).min(dim=1).values for s in range(0, len(q), chunk)])
-    return float(d.mean()) / k ** 0.5
+    return float(embedding_distances(data, model, labels, k, chunk).mean()) / k ** 0.5
 
 
 def spectral_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int) -> float:
@@ -88,12 +94,15 @@ class Refined:
     orientation: float
 
 
-def refine_dense(prep, template, labels: torch.Tensor, schedule: tuple, orientation: float) -> Refined:
+def refine_dense(prep, template, labels: torch.Tensor, schedule: tuple, orientation: float,
+                 refined: torch.Tensor | None = None) -> Refined:
     """ZoomOut (``schedule = (start, stop, step)``) from the dense map ``labels`` of data mesh ``prep``
     (a :class:`~pgse_torch.markers.DataPrep` with its spectrum) onto ``template``; the PGSE answer's
-    orientation score ``orientation`` decides the guard (see the module docstring)."""
+    orientation score ``orientation`` decides the guard (see the module docstring). ``refined``:
+    that ZoomOut's result where it was already made (the handedness decision's), not made again."""
     start, stop, step = schedule
-    refined = zoomout(prep.spectrum, template.spectrum(), labels, start, stop, step)
+    if refined is None:
+        refined = zoomout(prep.spectrum, template.spectrum(), labels, start, stop, step)
     score = solution_orientation(prep, template, refined[torch.from_numpy(prep.markers)])
     mirrored = not score >= MIRRORED_FLAG
     if mirrored and orientation >= MIRRORED_FLAG:

@@ -45,7 +45,7 @@ from pgse_torch.handedness.polish import polish
 from pgse_torch.handedness.score import solution_orientation
 from pgse_torch.mesh import face_areas
 from pgse_torch.metrics import feature_point_errors
-from pgse_torch.refine import zoomout
+from pgse_torch.refine import embedding_distances, zoomout
 from pgse_torch.result import labels_on_original
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,9 +62,8 @@ def spectral_signals(prep, template, labels: torch.Tensor, sizes=(40, 60, 100)) 
         C = pz.T @ (torch.from_numpy(ds.mass)[:, None] * px[T])
         lz, lx = torch.from_numpy(ds.values[:k]), torch.from_numpy(ms.values[:k])
         lap = torch.linalg.norm(lz[:, None] * C - C * lx[None, :]) / torch.linalg.norm(lz[:, None] * C)
-        emb = px @ C.T
         out[f"lap_{k}"] = float(lap)
-        d = torch.cdist(pz.float(), emb.float()).min(dim=1).values / np.sqrt(k)
+        d = embedding_distances(ds, ms, T, k) / np.sqrt(k)  # the mean is refine.map_residual
         out[f"spec_{k}"] = float(d.mean())
         out[f"specmed_{k}"] = float(d.median())  # robust to the vertices around holes
         out[f"spectrim_{k}"] = float(torch.sort(d).values[:int(0.9 * len(d))].mean())

@@ -1,6 +1,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
@@ -244,6 +245,60 @@ def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, bu
     assert int(ref.iterations.min()) > 1  # several sweeps really ran
 
 
+def test_round2_compact_blocks_change_nothing():
+    """Round 2 from compact blocks (each pair's valid states only, both directions), or, where the
+    budget does not hold them, through the domains: the same bits as eager either way."""
+    import pgse_torch._sweep as native
+    import pgse_torch.lbp as lbp
+
+    if not native.AVAILABLE:
+        pytest.skip("the native LBP sweep was not built")
+    unary, a, b, D, dom, mask = _native_problem(2, 12, 16, seed=7, nx=200)
+    mask[0, 3] = False  # a marker without a valid state: all of them count, in the blocks as in the sweep
+    mask[1, 5, :10] = True  # and a prefix, as round 2's domains are
+    mask[1, 5, 10:] = False
+    ref = max_product_lbp(unary, a, b, D, dom, mask, kernel="eager", damping=0.5, max_iter=40)
+    seen = set()
+    for budget in ("1GB", "60KB"):
+        p = lbp._Problem(unary, a, b, D, dom, mask, 0.5, budget, "native", "sequential")
+        seen.add(p.blocks is not None)
+        res = p.run(40, 1e-3, 5, 2)
+        for field in ("beliefs", "labels", "score", "iterations", "residual"):
+            assert torch.equal(getattr(res, field), getattr(ref, field)), (budget, field)
+        assert p.work_bytes <= lbp.parse_memory(budget)
+    assert seen == {True, False}
+
+
+def test_round2_compact_blocks_hold_each_pair_once():
+    import pgse_torch._sweep as native
+    import pgse_torch.lbp as lbp
+
+    if not native.AVAILABLE:
+        pytest.skip("the native LBP sweep was not built")
+    g = torch.Generator().manual_seed(3)
+    D = torch.rand(50, 50, generator=g)
+    dom = torch.randint(0, 50, (2, 5, 7), generator=g)
+    mask = torch.rand(2, 5, 7, generator=g) > 0.4
+    mask[0, 1] = False
+    full = lbp._gather_blocks(D, dom)  # (B, K, K, L, L), what the torch kernels read
+    for m in (None, mask):
+        blocks, tblocks, offsets = native.gather_blocks(D.numpy(), dom.numpy(), None if m is None else m.numpy())
+        assert offsets.shape == (2, 10)
+        p = 0
+        for k in range(5):
+            for l in range(k + 1, 5):
+                for bi in range(2):
+                    xs = [x for x in range(7) if m is None or m[bi, k, x] or not m[bi, k].any()]
+                    ys = [y for y in range(7) if m is None or m[bi, l, y] or not m[bi, l].any()]
+                    o = offsets[bi, p]
+                    blk = blocks[o:o + len(xs) * len(ys)].reshape(len(xs), len(ys))
+                    assert np.array_equal(blk, full[bi, k, l][xs][:, ys].numpy())
+                    assert np.array_equal(tblocks[o:o + blk.size].reshape(len(ys), len(xs)), blk.T)
+                p += 1
+    with pytest.raises(IndexError):
+        native.gather_blocks(D.numpy(), (dom + 50).numpy())
+
+
 def test_native_sweep_checks_its_arrays():
     import numpy as np
 
@@ -255,23 +310,3 @@ def test_native_sweep_checks_its_arrays():
     bel, ab, d = np.zeros((1, 2, 3), np.float32), np.zeros((1, 2, 2), np.float32), np.zeros((3, 3), np.float32)
     with pytest.raises(TypeError, match="float32"):
         native.sequential_sweep(m, bel, ab, ab, d, None, None, 0.5, np.zeros(1, np.int64), np.zeros(1, np.float32), 1)
-
-
-def test_round2_half_blocks_hold_each_pair_once():
-    import pgse_torch._sweep as native
-    import pgse_torch.lbp as lbp
-
-    if not native.AVAILABLE:
-        pytest.skip("the native LBP sweep was not built")
-    g = torch.Generator().manual_seed(3)
-    D = torch.rand(50, 50, generator=g)
-    dom = torch.randint(0, 50, (2, 5, 7), generator=g)
-    full = lbp._gather_blocks(D, dom)  # (B, K, K, L, L), what the torch kernels read
-    half = torch.from_numpy(native.gather_blocks(D.numpy(), dom.numpy()))
-    pairs = [(k, l) for k in range(5) for l in range(k + 1, 5)]
-    assert half.shape == (2, len(pairs), 7, 7)
-    for p, (k, l) in enumerate(pairs):
-        assert torch.equal(half[:, p], full[:, k, l])
-    assert float(full[1, 2, 3, 4, 5]) == float(D[dom[1, 2, 4], dom[1, 3, 5]])
-    with pytest.raises(IndexError):
-        native.gather_blocks(D.numpy(), (dom + 50).numpy())

@@ -229,6 +229,21 @@ def test_the_isometry_decision_keeps_a_right_answer_and_reports(hand_pair, hand_
     assert err.mean() < MEAN_BOUND, err
 
 
+def test_the_isometry_decision_searches_where_no_candidate_keeps_the_orientation(hand_pair, hand_matcher):
+    """A data mesh that is the model's mirror image (faces reversed, so it stays outward): every
+    near-right map reverses the orientation, no candidate passes, so the orientation search runs
+    (it used to be skipped under orientation="isometry") and the decision is made again."""
+    from pgse_torch.synthetic import mirror
+
+    model, _, _ = hand_pair
+    mirrored = mirror(model, name="mirror")
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="isometry")
+    res = m(mirrored)
+    assert res.info["orientation_searched"]
+    assert "handedness_first_orientations" in res.info  # decided twice: first answers, then the search's
+    assert max(res.info["handedness_first_orientations"]) < 0.5
+
+
 def test_pick_isometric_takes_the_oriented_candidate_nearest_an_isometry():
     from pgse_torch.handedness.isometry import pick_isometric
     nan = float("nan")

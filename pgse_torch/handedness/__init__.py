@@ -31,24 +31,25 @@ from .turn import turn_search
 __all__ = ["Context", "HandednessSettings", "decide"]
 
 
-def decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list) -> tuple[np.ndarray, list[dict]]:
+def decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list) -> tuple[np.ndarray, list[dict], list]:
     """The handedness stage for a batch: changes ``sol`` in place where a search finds a better
-    oriented answer; returns each mesh's final orientation score and its info entries."""
+    oriented answer; returns each mesh's final orientation score, its info entries and the
+    answer's refined dense map where the decision made one (``orientation="isometry"``; else None)."""
     B = len(preps)
     scores = np.array([solution_orientation(p, ctx.template, sol.v2[i]) for i, p in enumerate(preps)])
     first = scores.copy()
     if ctx.settings.mode == "isometry":
-        infos = decide_by_isometry(ctx, sol, batch, preps, scores)
-        return scores, [{"orientation_first": float(first[i]), **infos[i]} for i in range(B)]
+        infos, chosen = decide_by_isometry(ctx, sol, batch, preps, scores)
+        return scores, [{"orientation_first": float(first[i]), **infos[i]} for i in range(B)], chosen
     searched, flipped, anchored = orientation_search(ctx, sol, batch, preps, scores)
     if ctx.settings.mode == "modes":
         infos = decide_by_modes(ctx, sol, batch, preps, scores)
         return scores, [{"orientation_first": float(first[i]), "orientation_searched": bool(searched[i]),
-                         **infos[i]} for i in range(B)]
+                         **infos[i]} for i in range(B)], [None] * B
     turn = [{} for _ in range(B)]
     if ctx.settings.turn_search:
         for i in range(B):
             turn[i] = turn_search(ctx, sol, i, preps[i], batch, scores, anchored.get(i))
     infos = [{"orientation_first": float(first[i]), "orientation_searched": bool(searched[i]),
               "orientation_flipped": bool(flipped[i]), **turn[i]} for i in range(B)]
-    return scores, infos
+    return scores, infos, [None] * B

@@ -74,28 +74,29 @@ def refined_candidate(ctx: Context, prep, v: torch.Tensor, schedule: tuple) -> R
     return RefinedCandidate(T, ori, map_residual(data, model, T, k))
 
 
-def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray) -> list[dict]:
+def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list,
+                       scores: np.ndarray) -> tuple[list[dict], list[RefinedCandidate]]:
     """Choose each mesh's answer among its first answer and its mode images (in place in ``sol``
-    and ``scores``: a mesh's score becomes its refined map's); returns each mesh's info entries.
+    and ``scores``: a mesh's score becomes its refined map's); returns each mesh's info entries and
+    the chosen candidate's refined map (stage 5 takes it instead of refining the answer again).
     The candidates are refined with ``ctx.refinement``, the matcher's ZoomOut schedule."""
     schedule = ctx.refinement
-    infos = _decide(ctx, sol, batch, preps, scores, range(len(preps)), schedule)
+    infos, chosen = _decide(ctx, sol, batch, preps, scores, range(len(preps)), schedule)
     lost = [i for i, info in enumerate(infos) if info["handedness_choice"] < 0]
     searched = np.zeros(len(preps), bool)
     if lost:  # no candidate keeps the orientation: the orientation search's alternatives, then again
-        marks = np.full(len(preps), np.inf)  # the others are not searched
-        marks[lost] = -1.0  # under any orientation_min: searched
-        searched, _, _ = orientation_search(ctx, sol, batch, preps, marks)
-        again = _decide(ctx, sol, batch, preps, scores, lost, schedule)
-        for i, info in zip(lost, again):
+        searched, _, _ = orientation_search(ctx, sol, batch, preps, scores, rows=lost)
+        again, chosen_again = _decide(ctx, sol, batch, preps, scores, lost, schedule)
+        for i, info, c in zip(lost, again, chosen_again):
             infos[i] = {**info, "handedness_first_orientations": infos[i]["handedness_orientations"]}
+            chosen[i] = c
     for i, info in enumerate(infos):
         info["orientation_searched"] = bool(searched[i])
-    return infos
+    return infos, chosen
 
 
 def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray, rows,
-            schedule: tuple) -> list[dict]:
+            schedule: tuple) -> tuple[list[dict], list[RefinedCandidate]]:
     s, modes = ctx.settings, ctx.modes
     rows = list(rows)
     n = len(modes)
@@ -103,7 +104,7 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
     if n and rows:
         sub = Solution(sol.v1[rows], sol.v2[rows], sol.conf[rows], sol.r1, sol.r2)
         alt = mode_images(ctx, sub, batch.take(torch.tensor(rows)), modes)
-    infos = []
+    infos, chosen = [], []
     for r, i in enumerate(rows):
         prep = preps[i]
         cands = [(sol.v1[i].clone(), sol.v2[i].clone(), sol.conf[i].clone())]
@@ -116,13 +117,14 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
         if j > 0:
             sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
         scores[i] = ori[max(j, 0)]
+        chosen.append(refined[max(j, 0)])
         infos.append({"handedness_candidates": len(cands), "handedness_choice": int(j),
                       "handedness_switched": bool(j > 0),
                       "handedness_markers_orientations": [round(solution_orientation(prep, ctx.template, c[1]), 4)
                                                           for c in cands],
                       "handedness_orientations": [round(o, 4) for o in ori],
                       "handedness_residuals": [round(x, 5) for x in residual]})
-    return infos
+    return infos, chosen
 
 
 def pick_isometric(orientation: list, residual: list, mirrored: float) -> int:

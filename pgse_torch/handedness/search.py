@@ -23,16 +23,18 @@ from .settings import HandednessSettings
 __all__ = ["orientation_search", "pick_oriented", "anchor_picks", "anchored_starts", "held_state_mask"]
 
 
-def orientation_search(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray):
-    """Search alternatives for every mesh scoring under ``orientation_min`` and keep the chosen one
-    (in place in ``sol`` and ``scores``). Returns ``(searched (B,) bool, flipped (B,) bool,
-    anchored)``: ``anchored`` maps a searched mesh to its anchored starts ``(v1, v2, conf)``, each
-    ``(1, starts, K)``, which the turn search reuses (the same problems)."""
+def orientation_search(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray,
+                       rows: list[int] | None = None):
+    """Search alternatives for every mesh scoring under ``orientation_min`` (or for the meshes
+    ``rows``, whatever their scores) and keep the chosen one (in place in ``sol`` and ``scores``).
+    Returns ``(searched (B,) bool, flipped (B,) bool, anchored)``: ``anchored`` maps a searched mesh
+    to its anchored starts ``(v1, v2, conf)``, each ``(1, starts, K)``, which the turn search
+    reuses (the same problems)."""
     B, s = len(batch), ctx.settings
     searched, flipped = np.zeros(B, bool), np.zeros(B, bool)
     anchored: dict = {}
-    redo = [i for i in range(B) if scores[i] < s.orientation_min]
-    if s.mode not in ("modes", "search", "symmetry") or not redo:
+    redo = [i for i in range(B) if scores[i] < s.orientation_min] if rows is None else list(rows)
+    if s.mode not in ("isometry", "modes", "search", "symmetry") or not redo:
         return searched, flipped, anchored
     searched[redo] = True
     ri = torch.tensor(redo)
