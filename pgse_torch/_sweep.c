@@ -93,6 +93,23 @@ CLONES static void max_plus(const float *cav, float ak, float bk, const float *d
     }
 }
 
+/* Round 1 with every state valid: the plain loop nest. */
+CLONES static void max_plus_full(const float *cav, float ak, float bk, const float *dist, int64_t L, float *out) {
+    for (int64_t y = 0; y < L; y++) out[y] = NEG;
+    for (int64_t x = 0; x < L; x++) {
+        const float cx = cav[x];
+        const float *dr = dist + x * L;
+        for (int64_t y = 0; y < L; y++) {
+            float d = dr[y];
+            float t = d * ak;
+            t = t + bk;
+            t = t * d;
+            t = t + cx;
+            out[y] = t > out[y] ? t : out[y];
+        }
+    }
+}
+
 CLONES static void max_plus_gather(const float *cav, float ak, float bk, const float *dist, int64_t nx,
                                    const int64_t *rows, const int64_t *cols, int64_t L, const int64_t *xs, int64_t n,
                                    int64_t y0, int64_t y1, float *out) {
@@ -140,13 +157,21 @@ static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *o
         const int64_t jj = r / K, l = r % K;
         if (l == k) continue; /* no self-message: its update is exactly zero */
         const int64_t bi = j->act[jj];
-        const int64_t *xs = j->xs + (jj * K + k) * L, n = j->nxs[jj * K + k];
-        const int64_t y0 = j->y0[jj * K + l], y1 = j->y1[jj * K + l];
         const float *bel_k = j->beliefs + (bi * K + k) * L;
         const float *msg_lk = j->messages + ((bi * K + l) * K + k) * L;
-        for (int64_t i = 0; i < n; i++) cav[xs[i]] = bel_k[xs[i]] - msg_lk[xs[i]]; /* only valid x are read */
         const float ak = j->a[(bi * K + k) * K + l], bk = j->b[(bi * K + k) * K + l];
-        if (j->blocks) {
+        const int64_t *xs = NULL;
+        int64_t n = L, y0 = 0, y1 = L;
+        if (j->xs) {
+            xs = j->xs + (jj * K + k) * L; n = j->nxs[jj * K + k];
+            y0 = j->y0[jj * K + l]; y1 = j->y1[jj * K + l];
+            for (int64_t i = 0; i < n; i++) cav[xs[i]] = bel_k[xs[i]] - msg_lk[xs[i]]; /* only valid x are read */
+        } else {
+            for (int64_t x = 0; x < L; x++) cav[x] = bel_k[x] - msg_lk[x];
+        }
+        if (!xs) /* round 1, every state valid */
+            max_plus_full(cav, ak, bk, j->dist, L, out);
+        else if (j->blocks) {
             /* compact blocks, each unordered pair once (k < l: rows k's valid states, columns
              * l's) in blocks and its transpose in tblocks: the sender's rows either way */
             const int64_t lo = k < l ? k : l, hi = k < l ? l : k;
@@ -208,14 +233,16 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
                           int64_t A, int64_t K, int64_t L, float *res, int nthreads) {
     const int64_t rows = A * K;
     float *row_res = (float *)calloc((size_t)rows, sizeof(float));
-    int64_t *xs = (int64_t *)malloc((size_t)rows * (size_t)L * sizeof(int64_t));
-    int64_t *ranges = (int64_t *)malloc(3 * (size_t)rows * sizeof(int64_t));
-    if (!row_res || !xs || !ranges) {
+    /* the valid-state lists, wherever something is masked or read through domains / blocks */
+    const int lists = mask || domains;
+    int64_t *xs = lists ? (int64_t *)malloc((size_t)rows * (size_t)L * sizeof(int64_t)) : NULL;
+    int64_t *ranges = lists ? (int64_t *)malloc(3 * (size_t)rows * sizeof(int64_t)) : NULL;
+    if (!row_res || (lists && (!xs || !ranges))) {
         free(row_res); free(xs); free(ranges);
         return -1;
     }
-    int64_t *nxs = ranges, *y0 = ranges + rows, *y1 = ranges + 2 * rows;
-    for (int64_t jj = 0; jj < A; jj++)
+    int64_t *nxs = ranges, *y0 = lists ? ranges + rows : NULL, *y1 = lists ? ranges + 2 * rows : NULL;
+    for (int64_t jj = 0; lists && jj < A; jj++)
         for (int64_t k = 0; k < K; k++) {
             const int64_t r = jj * K + k;
             const uint8_t *valid = mask ? mask + (act[jj] * K + k) * L : NULL;

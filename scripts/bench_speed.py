@@ -5,7 +5,8 @@ fused-kernel ceiling, the demo in a fresh process, and the pyFM peer on the same
 
 Run by hand on a quiet machine (never a test): it records wall times.
 
-* Per pair (template cached, data simplified to 3,000 vertices, default settings): each code
+* Per pair (template cached, data simplified to 3,000 vertices, default settings; ``--repeats``
+  runs of each version, interleaved, median per pair): each code
   version runs in its own fresh process, as a user's labelling script would: load the cached
   template, then prepare and match every pair once (whatever that process pays for its first
   call, compilation included, is in its figures). The baseline runs from a temporary git
@@ -149,6 +150,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_speed.json"))
     ap.add_argument("--no-pyfm", action="store_true")
+    ap.add_argument("--repeats", type=int, default=2, help="interleaved runs of each version's default (median)")
     args = ap.parse_args(argv)
     pairs = pair_files()
     if not pairs:
@@ -170,14 +172,23 @@ def main(argv=None) -> int:
 
             for m, _, _ in pairs:  # with the template's modes (searched once, stored in the cache)
                 PGSEMatcher.from_mesh(load_mesh(m), cache_dir=args.cache_dir, orientation="modes")
+        # the default of every version, interleaved (A B A B ...): this shared machine's speed
+        # drifts over minutes, so each version's figure is the median over its repeats
+        runs: dict = {label: [] for label, _ in versions}
+        for rep in range(args.repeats if pairs else 0):
+            for label, root in versions:
+                got = run_worker(root, pairs, args.cache_dir, {}, dict(os.environ, PYTHONPATH=str(root)))
+                runs[label].append(got)
+                for r in got:
+                    print(f"{label} (run {rep + 1}): {Path(r['data']).stem} -> {Path(r['model']).stem}: match "
+                          f"{r['match_s']:.1f} s (template load {r['template_load_s']:.1f} s)", flush=True)
         for label, root in versions:
             env = dict(os.environ, PYTHONPATH=str(root))
             entry = {"root": str(root)}
             if pairs:
-                entry["default"] = run_worker(root, pairs, args.cache_dir, {}, env)
-                for r in entry["default"]:
-                    print(f"{label}: {Path(r['data']).stem} -> {Path(r['model']).stem}: match {r['match_s']:.1f} s "
-                          f"(template load {r['template_load_s']:.1f} s)", flush=True)
+                entry["default_runs"] = runs[label]
+                entry["default"] = [dict(r, match_s=statistics.median(x[j]["match_s"] for x in runs[label]))
+                                    for j, r in enumerate(runs[label][0])]
                 if label == "current":
                     entry["modes"] = run_worker(root, pairs, args.cache_dir, {"orientation": "modes"}, env)
                     for r in entry["modes"]:
