@@ -35,8 +35,8 @@ from . import handedness
 from .dense import labels_confidence, solution_labels
 from .errors import PGSEError
 from .handedness import Context, HandednessSettings
-from .handedness.polish import polish_mesh
 from .handedness.modes import MODES_VERSION, find_modes, no_modes, symmetry_of
+from .handedness.polish import polish_mesh
 from .markers import DataPrep, prepare_data
 from .mesh import Mesh, as_mesh
 from .potentials import CRFBatch, UnaryTerms

@@ -45,6 +45,7 @@ def main(argv=None):
     ap.add_argument("--data-vertices", type=int, default=None, help="simplify data meshes to this many vertices (default: --vertices)")
     ap.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's turn search (default on, as in the matcher)")
+    ap.add_argument("--orientation", default="search", help="the handedness design (MatcherSettings.orientation)")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_labelling.json"))
     args = ap.parse_args(argv)
@@ -69,7 +70,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     matcher = PGSEMatcher.from_mesh(template, cache_dir=args.cache_dir, model_target_vertices=args.vertices,
                                     target_vertices=args.data_vertices or args.vertices, geodesic_backend=args.geodesics,
-                                    turn_search=args.turn_search)
+                                    turn_search=args.turn_search, orientation=args.orientation)
     t_template = time.perf_counter() - t0
     record = {"machine": machine(), "input": source, "meshes": args.meshes, "template_vertices": matcher.num_model_vertices,
               "data_working_vertices": args.data_vertices or args.vertices, "geodesics": args.geodesics,

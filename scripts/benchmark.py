@@ -29,8 +29,8 @@ from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.baselines import GMDSMatcher
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.mesh import face_areas
-from pgse_torch.result import dense_on_original
 from pgse_torch.metrics import feature_point_errors, summarize, voronoi_error
+from pgse_torch.result import dense_on_original
 
 ROOT = Path(__file__).resolve().parents[1]
 

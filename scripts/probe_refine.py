@@ -24,10 +24,10 @@ from benchmarks import SHARED, corrs, machine, protocol_pairs, truth_markers
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.dense import solution_labels
 from pgse_torch.descriptors import unit_area_spectrum
-from pgse_torch.refine import zoomout
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.mesh import face_areas
 from pgse_torch.metrics import geodesic_errors
+from pgse_torch.refine import zoomout
 
 ROOT = Path(__file__).resolve().parents[1]
 

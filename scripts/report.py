@@ -1,7 +1,11 @@
 """Write BENCHMARKS.md from the results JSON files of scripts/benchmark.py (and bench_matcher.py).
 
-    python scripts/report.py results/e2_tosca.json results/e2_scape.json --out BENCHMARKS.md
-    python scripts/report.py results/e2_scape.json+results/e2_scape_offset1.json --out BENCHMARKS.md  # pooled
+    P=results/protocol_6618f85   # one run_protocol.sh run (BENCHMARKS.md as it is now):
+    python scripts/report.py $P/e2_tosca.json $P/e2_scape.json $P/e4.json $P/e3.json+$P/e3_b.json $P/e5.json \
+        $P/e6.json $P/e7.json $P/e1.json+$P/e1_b.json --flags --out BENCHMARKS.md
+
+``a+b`` pools the halves of one experiment (a pair in both is an error; ``a~b``: b's row replaces
+a's). The paragraph under the title of BENCHMARKS.md (which run, which commit) is written by hand.
 
 Every figure in the output comes from the named JSON files.
 """
@@ -431,16 +435,19 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
     base = next((k for k in d if k.startswith("baseline ")), None)
     out = ["## Cost", "", f"From `{_rel(bench)}` (`python scripts/bench_speed.py{' --baseline ' + base.split()[1] if base else ''}`, "
            f"commit {m['commit']}, {m['cores']} cores, torch {m['torch']}, {d['when']}): each code version in a fresh process, "
-           "template cached, data simplified to 3,000 vertices, default settings, each pair matched once."
+           "template cached, data simplified to 3,000 vertices, default settings, "
+           + (f"each version's default run {len(d['current']['default_runs'])} times, interleaved with the other's "
+              "(the match column: the median per pair; the stage columns: the first run)."
+              if "default_runs" in d["current"] else "each pair matched once.")
            + (f" Same labels as the baseline: {sum(d['same_labels_as_baseline'])} of {len(d['same_labels_as_baseline'])} pairs."
               if "same_labels_as_baseline" in d else ""), "",
-           "| pair | match | clean + simplify | data geodesics | WKS | LBP (rounds + polish) | handedness | dense |"
+           "| pair | match | clean + simplify | data geodesics | WKS | LBP (rounds + polish) | handedness | dense | refinement |"
            + (" baseline match |" if base else "") + (" pyFM |" if d.get("pyfm") else ""),
-           "| --- | --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if base else "") + (" --- |" if d.get("pyfm") else "")]
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if base else "") + (" --- |" if d.get("pyfm") else "")]
     for i, r in enumerate(d["current"].get("default", [])):
         t = r["timings"]
         row = (f"| {d['pairs'][i]} | {r['match_s']:.1f} s | {t['prepare']:.1f} s | {t['geodesics']:.1f} s | {t.get('descriptor', 0):.2f} s "
-               f"| {t['lbp']:.2f} s | {t['orientation']:.2f} s | {t['dense']:.2f} s |")
+               f"| {t['lbp']:.2f} s | {t['orientation']:.2f} s | {t['dense']:.2f} s | {t.get('refine', 0):.2f} s |")
         if base:
             row += f" {d[base]['default'][i]['match_s']:.1f} s |"
         if d.get("pyfm"):
