@@ -70,6 +70,14 @@ typedef struct {
 #define CLONES
 #endif
 
+/* One max-plus term, in the eager kernel's operation order: ((d * a) + b) * d + cavity. */
+static inline float pair_term(float d, float ak, float bk, float cx) {
+    float t = d * ak;
+    t = t + bk;
+    t = t * d;
+    return t + cx;
+}
+
 /* out[y] = max over the sender's valid states x (xs[0..n)) of ((a D[x, y]) + b) D[x, y] + cav[x],
  * for y in [y0, y1); NEG elsewhere. Skipping the sender's invalid states changes no bit: their
  * cavity is NEG (a masked state's unary is NEG and its incoming messages 0), so they never win a
@@ -83,11 +91,7 @@ CLONES static void max_plus(const float *cav, float ak, float bk, const float *d
         const float cx = cav[x];
         const float *dr = dist + x * L;
         for (int64_t y = y0; y < y1; y++) {
-            float d = dr[y];
-            float t = d * ak;
-            t = t + bk;
-            t = t * d;
-            t = t + cx;
+            const float t = pair_term(dr[y], ak, bk, cx);
             out[y] = t > out[y] ? t : out[y];
         }
     }
@@ -100,11 +104,7 @@ CLONES static void max_plus_full(const float *cav, float ak, float bk, const flo
         const float cx = cav[x];
         const float *dr = dist + x * L;
         for (int64_t y = 0; y < L; y++) {
-            float d = dr[y];
-            float t = d * ak;
-            t = t + bk;
-            t = t * d;
-            t = t + cx;
+            const float t = pair_term(dr[y], ak, bk, cx);
             out[y] = t > out[y] ? t : out[y];
         }
     }
@@ -119,11 +119,7 @@ CLONES static void max_plus_gather(const float *cav, float ak, float bk, const f
         const float cx = cav[x];
         const float *dr = dist + rows[x] * nx;
         for (int64_t y = y0; y < y1; y++) {
-            float d = dr[cols[y]];
-            float t = d * ak;
-            t = t + bk;
-            t = t * d;
-            t = t + cx;
+            const float t = pair_term(dr[cols[y]], ak, bk, cx);
             out[y] = t > out[y] ? t : out[y];
         }
     }
@@ -139,11 +135,7 @@ CLONES static void max_plus_compact(const float *cav, float ak, float bk, const 
         const float cx = cav[xs[i]];
         const float *dr = blk + i * m;
         for (int64_t y = 0; y < m; y++) {
-            float d = dr[y];
-            float t = d * ak;
-            t = t + bk;
-            t = t * d;
-            t = t + cx;
+            const float t = pair_term(dr[y], ak, bk, cx);
             outc[y] = t > outc[y] ? t : outc[y];
         }
     }

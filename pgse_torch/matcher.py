@@ -353,9 +353,9 @@ class PGSEMatcher(nn.Module):
         scores, infos, decided = handedness.decide(ctx, sol, batch, preps)
         t2 = time.perf_counter()
         model_index = self.model_index.numpy()
-        # the decision's own refined map of the answer, where it made one with stage 5's schedule
-        same = tuple(self.config.zoomout) == tuple(ctx.refinement)
-        dense = [self.dense_map(p, sol.v2[i], scores[i], decided[i].labels if same and decided[i] is not None else None)
+        # the decision's own refined map of the answer, where it made one (ctx.refinement is stage 5's
+        # schedule whenever stage 5 refines)
+        dense = [self.dense_map(p, sol.v2[i], scores[i], decided[i].labels if decided[i] is not None else None)
                  if self.config.dense else ((None, None), {}, 0.0) for i, p in enumerate(preps)]
         t3 = time.perf_counter()
         B = len(preps)
