@@ -17,7 +17,7 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
 from .mesh import Mesh, PreparedMesh, prepare_mesh
-from .sampling import farthest_point_sampling
+from .sampling import farthest_point_sampling, farthest_point_samples
 
 __all__ = ["DataPrep", "prepare_data", "MAX_EXACT_DATA_VERTICES"]
 
@@ -63,9 +63,13 @@ class DataPrep:
 
 
 def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 3000, backend: str = "exact",
-                 seed: int = 0, descriptor: str = "wks", spectrum: bool = False) -> DataPrep:
+                 seed: int = 0, descriptor: str = "wks", spectrum: bool = False, workers: int = 1) -> DataPrep:
     """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics (and
-    the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it)."""
+    the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it).
+
+    ``workers`` > 1 (exact geodesics, Linux): the markers are sampled with partial fields (only
+    where they lower the nearest-marker distance), then their full fields computed by that many processes
+    (:mod:`pgse_torch.geodesics`); the same markers and fields as with one."""
     t0 = time.perf_counter()
     prepared = prepare_mesh(mesh, target_vertices)
     n = prepared.num_vertices
@@ -78,7 +82,12 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
         raise MeshError(mesh.name, f"mesh has {n} usable vertices, fewer than the {num_markers} markers requested")
     t1 = time.perf_counter()
     solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
-    markers, fields, start = farthest_point_sampling(solver.distances, n, num_markers, seed=seed)
+    if solver.parallel(workers) and num_markers > 2:
+        markers, first, start = farthest_point_samples(solver.distances, solver.lower_nearest, n, num_markers,
+                                                       seed=seed)
+        fields = np.concatenate([first[None], solver.from_sources(markers[1:], workers=workers)])
+    else:
+        markers, fields, start = farthest_point_sampling(solver.distances, n, num_markers, seed=seed)
     norm = max(float(fields.max()), float(start.max()))
     if not norm > 0:
         raise MeshError(mesh.name, "all geodesic distances are zero")

@@ -307,7 +307,8 @@ class PGSEMatcher(nn.Module):
         """Clean/simplify a data mesh, sample K markers and compute their geodesics (stage 1)."""
         c = self.config
         return prepare_data(as_mesh(data, name), c.num_markers, c.target_vertices, c.geodesic_backend, c.seed,
-                            c.descriptor, spectrum=bool(c.dense and c.zoomout) or c.orientation == "isometry")
+                            c.descriptor, spectrum=bool(c.dense and c.zoomout) or c.orientation == "isometry",
+                            workers=min(torch.get_num_threads(), os.cpu_count() or 1))
 
     # ------------------------------------------------------------------ inference
 

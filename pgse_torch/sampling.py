@@ -8,7 +8,7 @@ import numpy as np
 
 from .errors import ShapeError
 
-__all__ = ["farthest_point_sampling", "farthest_point_sampling_naive"]
+__all__ = ["farthest_point_sampling", "farthest_point_samples", "farthest_point_sampling_naive"]
 
 
 def farthest_point_sampling(distance_fn: Callable[[int], np.ndarray], num_vertices: int, k: int, seed: int | None = 0):
@@ -42,6 +42,30 @@ def farthest_point_sampling(distance_fn: Callable[[int], np.ndarray], num_vertic
         fields[i] = distance_fn(samples[i])
         np.minimum(nearest, fields[i], out=nearest)
     return samples, fields, start_field
+
+
+def farthest_point_samples(distance_fn: Callable[[int], np.ndarray], lower_fn: Callable[[int, np.ndarray], None],
+                           num_vertices: int, k: int, seed: int | None = 0):
+    """The samples of :func:`farthest_point_sampling` (the same ones, in the same order) without
+    the later samples' full fields: ``lower_fn(i, nearest)`` lowers the nearest-sample distances
+    ``nearest`` in place to the distances from vertex ``i`` where those are smaller
+    (:meth:`~pgse_torch.geodesics.GeodesicSolver.lower_nearest`, a fraction of a full field).
+
+    Returns ``samples (k,) int64``, ``first_field (N,)`` (distances from ``samples[0]``),
+    ``start_field (N,)``.
+    """
+    if not 1 <= k <= num_vertices:
+        raise ShapeError(f"cannot sample {k} points from a mesh of {num_vertices} vertices")
+    start = 0 if seed is None else int(np.random.default_rng(seed).integers(num_vertices))
+    start_field = distance_fn(start)
+    samples = np.empty(k, np.int64)
+    samples[0] = int(np.argmax(start_field))
+    first_field = distance_fn(samples[0])
+    nearest = first_field.copy()
+    for i in range(1, k):
+        samples[i] = int(np.argmax(nearest))
+        lower_fn(samples[i], nearest)
+    return samples, first_field, start_field
 
 
 def farthest_point_sampling_naive(dist: np.ndarray, k: int, first: int) -> np.ndarray:

@@ -1,10 +1,13 @@
+import os
+import signal
+
 import numpy as np
 import pytest
 import trimesh
 
 from pgse_torch import MeshError, PGSEError
 from pgse_torch.geodesics import GeodesicSolver
-from pgse_torch.sampling import farthest_point_sampling, farthest_point_sampling_naive
+from pgse_torch.sampling import farthest_point_sampling, farthest_point_sampling_naive, farthest_point_samples
 
 
 def grid(n=9):
@@ -81,3 +84,56 @@ def test_fps_matches_naive_and_is_seeded():
     assert np.array_equal(samples, again)
     with pytest.raises(ValueError, match="cannot sample 61"):
         farthest_point_sampling(lambda i: dist[i], 60, 61)
+
+
+def _bumpy_sphere():
+    """A curved surface whose geodesics are not Euclidean, so partial fields are really partial."""
+    s = trimesh.creation.icosphere(3)
+    v = np.asarray(s.vertices) * (1.0 + 0.3 * np.sin(3 * np.asarray(s.vertices)[:, :1]))
+    return v, np.asarray(s.faces)
+
+
+@pytest.mark.parametrize("backend", ["exact", "dijkstra"])
+def test_partial_fields_give_the_same_samples(backend):
+    v, f = _bumpy_sphere()
+    solver = GeodesicSolver(v, f, backend)
+    samples, fields, start = farthest_point_sampling(solver.distances, len(v), 40, seed=5)
+    fast, first, start2 = farthest_point_samples(solver.distances, solver.lower_nearest, len(v), 40, seed=5)
+    assert np.array_equal(samples, fast)
+    assert np.array_equal(first, fields[0]) and np.array_equal(start, start2)
+    nearest = fields[:20].min(axis=0)
+    lowered = fields[:19].min(axis=0)
+    solver.lower_nearest(samples[19], lowered)
+    assert np.array_equal(lowered, nearest)  # bit for bit, not just close
+
+
+@pytest.mark.skipif(not GeodesicSolver(*grid(3)).parallel(2), reason="forked geodesic workers need Linux")
+def test_forked_fields_equal_serial_and_report_failures(monkeypatch):
+    v, f = _bumpy_sphere()
+    solver = GeodesicSolver(v, f, name="bumpy")
+    sources = np.arange(0, len(v), 37)
+    assert np.array_equal(solver.from_sources(sources, workers=3), solver.from_sources(sources))
+    with pytest.raises(PGSEError, match=f"bumpy: geodesic source {len(v) + 5} out of range"):
+        solver.from_sources([0, 1, len(v) + 5], workers=2)  # raised in the child, reported by the parent
+    parent = os.getpid()
+    serial = solver.from_sources
+
+    def dies_in_child(src, **kw):
+        if os.getpid() != parent:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return serial(src, **kw)
+
+    monkeypatch.setattr(solver, "from_sources", dies_in_child)
+    with pytest.raises(PGSEError, match="bumpy: a geodesic worker process died \\(signal 9\\)"):
+        GeodesicSolver._from_sources_forked(solver, sources, 2)
+
+
+def test_prepare_data_with_workers_changes_nothing():
+    from pgse_torch.markers import prepare_data
+    from pgse_torch.mesh import Mesh
+
+    v, f = _bumpy_sphere()
+    one = prepare_data(Mesh(v, f, "bumpy"), 30, None, descriptor="none", workers=1)
+    two = prepare_data(Mesh(v, f, "bumpy"), 30, None, descriptor="none", workers=2)
+    assert np.array_equal(one.markers, two.markers) and np.array_equal(one.fields, two.fields)
+    assert np.array_equal(one.dz, two.dz) and np.array_equal(one.gz, two.gz)
