@@ -17,7 +17,7 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
 from .mesh import Mesh, PreparedMesh, prepare_mesh
-from .sampling import farthest_point_sampling, farthest_point_samples
+from .sampling import farthest_point_samples, farthest_point_sampling
 
 __all__ = ["DataPrep", "prepare_data", "MAX_EXACT_DATA_VERTICES"]
 

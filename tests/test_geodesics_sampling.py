@@ -7,7 +7,7 @@ import trimesh
 
 from pgse_torch import MeshError, PGSEError
 from pgse_torch.geodesics import GeodesicSolver
-from pgse_torch.sampling import farthest_point_sampling, farthest_point_sampling_naive, farthest_point_samples
+from pgse_torch.sampling import farthest_point_samples, farthest_point_sampling, farthest_point_sampling_naive
 
 
 def grid(n=9):
