@@ -5,11 +5,17 @@
  * message is normalised to a maximum of 0 and damped. Compiled without floating-point
  * contraction (no fused multiply-add) so results are bit-identical to torch.
  *
+ * Round 1 (all markers share one L x L distance matrix) prunes exactly: a sender state x whose
+ * term cannot reach the message's value at any receiver state of a group is skipped for that
+ * group (see max_plus_pruned). The max is exact and order-free, so the message is the same to
+ * the bit.
+ *
  * It is built as a Python extension module only so that setuptools compiles it; the
  * module is empty and the function is called through ctypes (which releases the GIL).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <pthread.h>
 #include <sched.h>
 #include <stdint.h>
@@ -54,6 +60,7 @@ typedef struct {
     /* per (active mesh, marker), from the mask: its valid states xs (n of them) and the range
      * [y0, y1) that holds them; work on the other states is skipped (see pgse_sequential_sweep) */
     const int64_t *xs, *nxs, *y0, *y1;
+    const struct prune *prune; /* round 1's state groups and bounds, or NULL */
     float keep, take;
     int damped;
     const int64_t *act;
@@ -143,7 +150,180 @@ CLONES static void max_plus_compact(const float *cav, float ak, float bk, const 
     for (int64_t y = 0; y < m; y++) out[ys[y]] = outc[y];
 }
 
-static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *outc) {
+/* Exact pruning of round 1's max-plus (state groups and distance bounds, built once per sweep
+ * call from the shared L x L distances).
+ *
+ * The states are split into G = 8 groups of nearby states (farthest-point centres on the
+ * distances, each state to its nearest centre) and renumbered group by group (perm). For a
+ * receiver group g and a sender state x, every distance D[x, y], y in g, lies in [lo, hi] (the
+ * group's nearest and farthest from x), so the term (a D + b) D + cav[x] is at most cav[x] plus
+ * the quadratic's maximum on [lo, hi] (at its vertex -b / (2a), clamped: the CRF's a is
+ * negative). The sender state with the largest bound gives every y in g a lower bound LB on the
+ * message's value there; a state whose bound stays under LB - margin can win no max in g and is
+ * skipped. The margin (1e-5 of the magnitudes involved, far above the float32 rounding of four
+ * operations) keeps the skipped terms strictly under the max, so the message is bit-identical.
+ * The bounds of one sender state on the 8 groups are one vector (GCC vector extensions). */
+#define PRUNE_G 8
+typedef float v8f __attribute__((vector_size(32)));
+typedef int32_t v8i __attribute__((vector_size(32)));
+
+static inline v8f vsel(v8i m, v8f a, v8f b) { return (v8f)((m & (v8i)a) | (~m & (v8i)b)); } /* m ? a : b */
+static inline v8f vsplat(float x) { return (v8f){x, x, x, x, x, x, x, x}; }
+
+struct prune {
+    int64_t *perm;   /* (L) original state of renumbered state i */
+    int64_t start[PRUNE_G + 1]; /* first renumbered state of each group */
+    float *dp;       /* (L, L) dp[i * L + j] = dist[perm[i] * L + perm[j]] */
+    v8f *lo, *hi;    /* (L) over the groups: min / max of dp[i * L + j] over j in the group */
+    double dmax;     /* the largest distance */
+};
+
+static void prune_free(struct prune *p) {
+    if (!p) return;
+    free(p->perm); free(p->dp); free(p->lo); free(p->hi);
+    free(p);
+}
+
+/* Groups and bounds for the L x L distances (L >= PRUNE_G); NULL if memory is short (the sweep
+ * then runs the plain loops). */
+static struct prune *prune_build(const float *dist, int64_t L) {
+    const int64_t G = PRUNE_G;
+    struct prune *p = (struct prune *)calloc(1, sizeof(struct prune));
+    int64_t *centre = (int64_t *)malloc((size_t)G * sizeof(int64_t));
+    int64_t *group = (int64_t *)malloc((size_t)L * sizeof(int64_t));
+    float *dmin = (float *)malloc((size_t)L * sizeof(float));
+    if (p) {
+        p->perm = (int64_t *)malloc((size_t)L * sizeof(int64_t));
+        p->dp = (float *)malloc((size_t)L * (size_t)L * sizeof(float));
+        p->lo = (v8f *)aligned_alloc(32, (size_t)L * sizeof(v8f));
+        p->hi = (v8f *)aligned_alloc(32, (size_t)L * sizeof(v8f));
+    }
+    if (!p || !centre || !group || !dmin || !p->perm || !p->dp || !p->lo || !p->hi) {
+        prune_free(p); free(centre); free(group); free(dmin);
+        return NULL;
+    }
+    centre[0] = 0;
+    for (int64_t y = 0; y < L; y++) dmin[y] = dist[y];
+    for (int64_t c = 1; c < G; c++) {
+        int64_t far = 0;
+        for (int64_t y = 1; y < L; y++)
+            if (dmin[y] > dmin[far]) far = y;
+        centre[c] = far;
+        for (int64_t y = 0; y < L; y++)
+            if (dist[far * L + y] < dmin[y]) dmin[y] = dist[far * L + y];
+    }
+    for (int64_t y = 0; y < L; y++) {
+        int64_t best = 0;
+        for (int64_t c = 1; c < G; c++)
+            if (dist[centre[c] * L + y] < dist[centre[best] * L + y]) best = c;
+        group[y] = best;
+    }
+    int64_t n = 0;
+    for (int64_t g = 0; g < G; g++) {
+        p->start[g] = n;
+        for (int64_t y = 0; y < L; y++)
+            if (group[y] == g) p->perm[n++] = y;
+    }
+    p->start[G] = L;
+    p->dmax = 0.0;
+    for (int64_t i = 0; i < L; i++)
+        for (int64_t j = 0; j < L; j++) {
+            const float d = dist[p->perm[i] * L + p->perm[j]];
+            p->dp[i * L + j] = d;
+            if (d > p->dmax) p->dmax = d;
+        }
+    for (int64_t i = 0; i < L; i++)
+        for (int64_t g = 0; g < G; g++) {
+            float mn = INFINITY, mx = -INFINITY; /* an empty group (repeated distances): never read */
+            for (int64_t j = p->start[g]; j < p->start[g + 1]; j++) {
+                const float d = p->dp[i * L + j];
+                if (d < mn) mn = d;
+                if (d > mx) mx = d;
+            }
+            p->lo[i][g] = mn;
+            p->hi[i][g] = mx;
+        }
+    free(centre); free(group); free(dmin);
+    return p;
+}
+
+/* max_plus / max_plus_full with exact pruning (see struct prune) for a concave pair term
+ * (a < 0): out[y] for every y (the caller reads the receiver's valid range only). ``valid``: the
+ * sender's valid states (NULL: all). Work buffers cp, op (L floats) and ub (L vectors). Returns
+ * 0, or -1 (nothing written: the caller runs the plain loops) for a >= 0 or no valid state. */
+CLONES static int max_plus_pruned(const struct prune *p, const float *cav, const uint8_t *valid, float ak, float bk,
+                                  int64_t L, float *out, float *cp, float *op, v8f *ub) {
+    if (!(ak < 0.0f)) return -1;
+    float mag = 0.0f;
+    int any = 0;
+    for (int64_t i = 0; i < L; i++) {
+        const int64_t x = p->perm[i];
+        if (valid && !valid[x]) {
+            cp[i] = -INFINITY;
+            continue;
+        }
+        const float c = cav[x];
+        cp[i] = c;
+        const float ac = c < 0 ? -c : c;
+        mag = ac > mag ? ac : mag;
+        any = 1;
+    }
+    if (!any) return -1;
+    const double dm = p->dmax;
+    const float margin = (float)(1e-5 * ((double)mag + fabs((double)ak) * dm * dm + fabs((double)bk) * dm) + 1e-30);
+    const v8f top = vsplat(-bk / (2.0f * ak)), av = vsplat(ak), bv = vsplat(bk);
+    v8f best = vsplat(-INFINITY);
+    v8i seed = {0, 0, 0, 0, 0, 0, 0, 0};
+    v8f bmax[PRUNE_G]; /* per block of sender states (a group h), the largest bound on each group g */
+    float *u = (float *)ub;
+    for (int64_t h = 0; h < PRUNE_G; h++) {
+        v8f hm = vsplat(-INFINITY);
+        for (int64_t i = p->start[h]; i < p->start[h + 1]; i++) { /* state i's bounds on the 8 groups */
+            v8f d = vsel(top < p->lo[i], p->lo[i], top);
+            d = vsel(d > p->hi[i], p->hi[i], d);
+            const v8f v = (av * d + bv) * d + vsplat(cp[i]);
+            ub[i] = v;
+            const v8i better = v > best;
+            best = vsel(better, v, best);
+            const v8i iv = {(int32_t)i, (int32_t)i, (int32_t)i, (int32_t)i, (int32_t)i, (int32_t)i, (int32_t)i, (int32_t)i};
+            seed = (better & iv) | (~better & seed);
+            hm = vsel(v > hm, v, hm);
+        }
+        bmax[h] = hm;
+    }
+    float thr[PRUNE_G];
+    for (int64_t g = 0; g < PRUNE_G; g++) { /* the best state's terms: the lower bound of group g */
+        const int64_t j0 = p->start[g], j1 = p->start[g + 1];
+        const float cs = cp[seed[g]];
+        const float *dr = p->dp + seed[g] * L;
+        float lb = INFINITY;
+        for (int64_t j = j0; j < j1; j++) {
+            const float t = pair_term(dr[j], ak, bk, cs);
+            op[j] = t;
+            lb = t < lb ? t : lb;
+        }
+        thr[g] = lb - margin;
+    }
+    for (int64_t h = 0; h < PRUNE_G; h++)
+        for (int64_t g = 0; g < PRUNE_G; g++) {
+            if (!(bmax[h][g] >= thr[g])) continue; /* no state of block h reaches group g */
+            const int64_t j0 = p->start[g], j1 = p->start[g + 1];
+            const float tg = thr[g];
+            for (int64_t i = p->start[h]; i < p->start[h + 1]; i++) {
+                if (!(u[i * PRUNE_G + g] >= tg) || i == seed[g]) continue;
+                const float cx = cp[i];
+                const float *di = p->dp + i * L;
+                for (int64_t j = j0; j < j1; j++) {
+                    const float t = pair_term(di[j], ak, bk, cx);
+                    op[j] = t > op[j] ? t : op[j];
+                }
+            }
+        }
+    for (int64_t j = 0; j < L; j++) out[p->perm[j]] = op[j];
+    return 0;
+}
+
+static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *outc, float *cp, float *op, v8f *ub) {
     const int64_t K = j->K, L = j->L;
     for (int64_t r = j->r0; r < j->r1; r++) {
         const int64_t jj = r / K, l = r % K;
@@ -161,7 +341,10 @@ static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *o
         } else {
             for (int64_t x = 0; x < L; x++) cav[x] = bel_k[x] - msg_lk[x];
         }
-        if (!xs) /* round 1, every state valid */
+        if (j->prune && max_plus_pruned(j->prune, cav, j->mask ? j->mask + (bi * K + k) * L : NULL, ak, bk, L, out,
+                                        cp, op, ub) == 0)
+            ; /* round 1, pruned */
+        else if (!xs) /* round 1, every state valid */
             max_plus_full(cav, ak, bk, j->dist, L, out);
         else if (j->blocks) {
             /* compact blocks, each unordered pair once (k < l: rows k's valid states, columns
@@ -209,12 +392,14 @@ static void *run_job(void *arg) {
     const int parties = __atomic_load_n(&j->barrier->parties, __ATOMIC_ACQUIRE);
     j->r0 = rows * j->index / parties;
     j->r1 = rows * (j->index + 1) / parties;
-    float *buf = (float *)malloc(3 * (size_t)j->L * sizeof(float));
+    const int64_t L = j->L;
+    float *buf = (float *)malloc(5 * (size_t)L * sizeof(float));
+    v8f *ub = (v8f *)aligned_alloc(32, (size_t)L * sizeof(v8f));
     for (int64_t k = 0; k < j->K; k++) {
-        if (buf) rows_of_sender(j, k, buf, buf + j->L, buf + 2 * j->L);
+        if (buf && ub) rows_of_sender(j, k, buf, buf + L, buf + 2 * L, buf + 3 * L, buf + 4 * L, ub);
         barrier_wait(j->barrier);
     }
-    free(buf);
+    free(buf); free(ub);
     return NULL;
 }
 
@@ -251,12 +436,14 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
             }
             nxs[r] = n; y0[r] = lo; y1[r] = hi;
         }
+    /* round 1 (one shared distance matrix) prunes; small problems are not worth the bounds */
+    struct prune *prune = (!domains && !blocks && L >= 3 * PRUNE_G) ? prune_build(dist, L) : NULL;
     if (nthreads < 1) nthreads = 1;
     if (nthreads > rows) nthreads = (int)rows;
     job_t *jobs = (job_t *)calloc((size_t)nthreads, sizeof(job_t));
     pthread_t *threads = (pthread_t *)calloc((size_t)nthreads, sizeof(pthread_t));
     if (!jobs || !threads) {
-        free(row_res); free(xs); free(ranges); free(jobs); free(threads);
+        free(row_res); free(xs); free(ranges); free(jobs); free(threads); prune_free(prune);
         return -1;
     }
     barrier_t barrier;
@@ -266,7 +453,7 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
     for (int t = 0; t < nthreads; t++) {
         job_t *j = &jobs[t];
         j->messages = messages; j->beliefs = beliefs; j->a = a; j->b = b; j->dist = dist; j->blocks = blocks; j->tblocks = tblocks; j->offsets = offsets;
-        j->domains = domains; j->nx = nx; j->mask = mask;
+        j->domains = domains; j->nx = nx; j->mask = mask; j->prune = prune;
         j->xs = xs; j->nxs = nxs; j->y0 = y0; j->y1 = y1;
         j->keep = (float)damping; j->take = (float)(1.0 - damping); j->damped = damping > 0;
         j->act = act; j->A = A; j->K = K; j->L = L; j->row_res = row_res;
@@ -286,7 +473,7 @@ int pgse_sequential_sweep(float *messages, float *beliefs, const float *a, const
             if (row_res[jj * K + l] > m) m = row_res[jj * K + l];
         res[jj] = m;
     }
-    free(row_res); free(xs); free(ranges); free(jobs); free(threads);
+    free(row_res); free(xs); free(ranges); free(jobs); free(threads); prune_free(prune);
     return 0;
 }
 

@@ -20,6 +20,14 @@ search's restarts keep each marker in an annulus of a few samples. Round 2 reads
 distance blocks (each marker pair's valid states only, both directions, gathered once per
 problem: :func:`gather_blocks`).
 
+Round 1 (every marker on the same L states, one shared L x L distance matrix) prunes exactly:
+the states are split into 8 groups of nearby states, each sender state's term on a group is
+bounded from above (its cavity plus the Gaussian pair term's maximum over the distances to the
+group's states), the best-bounded state's terms bound the message from below, and the states
+that cannot reach it (by a margin far above float32 rounding) are skipped. Once the beliefs
+have peaked (two or three sweeps), 2-5% of the terms are computed; the max is exact, so the
+messages are the same bits (``tests/test_lbp.py``, on CRF potentials, masked and unmasked).
+
 The C file is compiled by ``pip install`` (setuptools, as the extension module
 ``pgse_torch._sweep_native``; the module itself is empty and the function is called
 through ctypes, which releases the GIL). Where it could not be built,

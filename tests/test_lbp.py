@@ -245,6 +245,49 @@ def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, bu
     assert int(ref.iterations.min()) > 1  # several sweeps really ran
 
 
+@pytest.mark.parametrize("masked", [False, True])
+def test_native_round1_pruning_is_bit_identical_on_crf_potentials(masked):
+    """Round 1 as the matcher builds it (geodesic-like distances on a sphere, the CRF's sharp
+    Gaussian pair terms from marker distances, some pairs without a term), where the native
+    sweep skips most sender states by its bounds: the same bits as eager, sweep after sweep."""
+    import pgse_torch._sweep as native
+    from pgse_torch.potentials import pairwise_coefficients
+
+    if not native.AVAILABLE:
+        pytest.skip("the native LBP sweep was not built")
+    g = torch.Generator().manual_seed(7)
+    B, K, L = 2, 24, 150
+
+    def sphere(n):
+        p = torch.randn(n, 3, generator=g)
+        return p / p.norm(dim=1, keepdim=True)
+
+    def geodesic(p, q):
+        return torch.arccos(torch.clamp(p @ q.T, -1, 1)) / torch.pi
+
+    S = sphere(L)
+    D = geodesic(S, S).float()
+    D.fill_diagonal_(0)
+    markers = torch.stack([sphere(K) for _ in range(B)])
+    dz = torch.stack([geodesic(m, m) for m in markers]).float()
+    a, b = pairwise_coefficients(dz)
+    a[:, 0, 1] = a[:, 1, 0] = b[:, 0, 1] = b[:, 1, 0] = 0.0  # a pair without a term: the plain loop
+    truth = torch.stack([geodesic(m, S) for m in markers])  # (B, K, L): near the marker is likely
+    unary = (-(truth ** 2) / 0.02 + 0.5 * torch.randn(B, K, L, generator=g)).float()
+    mask = None
+    if masked:
+        mask = torch.rand(B, K, L, generator=g) > 0.2
+        mask[..., 0] = True
+        mask[0, 3] = False
+        mask[0, 3, 5] = True  # a held marker
+    for sweeps in (1, 2, 6):
+        kw = dict(damping=0.5, max_iter=sweeps, tol=0.0, patience=100)
+        ref = max_product_lbp(unary, a, b, D, None, mask, kernel="eager", **kw)
+        res = max_product_lbp(unary, a, b, D, None, mask, kernel="native", **kw)
+        for field in ("beliefs", "last_beliefs", "labels", "score"):
+            assert torch.equal(getattr(res, field), getattr(ref, field)), (sweeps, field)
+
+
 def test_round2_compact_blocks_change_nothing():
     """Round 2 from compact blocks (each pair's valid states only, both directions), or, where the
     budget does not hold them, through the domains: the same bits as eager either way."""
