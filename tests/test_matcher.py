@@ -297,3 +297,32 @@ def test_polish_of_a_batch_equals_each_alone(symmetric_matcher):
         u1, u2, uc = starts[r:r + 1].clone(), starts[r:r + 1].clone(), torch.zeros(1, m.num_markers)
         assert _polish(m, prep, u1, u2, uc) == [moves[r]]
         assert torch.equal(u1[0], v1[r]) and torch.equal(u2[0], v2[r]) and torch.equal(uc[0], conf[r])
+
+
+def test_polish_takes_its_earlier_result_for_the_same_solution(symmetric_matcher, monkeypatch):
+    """Within one match a solution polished before (the turn search's restarts come back to
+    earlier basins) is not solved again: the same vertices, moves and confidences (the new
+    input's where no region moved) as a fresh polish would give."""
+    import pgse_torch.handedness.polish as polish_module
+
+    model, rx, m = symmetric_matcher
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    prep = m.prepare(bend(fine, rz, thumb_radius=None))
+    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    truth = ground_truth(rz, rx)[prep.prepared.index[prep.markers]]
+    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
+    fingers = rz[prep.prepared.index[prep.markers], 1] > 1.4
+    start = torch.tensor([to_work[int(p if f else t)] for t, p, f in zip(truth, partner, fingers)])[None]
+    ctx, batch = m.handedness_context(), m.crf_batch([prep])
+    first = (start.clone(), start.clone(), torch.zeros(1, m.num_markers))
+    moves = polish_module.polish(ctx, batch, prep, *first)
+    assert moves[0] > 0
+    calls = []
+    monkeypatch.setattr(polish_module, "max_product_lbp", lambda *a, **k: calls.append(1))
+    again = (start.clone(), start.clone(), torch.rand(1, m.num_markers))
+    assert polish_module.polish(ctx, batch, prep, *again) == moves and not calls
+    monkeypatch.undo()
+    fresh = (start.clone(), start.clone(), again[2].clone())  # what the second call would have computed
+    assert _polish(m, prep, *fresh) == moves
+    for got, want in zip(again, fresh):
+        assert torch.equal(got, want)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import torch
@@ -23,7 +23,9 @@ class Context:
     modes: ``(n, N_X) int64`` the template's near-isometric self-maps (:mod:`.modes`; n may be 0);
     dense_tau: the dense map's width (the curvature judge maps solutions densely);
     refinement: the ZoomOut schedule ``(start, stop, step)`` that refines candidates
-    (orientation="isometry"; the matcher's ``zoomout``, or its default where that is off)."""
+    (orientation="isometry"; the matcher's ``zoomout``, or its default where that is off);
+    polished: the polish's results by their inputs (:func:`.polish.polish`), for one match: the
+    turn search polishes the orientation search's pick again otherwise."""
 
     template: Template
     rounds: Rounds
@@ -32,3 +34,4 @@ class Context:
     modes: torch.Tensor
     dense_tau: float = 0.15
     refinement: tuple = (20, 100, 4)
+    polished: dict = field(default_factory=dict, compare=False, repr=False)

@@ -31,11 +31,36 @@ def polish_mesh(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch) -> i
 def polish(ctx: Context, batch: CRFBatch, prep, v1: torch.Tensor, v2: torch.Tensor, conf: torch.Tensor) -> list[int]:
     """Polish ``m`` solutions ``v1, v2, conf (m, K)`` of one data mesh (in place; ``batch``: that
     mesh's CRF, a batch of one). The regions depend on the data mesh only, so the solutions'
-    problems of a region are one LBP batch, and each solution ends as it would alone.
-    Returns the moves taken per solution."""
+    problems of a region are one LBP batch, and each solution ends as it would alone. The moves
+    depend on ``v1`` and ``v2`` only (``conf`` is overwritten where a region moves), so a solution
+    polished before in this match (``ctx.polished``, by its data mesh, ``v1`` and ``v2``; a restart
+    that comes back to an earlier basin) takes its earlier result. Returns the moves taken per
+    solution."""
     m = len(v2)
     if not ctx.settings.polish or m == 0:
         return [0] * m
+    keys = [(id(prep), v1[r].numpy().tobytes(), v2[r].numpy().tobytes()) for r in range(m)]
+    todo = [r for r in range(m) if keys[r] not in ctx.polished]
+    if todo:
+        t = torch.tensor(todo)
+        n1, n2, nc = v1[t].clone(), v2[t].clone(), conf[t].clone()
+        written = torch.zeros(n2.shape, dtype=torch.bool)
+        moved = _polish(ctx, batch, prep, n1, n2, nc, written)
+        for u, r in enumerate(todo):
+            ctx.polished[keys[r]] = (n1[u].clone(), n2[u].clone(), nc[u].clone(), written[u].clone(), moved[u])
+    moves = []
+    for r in range(m):  # the moves depend on v1 and v2 only; a move overwrites its region's confidences
+        p1, p2, pc, written, moved = ctx.polished[keys[r]]
+        v1[r], v2[r] = p1, p2
+        conf[r] = torch.where(written, pc, conf[r])
+        moves.append(moved)
+    return moves
+
+
+def _polish(ctx: Context, batch: CRFBatch, prep, v1: torch.Tensor, v2: torch.Tensor, conf: torch.Tensor,
+            written: torch.Tensor) -> list[int]:
+    """:func:`polish` without the memo; marks in ``written (m, K)`` the confidences it overwrote."""
+    m = len(v2)
     dz = torch.from_numpy(prep.dz).to(ctx.template.geodesics.dtype)
     many = batch.expand(m)
     best = v2.clone()
@@ -55,6 +80,7 @@ def polish(ctx: Context, batch: CRFBatch, prep, v1: torch.Tensor, v2: torch.Tens
                     score[r], best[r] = s2, c2[r]
                     v1[r, C] = c1[r, C]
                     conf[r, C] = torch.softmax(res.beliefs[r], dim=1).gather(1, res.labels[r][:, None])[:, 0].to(conf.dtype)
+                    written[r, C] = True
                     moves[r] += 1
     v2.copy_(best)
     return moves
