@@ -25,16 +25,20 @@ field; the value can only be an underestimate, bounded below by half the diamete
 Sampling and fields in parallel (exact backend, ``workers > 1``, Linux): farthest point sampling
 needs each new sample's field only where it is nearer than the current nearest-sample distance,
 so :meth:`GeodesicSolver.lower_nearest` stops the propagation once those vertices are settled
-(about a tenth of the work per sample at 100 samples; bit-identical, see there). The samples'
-full fields are then computed by ``workers`` processes forked from this one (pygeodesic holds
-the GIL, so threads would not run in parallel). Same samples, same fields, bit for bit.
+(about a tenth of the work per sample at 100 samples; bit-identical, see there). Each sample's
+full field is computed by a child process forked from this one as soon as the sample is
+chosen (pygeodesic holds the GIL, so threads would not run in parallel), and this process
+joins in from the last sample back once sampling is done
+(:meth:`GeodesicSolver.farthest_point_fields`). Same samples, same fields, bit for bit.
 """
 
 from __future__ import annotations
 
 import logging
+import mmap
 import os
 import signal
+import struct
 import sys
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -131,15 +135,16 @@ class GeodesicSolver:
         nearest[targets] = np.minimum(nearest[targets], d)
 
     def parallel(self, workers: int) -> bool:
-        """Whether :meth:`from_sources` with ``workers`` runs in forked processes here."""
+        """Whether :meth:`from_sources` with ``workers`` (and :meth:`farthest_point_fields`) runs on
+        two processes here (this one and a forked child; more workers than two use two)."""
         return self.backend == "exact" and workers > 1 and _CAN_FORK
 
     def from_sources(self, sources, progress: bool = False, desc: str = "geodesics", workers: int = 1) -> np.ndarray:
-        """``(S, N) float64`` distances from each of ``sources`` (exact backend: ``workers``
-        processes forked from this one share them where :meth:`parallel`; same values)."""
+        """``(S, N) float64`` distances from each of ``sources`` (exact backend, ``workers`` > 1:
+        shared with a forked child where :meth:`parallel`; the same values)."""
         sources = np.asarray(sources, dtype=np.int64).reshape(-1)
         if self.parallel(workers) and len(sources) > 1 and not progress:
-            return self._from_sources_forked(sources, min(int(workers), len(sources)))
+            return self._from_sources_forked(sources)
         if self.backend == "dijkstra":
             d = csgraph.dijkstra(self._graph, directed=False, indices=sources)
             if not np.all(np.isfinite(d)):
@@ -155,22 +160,30 @@ class GeodesicSolver:
             out[i] = self.distances(s)
         return out
 
-    def _from_sources_forked(self, sources: np.ndarray, workers: int) -> np.ndarray:
-        """:meth:`from_sources` split over this process and ``workers - 1`` forked children, each
-        computing a contiguous share and sending it back through a pipe. A child that fails
-        reports its error; one that dies (a signal) is an error naming the mesh."""
-        shares = np.array_split(sources, workers)
-        children = []
-        try:
-            for share in shares[1:]:
-                children.append(_fork_rows(self, share))
-            out = [self.from_sources(shares[0])]
-            for (pid, fd), share in zip(children, shares[1:]):
-                out.append(_read_rows(fd, pid, len(share), self.n, self.name))
-        finally:
-            for pid, fd in children:
-                _reap(pid, fd)
-        return np.concatenate(out, axis=0)
+    def _from_sources_forked(self, sources: np.ndarray) -> np.ndarray:
+        """:meth:`from_sources` on this process and a forked child (:class:`_ForkedFields`)."""
+        with _ForkedFields(self, len(sources)) as work:
+            for i, src in enumerate(sources):
+                work.submit(i, int(src))
+            return work.finish()
+
+    def farthest_point_fields(self, k: int, seed: int | None = 0):
+        """:func:`~pgse_torch.sampling.farthest_point_sampling` of ``k`` samples (the same samples
+        and fields, bit for bit) on this process and a forked child: this process samples with
+        partial fields (:meth:`lower_nearest`), the child computes each sample's full field as soon
+        as the sample is chosen, and this process helps from the last sample back once sampling
+        is done. Returns ``samples, fields, start_field`` as the serial function does."""
+        from .sampling import farthest_point_samples
+
+        with _ForkedFields(self, k) as work:
+            def chosen(i: int, vertex: int) -> None:
+                if i > 0:  # the first sample's field is computed by the sampling itself
+                    work.submit(i, vertex)
+
+            samples, first, start = farthest_point_samples(self.distances, self.lower_nearest, self.n, k, seed=seed,
+                                                           chosen=chosen)
+            work.fields[0] = first
+            return samples, work.finish(), start
 
     def all_pairs(self, progress: bool = False, workers: int | None = None) -> np.ndarray:
         """``(N, N) float64`` all-pairs distances, symmetrized (exact MMP is symmetric up to rounding).
@@ -209,71 +222,133 @@ class GeodesicSolver:
 _CAN_FORK = sys.platform.startswith("linux") and hasattr(os, "fork")
 
 
-def _fork_rows(solver: GeodesicSolver, sources: np.ndarray):
-    """Fork a child that computes ``solver.from_sources(sources)`` and writes it to a pipe:
-    a status byte (0: the rows follow; 1: an error message follows), then the payload.
-    Returns ``(pid, read_fd)``."""
-    r, w = os.pipe()
-    with warnings.catch_warnings():  # Python >= 3.12 warns on fork in a threaded process: the
-        warnings.simplefilter("ignore", DeprecationWarning)  # child runs no thread-pool code
-        pid = os.fork()
-    if pid == 0:  # the child: compute, write, and leave without running the parent's cleanup
+class _ForkedFields:
+    """Full fields of ``k`` sources, computed by this process and one forked child.
+
+    The child shares the solver (fork) and the output (an anonymous shared mapping). Sources are
+    submitted one by one through a pipe as they become known; the child computes them in that
+    order and reports each finished row through a second pipe. :meth:`finish` then computes the
+    rows from the last one down until it meets the child, and waits for the child's last row.
+    A child that fails (its error) or dies only leaves rows for this process to compute, so the
+    result and its errors are the serial computation's.
+    """
+
+    def __init__(self, solver: GeodesicSolver, k: int):
+        self.solver, self.k = solver, k
+        self._map = mmap.mmap(-1, max(k * solver.n * 8, 1))
+        self.fields = np.frombuffer(self._map, dtype=np.float64, count=k * solver.n).reshape(k, solver.n)
+        self.submitted: dict[int, int] = {}
+        self.done: set[int] = set()
+        self._last_child = -1
+        self._partial = b""
+        jobs_r, self._jobs = os.pipe()
+        self._reports, reports_w = os.pipe()
+        with warnings.catch_warnings():  # Python >= 3.12 warns on fork in a threaded process: the
+            warnings.simplefilter("ignore", DeprecationWarning)  # child runs no thread-pool code
+            self.pid = os.fork()
+        if self.pid == 0:
+            os.close(self._jobs)
+            os.close(self._reports)
+            self._child(jobs_r, reports_w)  # never returns
+        os.close(jobs_r)
+        os.close(reports_w)
+        os.set_blocking(self._reports, False)
+
+    def _child(self, jobs: int, reports: int) -> None:
         code = 0
         try:
-            os.close(r)
             signal.signal(signal.SIGINT, signal.SIG_DFL)
-            try:
-                payload = b"\0" + np.ascontiguousarray(solver.from_sources(sources), np.float64).tobytes()
-            except Exception as exc:  # noqa: BLE001 - sent to the parent, which raises it
-                payload = b"\1" + str(exc).encode("utf-8", "replace")
-            view = memoryview(payload)
-            while view:
-                view = view[os.write(w, view):]
-        except BaseException:  # noqa: BLE001 - the parent reports a child that died
+            while True:
+                job = _read_exact(jobs, 16)
+                if job is None:
+                    break
+                i, src = struct.unpack("<qq", job)
+                try:
+                    self.fields[i] = self.solver.distances(src)
+                except Exception:  # noqa: BLE001 - the parent computes the row again and raises
+                    os.write(reports, struct.pack("<q", -1 - i))
+                    break
+                os.write(reports, struct.pack("<q", i))
+        except BaseException:  # noqa: BLE001 - whatever it is, the parent computes the rows left
             code = 1
         finally:
             os._exit(code)
-    os.close(w)
-    return pid, r
+
+    def submit(self, i: int, source: int) -> None:
+        """Row ``i`` is the field of vertex ``source``: queued for the child."""
+        self.submitted[i] = source
+        try:
+            os.write(self._jobs, struct.pack("<qq", i, source))
+        except OSError:  # the child is gone: this process computes the row in finish()
+            pass
+
+    def _drain(self, block: bool) -> bool:
+        """Read the child's reports; returns False once the child has stopped."""
+        os.set_blocking(self._reports, block)
+        try:
+            data = os.read(self._reports, 8 * 1024)
+        except BlockingIOError:
+            return True
+        if not data:
+            return False
+        data, cut = self._partial + data, (len(self._partial) + len(data)) // 8 * 8
+        data, self._partial = data[:cut], data[cut:]
+        for (i,) in struct.iter_unpack("<q", data):
+            if i < 0:
+                return False
+            self.done.add(i)
+            self._last_child = max(self._last_child, i)
+        return True
+
+    def finish(self) -> np.ndarray:
+        """Every submitted row (rows never submitted, such as a first field set by the caller, are
+        left as they are); returns a copy of the fields."""
+        os.close(self._jobs)
+        self._jobs = -1
+        alive = True
+        for i in sorted(self.submitted, reverse=True):
+            if alive:
+                alive = self._drain(False)
+            while alive and i not in self.done and i == self._last_child + 1:
+                alive = self._drain(True)  # the child is computing it: wait
+            if i not in self.done:
+                self.fields[i] = self.solver.distances(self.submitted[i])
+                self.done.add(i)
+        return self.fields.copy()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        for fd in (self._jobs, self._reports):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        try:
+            if os.waitpid(self.pid, os.WNOHANG)[0] == 0:
+                os.kill(self.pid, signal.SIGKILL)
+                os.waitpid(self.pid, 0)
+        except ChildProcessError:
+            pass
+        self.fields = None
+        try:
+            self._map.close()
+        except BufferError:  # a view is still held somewhere: the mapping goes with it
+            pass
+        return False
 
 
-def _read_rows(fd: int, pid: int, rows: int, n: int, name: str) -> np.ndarray:
-    """The rows a child of :func:`_fork_rows` sends, or a PGSEError."""
-    chunks, size = [], 0
-    while True:
-        b = os.read(fd, 1 << 20)
+def _read_exact(fd: int, size: int) -> bytes | None:
+    """``size`` bytes from ``fd``, or None at its end."""
+    out = b""
+    while len(out) < size:
+        b = os.read(fd, size - len(out))
         if not b:
-            break
-        chunks.append(b)
-        size += len(b)
-    data = b"".join(chunks)
-    if data[:1] == b"\1":
-        raise PGSEError(data[1:].decode("utf-8", "replace"))
-    if data[:1] != b"\0" or len(data) != 1 + rows * n * 8:
-        _, status = os.waitpid(pid, 0)
-        raise PGSEError(f"{name}: a geodesic worker process died ({_describe(status)})")
-    return np.frombuffer(data, dtype=np.float64, offset=1).reshape(rows, n).copy()
-
-
-def _reap(pid: int, fd: int) -> None:
-    """Close the pipe and wait for the child (killed first if it is still running)."""
-    try:
-        os.close(fd)
-    except OSError:
-        pass
-    try:
-        done, _ = os.waitpid(pid, os.WNOHANG)
-        if done == 0:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-    except ChildProcessError:
-        pass
-
-
-def _describe(status: int) -> str:
-    if os.WIFSIGNALED(status):
-        return f"signal {os.WTERMSIG(status)}"
-    return f"exit status {os.waitstatus_to_exitcode(status)}"
+            return None
+        out += b
+    return out
 
 
 _WORKER: GeodesicSolver | None = None

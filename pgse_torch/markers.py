@@ -17,7 +17,7 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
 from .mesh import Mesh, PreparedMesh, prepare_mesh
-from .sampling import farthest_point_samples, farthest_point_sampling
+from .sampling import farthest_point_sampling
 
 __all__ = ["DataPrep", "prepare_data", "MAX_EXACT_DATA_VERTICES"]
 
@@ -68,8 +68,9 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
     the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it).
 
     ``workers`` > 1 (exact geodesics, Linux): the markers are sampled with partial fields (only
-    where they lower the nearest-marker distance), then their full fields computed by that many processes
-    (:mod:`pgse_torch.geodesics`); the same markers and fields as with one."""
+    where they lower the nearest-marker distance) while a forked process computes their full
+    fields (:meth:`~pgse_torch.geodesics.GeodesicSolver.farthest_point_fields`); the same markers
+    and fields as with one."""
     t0 = time.perf_counter()
     prepared = prepare_mesh(mesh, target_vertices)
     n = prepared.num_vertices
@@ -83,9 +84,7 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
     t1 = time.perf_counter()
     solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
     if solver.parallel(workers) and num_markers > 2:
-        markers, first, start = farthest_point_samples(solver.distances, solver.lower_nearest, n, num_markers,
-                                                       seed=seed)
-        fields = np.concatenate([first[None], solver.from_sources(markers[1:], workers=workers)])
+        markers, fields, start = solver.farthest_point_fields(num_markers, seed=seed)
     else:
         markers, fields, start = farthest_point_sampling(solver.distances, n, num_markers, seed=seed)
     norm = max(float(fields.max()), float(start.max()))

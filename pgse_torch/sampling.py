@@ -45,11 +45,12 @@ def farthest_point_sampling(distance_fn: Callable[[int], np.ndarray], num_vertic
 
 
 def farthest_point_samples(distance_fn: Callable[[int], np.ndarray], lower_fn: Callable[[int, np.ndarray], None],
-                           num_vertices: int, k: int, seed: int | None = 0):
+                           num_vertices: int, k: int, seed: int | None = 0, chosen: Callable | None = None):
     """The samples of :func:`farthest_point_sampling` (the same ones, in the same order) without
     the later samples' full fields: ``lower_fn(i, nearest)`` lowers the nearest-sample distances
     ``nearest`` in place to the distances from vertex ``i`` where those are smaller
     (:meth:`~pgse_torch.geodesics.GeodesicSolver.lower_nearest`, a fraction of a full field).
+    ``chosen(i, vertex)`` is called as each sample is chosen (its full field can start then).
 
     Returns ``samples (k,) int64``, ``first_field (N,)`` (distances from ``samples[0]``),
     ``start_field (N,)``.
@@ -60,10 +61,14 @@ def farthest_point_samples(distance_fn: Callable[[int], np.ndarray], lower_fn: C
     start_field = distance_fn(start)
     samples = np.empty(k, np.int64)
     samples[0] = int(np.argmax(start_field))
+    if chosen:
+        chosen(0, int(samples[0]))
     first_field = distance_fn(samples[0])
     nearest = first_field.copy()
     for i in range(1, k):
         samples[i] = int(np.argmax(nearest))
+        if chosen:
+            chosen(i, int(samples[i]))
         lower_fn(samples[i], nearest)
     return samples, first_field, start_field
 

@@ -108,24 +108,27 @@ def test_partial_fields_give_the_same_samples(backend):
 
 
 @pytest.mark.skipif(not GeodesicSolver(*grid(3)).parallel(2), reason="forked geodesic workers need Linux")
-def test_forked_fields_equal_serial_and_report_failures(monkeypatch):
+def test_forked_fields_equal_serial_whatever_the_child_does(monkeypatch):
     v, f = _bumpy_sphere()
     solver = GeodesicSolver(v, f, name="bumpy")
     sources = np.arange(0, len(v), 37)
-    assert np.array_equal(solver.from_sources(sources, workers=3), solver.from_sources(sources))
+    serial = solver.from_sources(sources)
+    assert np.array_equal(solver.from_sources(sources, workers=2), serial)
+    samples, fields, start = farthest_point_sampling(solver.distances, len(v), 30, seed=2)
+    got = solver.farthest_point_fields(30, seed=2)
+    assert np.array_equal(got[0], samples) and np.array_equal(got[1], fields) and np.array_equal(got[2], start)
     with pytest.raises(PGSEError, match=f"bumpy: geodesic source {len(v) + 5} out of range"):
-        solver.from_sources([0, 1, len(v) + 5], workers=2)  # raised in the child, reported by the parent
+        solver.from_sources([0, 1, len(v) + 5], workers=2)  # the child fails: the parent raises the error
     parent = os.getpid()
-    serial = solver.from_sources
+    distances = solver.distances
 
-    def dies_in_child(src, **kw):
+    def dies_in_child(src):
         if os.getpid() != parent:
             os.kill(os.getpid(), signal.SIGKILL)
-        return serial(src, **kw)
+        return distances(src)
 
-    monkeypatch.setattr(solver, "from_sources", dies_in_child)
-    with pytest.raises(PGSEError, match="bumpy: a geodesic worker process died \\(signal 9\\)"):
-        GeodesicSolver._from_sources_forked(solver, sources, 2)
+    monkeypatch.setattr(solver, "distances", dies_in_child)  # a child that dies leaves the rows to the parent
+    assert np.array_equal(solver.from_sources(sources, workers=2), serial)
 
 
 def test_prepare_data_with_workers_changes_nothing():
