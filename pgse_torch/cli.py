@@ -38,6 +38,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                    help="judge the candidates that keep the orientation (the answer and its turn) by surface curvature "
                         "(default on; off, a turned answer stays)")
+    p.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=False,
+                   help="with --orientation search: an answer whose refined map scores mirrored is decided again by "
+                        "the isometry decision (default off)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
@@ -55,7 +58,7 @@ def _matcher_kwargs(args) -> dict:
         num_model_samples=args.samples, model_target_vertices=target, template_backend=args.geodesics,
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
-        descriptor=args.descriptor, turn_search=args.turn_search,
+        descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
         **({} if args.refine else {"zoomout": ()}),
     )
 

@@ -35,6 +35,7 @@ from . import handedness
 from .dense import labels_confidence, solution_labels
 from .errors import PGSEError
 from .handedness import Context, HandednessSettings
+from .handedness.fallback import isometry_fallback
 from .handedness.modes import MODES_VERSION, find_modes, no_modes, symmetry_of
 from .handedness.polish import polish_mesh
 from .markers import DataPrep, prepare_data
@@ -42,7 +43,7 @@ from .mesh import Mesh, as_mesh
 from .potentials import CRFBatch, UnaryTerms
 from .refine import refine_dense
 from .result import MatchResult, labels_on_original, make_result
-from .rounds import Rounds
+from .rounds import Rounds, Solution
 from .settings import SETTING_NAMES, MatcherSettings
 from .template import Template, build_template
 from .template_cache import read_state, template_path, write_state
@@ -350,8 +351,12 @@ class PGSEMatcher(nn.Module):
         t0 = time.perf_counter()
         sol = ctx.rounds.solve(batch)
         polished = [polish_mesh(ctx, sol, i, p, batch) for i, p in enumerate(preps)]
+        first = Solution(sol.v1.clone(), sol.v2.clone(), sol.conf.clone(), sol.r1, sol.r2)
         t1 = time.perf_counter()
         scores, infos, decided = handedness.decide(ctx, sol, batch, preps)
+        c = self.config
+        if c.isometry_fallback and c.orientation == "search" and c.dense and c.zoomout:
+            isometry_fallback(ctx, sol, first, batch, preps, scores, infos, decided, self.ensure_modes)
         t2 = time.perf_counter()
         model_index = self.model_index.numpy()
         # the decision's own refined map of the answer, where it made one (ctx.refinement is stage 5's

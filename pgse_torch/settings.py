@@ -70,6 +70,10 @@ class MatcherSettings:
             off, only the orientation score chooses.
         turn_margin: a turn candidate replaces the answer (the mirror's image, on its side) only if it
             fits the curvature this much (relative) better.
+        isometry_fallback: with ``orientation="search"`` and the refinement on, an answer whose
+            refined map scores mirrored is decided again by the isometry decision
+            (:mod:`pgse_torch.handedness.fallback`; the template's modes are searched on first use).
+            Off by default until a whole protocol run at one commit measures it (BENCHMARKS.md).
 
     Data side:
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -111,13 +115,14 @@ class MatcherSettings:
     descriptor_cap: float | None = 0.2
     turn_search: bool = True
     turn_margin: float = 0.05
+    isometry_fallback: bool = False
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
                 "tol": float, "max_iter": int, "patience": int, "refine": bool, "max_domain": int,
                 "radius_factor": float, "dense": bool, "dense_tau": float, "orientation_margin": float,
                 "orientation_min": float, "orientation_starts": int, "sigma_d": float, "turn_search": bool,
-                "turn_margin": float}
+                "turn_margin": float, "isometry_fallback": bool}
         for name, kind in conv.items():
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))

@@ -75,6 +75,8 @@ def main(argv=None):
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
     ap.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's turn_search (180-degree turn check on every pair; default on, as in the matcher)")
+    ap.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=False,
+                    help="the matcher's isometry_fallback (decide again where the refined map scores mirrored; default off)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--zoomout", default="20:100:4", help="the refinement's start:stop:step ('off': none)")
     ap.add_argument("--samples", type=int, default=150)
@@ -117,6 +119,7 @@ def main(argv=None):
                     descriptor=args.descriptor, sigma_d=args.sigma_d,
                     descriptor_cap=args.descriptor_cap if args.descriptor_cap > 0 else None, orientation_min=args.orientation_min,
                     orientation_starts=args.orientation_starts, turn_search=args.turn_search,
+                    isometry_fallback=args.isometry_fallback,
                     polish=tuple(int(x) for x in args.polish.split(",") if x),
                     zoomout=() if args.zoomout == "off" else tuple(int(x) for x in args.zoomout.split(":")))
     if args.sigma_ratio is not None:

@@ -326,3 +326,42 @@ def test_polish_takes_its_earlier_result_for_the_same_solution(symmetric_matcher
     assert _polish(m, prep, *fresh) == moves
     for got, want in zip(again, fresh):
         assert torch.equal(got, want)
+
+
+def test_the_isometry_fallback_decides_a_mirrored_answer_again(symmetric_matcher):
+    """Where the default decision's answer has a refined map that scores mirrored, the stage
+    decides again from the first answer by the isometry decision, and takes exactly the answer
+    that orientation="isometry" gives; a right answer is left alone."""
+    from pgse_torch.handedness.fallback import isometry_fallback
+    from pgse_torch.handedness.score import solution_orientation
+    from pgse_torch.rounds import Solution
+
+    model, rx, m = symmetric_matcher
+    m = PGSEMatcher.from_state_dict(m.state_dict(), isometry_fallback=True)
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    data = bend(fine, rz, thumb_radius=None)
+    prep = m.prepare(data)
+    batch, ctx = m.crf_batch([prep]), m.handedness_context()
+    sol = ctx.rounds.solve(batch)
+    _polish(m, prep, sol.v1, sol.v2, sol.conf)
+    first = Solution(sol.v1.clone(), sol.v2.clone(), sol.conf.clone(), sol.r1, sol.r2)
+    assert solution_orientation(prep, m.template, first.v2[0]) > 0.8
+    # a right answer: nothing changes
+    scores, infos, decided = np.array([0.9]), [{}], [None]
+    kept = sol.v2.clone()
+    isometry_fallback(ctx, sol, first, batch, [prep], scores, infos, decided, m.ensure_modes)
+    assert infos[0]["fallback"] is False and torch.equal(sol.v2, kept) and decided[0].orientation >= 0.5
+    # the default decision ended mirrored: the mirror partner of each marker's vertex
+    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
+    sol.v2[0] = torch.tensor([to_work[int(p)] for p in partner])
+    scores, infos, decided = np.array([0.1]), [{}], [None]
+    isometry_fallback(ctx, sol, first, batch, [prep], scores, infos, decided, m.ensure_modes)
+    assert infos[0]["fallback"] is True and infos[0]["fallback_from_orientation"] < 0.5
+    assert decided[0].orientation >= 0.5 and scores[0] == decided[0].orientation
+    iso = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry")(data)
+    assert np.array_equal(m.model_index.numpy()[sol.v2[0].numpy()], iso.model_vertices)
+    off = PGSEMatcher.from_state_dict(m.state_dict(), isometry_fallback=False)(data)
+    on = m(data)
+    assert not on.info["fallback"] and "fallback" not in off.info
+    assert np.array_equal(on.dense, off.dense) and np.array_equal(on.model_vertices, off.model_vertices)
