@@ -135,16 +135,16 @@ class GeodesicSolver:
         nearest[targets] = np.minimum(nearest[targets], d)
 
     def parallel(self, workers: int) -> bool:
-        """Whether :meth:`from_sources` with ``workers`` (and :meth:`farthest_point_fields`) runs on
-        two processes here (this one and a forked child; more workers than two use two)."""
+        """Whether :meth:`from_sources` with ``workers`` runs in that many processes here (this one
+        and forked children), and :meth:`farthest_point_fields` in two."""
         return self.backend == "exact" and workers > 1 and _CAN_FORK
 
     def from_sources(self, sources, progress: bool = False, desc: str = "geodesics", workers: int = 1) -> np.ndarray:
         """``(S, N) float64`` distances from each of ``sources`` (exact backend, ``workers`` > 1:
         shared with a forked child where :meth:`parallel`; the same values)."""
         sources = np.asarray(sources, dtype=np.int64).reshape(-1)
-        if self.parallel(workers) and len(sources) > 1 and not progress:
-            return self._from_sources_forked(sources)
+        if self.parallel(workers) and len(sources) > 1:
+            return self._from_sources_forked(sources, min(int(workers), len(sources)), progress, desc)
         if self.backend == "dijkstra":
             d = csgraph.dijkstra(self._graph, directed=False, indices=sources)
             if not np.all(np.isfinite(d)):
@@ -160,12 +160,60 @@ class GeodesicSolver:
             out[i] = self.distances(s)
         return out
 
-    def _from_sources_forked(self, sources: np.ndarray) -> np.ndarray:
-        """:meth:`from_sources` on this process and a forked child (:class:`_ForkedFields`)."""
-        with _ForkedFields(self, len(sources)) as work:
-            for i, src in enumerate(sources):
-                work.submit(i, int(src))
-            return work.finish()
+    def _from_sources_forked(self, sources: np.ndarray, workers: int, progress: bool = False,
+                             desc: str = "geodesics") -> np.ndarray:
+        """:meth:`from_sources` in ``workers`` contiguous shares: this process computes the first,
+        forked children the others, into an anonymous shared mapping (no copies, no pickling, no
+        interpreter to start). A child that fails or dies leaves its share to this process, which
+        then computes it (and raises the error, if it is the mesh's)."""
+        k, n = len(sources), self.n
+        shared = mmap.mmap(-1, k * n * 8)
+        out = np.frombuffer(shared, dtype=np.float64).reshape(k, n)
+        shares = np.array_split(np.arange(k), workers)
+        children = []
+        try:
+            for share in shares[1:]:
+                with warnings.catch_warnings():  # Python >= 3.12 warns on fork in a threaded process:
+                    warnings.simplefilter("ignore", DeprecationWarning)  # the child runs no thread-pool code
+                    pid = os.fork()
+                if pid == 0:
+                    code = 0
+                    try:
+                        signal.signal(signal.SIGINT, signal.SIG_DFL)
+                        for i in share:
+                            out[i] = self.distances(sources[i])
+                    except BaseException:  # noqa: BLE001 - the parent computes the share again
+                        code = 1
+                    finally:
+                        os._exit(code)
+                children.append((pid, share))
+            bar = None
+            if progress:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=k, desc=desc, unit="src", leave=False)
+            for i in shares[0]:
+                out[i] = self.distances(sources[i])
+                if bar is not None:
+                    bar.update(workers)  # the children keep about the same pace
+            while children:
+                pid, share = children.pop(0)
+                _, status = os.waitpid(pid, 0)
+                if status != 0:
+                    for i in share:
+                        out[i] = self.distances(sources[i])
+            if bar is not None:
+                bar.close()
+            return out.copy()
+        finally:
+            for pid, _ in children:  # interrupted: stop the children left
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                    os.waitpid(pid, 0)
+                except (ProcessLookupError, ChildProcessError):
+                    pass
+            del out
+            shared.close()
 
     def farthest_point_fields(self, k: int, seed: int | None = 0):
         """:func:`~pgse_torch.sampling.farthest_point_sampling` of ``k`` samples (the same samples
@@ -188,13 +236,14 @@ class GeodesicSolver:
     def all_pairs(self, progress: bool = False, workers: int | None = None) -> np.ndarray:
         """``(N, N) float64`` all-pairs distances, symmetrized (exact MMP is symmetric up to rounding).
 
-        ``workers`` processes share the sources (default: the CPU count; 1: in process).
+        ``workers`` processes share the sources (default: the CPU count; 1: in process): forked
+        children where there is fork (Linux), else a pool of spawned processes. The same values.
         """
         workers = (os.cpu_count() or 1) if workers is None else int(workers)
-        if self.backend == "exact" and workers > 1 and self.n >= 500:
-            d = self._all_pairs_parallel(workers, progress)
+        if self.backend == "exact" and workers > 1 and self.n >= 500 and not _CAN_FORK:
+            d = self._all_pairs_parallel(workers, progress)  # spawned processes where there is no fork
         else:
-            d = self.from_sources(np.arange(self.n), progress=progress, desc="template geodesics")
+            d = self.from_sources(np.arange(self.n), progress=progress, desc="template geodesics", workers=workers)
         d = 0.5 * (d + d.T)
         np.fill_diagonal(d, 0.0)
         return d
