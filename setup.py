@@ -12,7 +12,7 @@ if sys.platform == "win32":
     args, link = ["/O2", "/fp:precise"], []
 else:
     # no floating-point contraction: the sweep must round exactly like torch's eager kernel
-    args, link = ["-O3", "-ffp-contract=off", "-fno-trapping-math", "-pthread"], ["-pthread"]
+    args, link = ["-O3", "-ffp-contract=off", "-fno-trapping-math", "-pthread", "-Wno-psabi"], ["-pthread"]
 
 setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c"], extra_compile_args=args,
                              extra_link_args=link, optional=True)])
