@@ -173,9 +173,13 @@ class GeodesicSolver:
         children = []
         try:
             for share in shares[1:]:
-                with warnings.catch_warnings():  # Python >= 3.12 warns on fork in a threaded process:
-                    warnings.simplefilter("ignore", DeprecationWarning)  # the child runs no thread-pool code
-                    pid = os.fork()
+                try:
+                    with warnings.catch_warnings():  # Python >= 3.12 warns on fork in a threaded process:
+                        warnings.simplefilter("ignore", DeprecationWarning)  # the child runs no thread-pool code
+                        pid = os.fork()
+                except OSError:  # no process to be had: this one computes the share below
+                    children.append((None, share))
+                    continue
                 if pid == 0:
                     code = 0
                     try:
@@ -198,7 +202,10 @@ class GeodesicSolver:
                     bar.update(workers)  # the children keep about the same pace
             while children:
                 pid, share = children.pop(0)
-                _, status = os.waitpid(pid, 0)
+                try:
+                    status = os.waitpid(pid, 0)[1] if pid is not None else -1
+                except ChildProcessError:  # reaped by someone else (SIGCHLD ignored): its status is unknown
+                    status = -1
                 if status != 0:
                     for i in share:
                         out[i] = self.distances(sources[i])
@@ -207,6 +214,8 @@ class GeodesicSolver:
             return out.copy()
         finally:
             for pid, _ in children:  # interrupted: stop the children left
+                if pid is None:
+                    continue
                 try:
                     os.kill(pid, signal.SIGKILL)
                     os.waitpid(pid, 0)
@@ -221,9 +230,13 @@ class GeodesicSolver:
         partial fields (:meth:`lower_nearest`), the child computes each sample's full field as soon
         as the sample is chosen, and this process helps from the last sample back once sampling
         is done. Returns ``samples, fields, start_field`` as the serial function does."""
-        from .sampling import farthest_point_samples
+        from .sampling import farthest_point_samples, farthest_point_sampling
 
-        with _ForkedFields(self, k) as work:
+        try:
+            work = _ForkedFields(self, k)
+        except OSError:  # no process (or pipe, or mapping) to be had: the serial sampling
+            return farthest_point_sampling(self.distances, self.n, k, seed=seed)
+        with work:
             def chosen(i: int, vertex: int) -> None:
                 if i > 0:  # the first sample's field is computed by the sampling itself
                     work.submit(i, vertex)
@@ -292,9 +305,16 @@ class _ForkedFields:
         self._partial = b""
         jobs_r, self._jobs = os.pipe()
         self._reports, reports_w = os.pipe()
-        with warnings.catch_warnings():  # Python >= 3.12 warns on fork in a threaded process: the
-            warnings.simplefilter("ignore", DeprecationWarning)  # child runs no thread-pool code
-            self.pid = os.fork()
+        try:
+            with warnings.catch_warnings():  # Python >= 3.12 warns on fork in a threaded process: the
+                warnings.simplefilter("ignore", DeprecationWarning)  # child runs no thread-pool code
+                self.pid = os.fork()
+        except OSError:
+            for fd in (jobs_r, self._jobs, self._reports, reports_w):
+                os.close(fd)
+            self.fields = None
+            self._map.close()
+            raise
         if self.pid == 0:
             os.close(self._jobs)
             os.close(self._reports)

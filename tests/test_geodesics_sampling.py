@@ -131,6 +131,22 @@ def test_forked_fields_equal_serial_whatever_the_child_does(monkeypatch):
     assert np.array_equal(solver.from_sources(sources, workers=2), serial)
 
 
+def test_no_process_to_fork_falls_back_to_this_one(monkeypatch):
+    v, f = _bumpy_sphere()
+    solver = GeodesicSolver(v, f)
+    sources = np.arange(0, len(v), 37)
+    serial = solver.from_sources(sources)
+    samples, fields, _ = farthest_point_sampling(solver.distances, len(v), 20, seed=1)
+
+    def no_fork():
+        raise OSError("fork: resource temporarily unavailable")
+
+    monkeypatch.setattr(os, "fork", no_fork)
+    assert np.array_equal(solver.from_sources(sources, workers=2), serial)
+    got = solver.farthest_point_fields(20, seed=1)
+    assert np.array_equal(got[0], samples) and np.array_equal(got[1], fields)
+
+
 def test_prepare_data_with_workers_changes_nothing():
     from pgse_torch.markers import prepare_data
     from pgse_torch.mesh import Mesh
