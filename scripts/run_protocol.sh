@@ -11,6 +11,9 @@
 #   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only (~70 min)
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
 #
+# PGSE_BENCH_ARGS adds benchmark.py options to every run (e.g. "--isometry-fallback"); the JSONs
+# record the settings, and --resume only keeps rows of the same settings.
+#
 # To keep working while it runs, run it from a worktree of the commit it measures
 # (git worktree add ../run_<commit> <commit>; PGSE_BENCH_CACHE=$PWD/results/cache bash ../run_<commit>/scripts/run_protocol.sh):
 # the checkout's own package is measured (PYTHONPATH), not the editable install's.
@@ -20,7 +23,7 @@ C=$(git rev-parse --short HEAD)
 OUT=results/protocol_$C
 mkdir -p "$OUT"
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
-B="python scripts/benchmark.py --target-vertices 2000 --resume --cache-dir ${PGSE_BENCH_CACHE:-results/cache}"
+B="python scripts/benchmark.py --target-vertices 2000 --resume --cache-dir ${PGSE_BENCH_CACHE:-results/cache} ${PGSE_BENCH_ARGS:-}"
 export OMP_NUM_THREADS=1
 if [ "${1:-}" = core ]; then
   $B --dataset tosca --out "$OUT/e2_tosca.json" > "$OUT/stream_a.log" 2>&1 &
