@@ -12,7 +12,8 @@
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
 #
 # PGSE_BENCH_ARGS adds benchmark.py options to every run (e.g. "--isometry-fallback"); the JSONs
-# record the settings, and --resume only keeps rows of the same settings.
+# record the settings, and --resume only keeps rows of the same settings; PGSE_BENCH_OUT names the
+# output folder (default results/protocol_<commit>).
 #
 # To keep working while it runs, run it from a worktree of the commit it measures
 # (git worktree add ../run_<commit> <commit>; PGSE_BENCH_CACHE=$PWD/results/cache bash ../run_<commit>/scripts/run_protocol.sh):
@@ -20,7 +21,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=$(git rev-parse --short HEAD)
-OUT=results/protocol_$C
+OUT=${PGSE_BENCH_OUT:-results/protocol_$C}
 mkdir -p "$OUT"
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 B="python scripts/benchmark.py --target-vertices 2000 --resume --cache-dir ${PGSE_BENCH_CACHE:-results/cache} ${PGSE_BENCH_ARGS:-}"
