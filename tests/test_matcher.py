@@ -277,16 +277,23 @@ def test_polish_repairs_a_half_mirrored_solution(symmetric_matcher):
         PGSEMatcher.from_state_dict(m.state_dict(), polish=(1,))
 
 
+def _bent_symmetric_hand(m, rx):
+    """The bent symmetric hand prepared for ``m``: ``(prep, working id of each model vertex,
+    each marker's true model vertex, its mirror partner, whether it is on a finger)``."""
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    prep = m.prepare(bend(fine, rz, thumb_radius=None))
+    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    at = prep.prepared.index[prep.markers]
+    truth = ground_truth(rz, rx)[at]
+    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[at]
+    return prep, to_work, truth, partner, rz[at, 1] > 1.4
+
+
 def test_polish_of_a_batch_equals_each_alone(symmetric_matcher):
     """The turn search polishes several solutions of one mesh as one LBP batch: each must end
     exactly as it would polished alone (LBP's meshes of a batch are independent)."""
     model, rx, m = symmetric_matcher
-    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
-    prep = m.prepare(bend(fine, rz, thumb_radius=None))
-    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
-    truth = ground_truth(rz, rx)[prep.prepared.index[prep.markers]]
-    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
-    fingers = rz[prep.prepared.index[prep.markers], 1] > 1.4
+    prep, to_work, truth, partner, fingers = _bent_symmetric_hand(m, rx)
     starts = torch.stack([torch.tensor([to_work[int(p if f else t)] for t, p, f in zip(truth, partner, fingers)]),
                           torch.tensor([to_work[int(t if f else p)] for t, p, f in zip(truth, partner, fingers)]),
                           torch.tensor([to_work[int(p)] for p in partner])])
@@ -306,12 +313,7 @@ def test_polish_takes_its_earlier_result_for_the_same_solution(symmetric_matcher
     import pgse_torch.handedness.polish as polish_module
 
     model, rx, m = symmetric_matcher
-    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
-    prep = m.prepare(bend(fine, rz, thumb_radius=None))
-    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
-    truth = ground_truth(rz, rx)[prep.prepared.index[prep.markers]]
-    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
-    fingers = rz[prep.prepared.index[prep.markers], 1] > 1.4
+    prep, to_work, truth, partner, fingers = _bent_symmetric_hand(m, rx)
     start = torch.tensor([to_work[int(p if f else t)] for t, p, f in zip(truth, partner, fingers)])[None]
     ctx, batch = m.handedness_context(), m.crf_batch([prep])
     first = (start.clone(), start.clone(), torch.zeros(1, m.num_markers))
