@@ -27,12 +27,10 @@ from typing import Callable
 import numpy as np
 import torch
 
-from ..dense import solution_labels
 from ..potentials import CRFBatch
-from ..refine import zoomout
 from ..rounds import Solution
 from .context import Context
-from .isometry import RefinedCandidate, decide_by_isometry
+from .isometry import RefinedCandidate, decide_by_isometry, refined_candidate
 from .score import solution_orientation
 
 __all__ = ["isometry_fallback", "refined_answer"]
@@ -41,11 +39,7 @@ __all__ = ["isometry_fallback", "refined_answer"]
 def refined_answer(ctx: Context, prep, v: torch.Tensor) -> RefinedCandidate:
     """The answer ``v (K,)``'s dense map refined as stage 5 refines it (``ctx.refinement``), with
     its orientation score (no residual: NaN)."""
-    labels, _ = solution_labels(torch.from_numpy(prep.fields), ctx.template.geodesics, v, ctx.dense_tau)
-    start, stop, step = ctx.refinement
-    T = zoomout(prep.spectrum, ctx.template.spectrum(), labels, start, stop, step)
-    return RefinedCandidate(T, solution_orientation(prep, ctx.template, T[torch.from_numpy(prep.markers)]),
-                            float("nan"))
+    return refined_candidate(ctx, prep, v, ctx.refinement, residual=False)
 
 
 def isometry_fallback(ctx: Context, sol: Solution, first: Solution, batch: CRFBatch, preps: list, scores: np.ndarray,

@@ -62,16 +62,17 @@ class RefinedCandidate:
     residual: float
 
 
-def refined_candidate(ctx: Context, prep, v: torch.Tensor, schedule: tuple) -> RefinedCandidate:
+def refined_candidate(ctx: Context, prep, v: torch.Tensor, schedule: tuple, residual: bool = True) -> RefinedCandidate:
     """The dense map of the solution ``v (K,)`` of data mesh ``prep``, refined by ZoomOut
-    (``schedule = (start, stop, step)``), with its orientation score and spectral residual."""
+    (``schedule = (start, stop, step)``), with its orientation score and spectral residual (NaN
+    with ``residual=False``)."""
     labels, _ = solution_labels(torch.from_numpy(prep.fields), ctx.template.geodesics, v, ctx.dense_tau)
     start, stop, step = schedule
     data, model = prep.spectrum, ctx.template.spectrum()
     T = zoomout(data, model, labels, start, stop, step)
     k = start + (stop - start) // step * step  # the last size ZoomOut used
     ori = solution_orientation(prep, ctx.template, T[torch.from_numpy(prep.markers)])
-    return RefinedCandidate(T, ori, map_residual(data, model, T, k))
+    return RefinedCandidate(T, ori, map_residual(data, model, T, k) if residual else float("nan"))
 
 
 def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list,
