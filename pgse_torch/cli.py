@@ -38,9 +38,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                    help="judge the candidates that keep the orientation (the answer and its turn) by surface curvature "
                         "(default on; off, a turned answer stays)")
-    p.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=False,
+    p.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=True,
                    help="with --orientation search: an answer whose refined map scores mirrored is decided again by "
-                        "the isometry decision (default off)")
+                        "the isometry decision (default on)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,

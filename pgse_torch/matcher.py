@@ -367,10 +367,14 @@ class PGSEMatcher(nn.Module):
         B = len(preps)
         out = []
         for i, p in enumerate(preps):
-            info = {**self._solution_info(p, sol, i), "polish_moves": int(polished[i]), **infos[i], **dense[i][1]}
+            info = {**self._solution_info(p, sol, i), "polish_moves": int(polished[i]), **infos[i], **dense[i][1],
+                    "orientation_markers": float(scores[i])}
             timings = {**p.timings, "lbp": (t1 - t0) / B, "orientation": (t2 - t1) / B,
                        "dense": (t3 - t2) / B - dense[i][2], "refine": dense[i][2]}
-            out.append(make_result(p, model_index, sol.v1[i], sol.v2[i], sol.conf[i], scores[i], info, timings,
+            # the flag's score: the refined map's where stage 5 refined (it separates mirrored answers
+            # from right ones better than the markers' own, BENCHMARKS.md), else the answer's
+            orientation = dense[i][1].get("refined_orientation", scores[i])
+            out.append(make_result(p, model_index, sol.v1[i], sol.v2[i], sol.conf[i], orientation, info, timings,
                                    dense[i][0]))
         return out
 

@@ -42,7 +42,10 @@ class MatchResult:
         dense: ``(N_Z,) int64`` model vertex for every original data vertex (``dense=True``).
         dense_confidence: ``(N_Z,) float32`` in [0, 1] (see :mod:`pgse_torch.dense`).
         orientation: fraction of marker triples whose sense of rotation the map keeps
-            (1: orientation-preserving, 0: mirrored, about 0.5: handedness uncertain).
+            (1: orientation-preserving, 0: mirrored, about 0.5: handedness uncertain): of the
+            ZoomOut-refined dense map at the markers where stage 5 refines (whether or not its guard
+            took that map), else of the PGSE answer (``info["orientation_markers"]``, always the
+            answer's own).
         flagged (property): ``orientation`` under :data:`MIRRORED_FLAG` (or not computable):
             check these labels before training on them.
     """

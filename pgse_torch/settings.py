@@ -73,7 +73,7 @@ class MatcherSettings:
         isometry_fallback: with ``orientation="search"`` and the refinement on, an answer whose
             refined map scores mirrored is decided again by the isometry decision
             (:mod:`pgse_torch.handedness.fallback`; the template's modes are searched on first use).
-            Off by default until a whole protocol run at one commit measures it (BENCHMARKS.md).
+            On by default: the whole protocol at one commit with it, BENCHMARKS.md.
 
     Data side:
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -115,7 +115,7 @@ class MatcherSettings:
     descriptor_cap: float | None = 0.2
     turn_search: bool = True
     turn_margin: float = 0.05
-    isometry_fallback: bool = False
+    isometry_fallback: bool = True
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,

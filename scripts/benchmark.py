@@ -75,8 +75,8 @@ def main(argv=None):
     ap.add_argument("--orientation-starts", type=int, default=4, help="anchored LBP restarts in the orientation search")
     ap.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's turn_search (180-degree turn check on every pair; default on, as in the matcher)")
-    ap.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=False,
-                    help="the matcher's isometry_fallback (decide again where the refined map scores mirrored; default off)")
+    ap.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=True,
+                    help="the matcher's isometry_fallback (decide again where the refined map scores mirrored; default on, as in the matcher)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--zoomout", default="20:100:4", help="the refinement's start:stop:step ('off': none)")
     ap.add_argument("--samples", type=int, default=150)

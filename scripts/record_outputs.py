@@ -2,6 +2,7 @@
 
     python scripts/record_outputs.py --out results/outputs_ref.json          # record
     python scripts/record_outputs.py --compare results/outputs_ref.json      # compare (exit 1 on a difference)
+    python scripts/record_outputs.py --compare REF --labels-only   # only the labels (a change of scores or info on purpose)
 
 Pairs: the built-in synthetic hand pair of ``pgse demo`` (its template built here, including
 its modes; its symmetry is recorded) and, where ``../shared/data`` is present, TOSCA cat1 -> cat0, TOSCA
@@ -30,6 +31,8 @@ COST_KEYS = {"lbp_chunk", "lbp_work_bytes"}
 # info entries that describe the template's own search (its symmetry before algorithm 4, its modes
 # since), not this pair's answer: not compared
 TEMPLATE_KEYS = {"template_symmetry", "template_modes"}
+# the entries that are the labels themselves (--labels-only compares only these)
+LABEL_KEYS = {"symmetry", "markers", "model_vertices", "round1_model_vertices", "confidence", "dense", "first_model_vertices"}
 
 
 def digest(a) -> str:
@@ -68,6 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--compare", help="compare with this record")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--only", default="", help="comma-separated substrings of pair names to run")
+    ap.add_argument("--labels-only", action="store_true",
+                    help="with --compare: fail only where the labels differ (other differences are listed)")
     args = ap.parse_args(argv)
     from pgse_torch import PGSEMatcher
 
@@ -91,13 +96,18 @@ def main(argv=None) -> int:
         for r in ref.values():  # records written before TEMPLATE_KEYS were left out
             if "info" in r:
                 r["info"] = {k: v for k, v in r["info"].items() if k not in TEMPLATE_KEYS}
-        bad = [n for n in record["pairs"] if n in ref and record["pairs"][n] != ref[n]]
-        for n in bad:
-            for k, v in record["pairs"][n].items():
-                if ref[n].get(k) != v:
-                    print(f"DIFFERENT {n}: {k}: {ref[n].get(k)} -> {v}")
+        bad = []
+        for n, rec in record["pairs"].items():
+            if n not in ref:
+                continue
+            diff = [k for k in rec if ref[n].get(k) != rec[k]]
+            for k in diff:
+                print(f"DIFFERENT {n}: {k}: {ref[n].get(k)} -> {rec[k]}")
+            if any(k in LABEL_KEYS or not args.labels_only for k in diff):
+                bad.append(n)
         missing = [n for n in ref if n not in record["pairs"]]
-        print(f"{len(record['pairs']) - len(bad)} of {len(record['pairs'])} identical; not run: {missing}")
+        what = "labels identical" if args.labels_only else "identical"
+        print(f"{len(record['pairs']) - len(bad)} of {len(record['pairs'])} {what}; not run: {missing}")
         return 1 if bad else 0
     return 0
 

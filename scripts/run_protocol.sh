@@ -11,7 +11,7 @@
 #   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only (~70 min)
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
 #
-# PGSE_BENCH_ARGS adds benchmark.py options to every run (e.g. "--isometry-fallback"); the JSONs
+# PGSE_BENCH_ARGS adds benchmark.py options to every run (e.g. "--no-isometry-fallback"); the JSONs
 # record the settings, and --resume only keeps rows of the same settings; PGSE_BENCH_OUT names the
 # output folder (default results/protocol_<commit>).
 #

@@ -146,6 +146,17 @@ def test_orientation_kept_on_an_asymmetric_shape(hand_pair, hand_matcher):
     assert not res.info["orientation_searched"]
 
 
+def test_the_orientation_score_is_the_refined_maps(hand_pair, hand_matcher):
+    """result.orientation (the flag's score) is the refined map's where stage 5 refines, the
+    answer's own otherwise; the answer's own is always in info["orientation_markers"]."""
+    _, data, _ = hand_pair
+    res = hand_matcher(data)
+    assert res.info["refinement"] == "zoomout" and res.orientation == res.info["refined_orientation"]
+    assert res.orientation != res.info["orientation_markers"]  # the two scores differ on this pair
+    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), zoomout=())(data)
+    assert "refined_orientation" not in off.info and off.orientation == off.info["orientation_markers"]
+
+
 def test_mirrored_solution_is_detected():
     from pgse_torch.handedness.score import orientation_score, vertex_normals
 

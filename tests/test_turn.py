@@ -96,7 +96,7 @@ def test_the_modes_decision_keeps_a_right_answer_and_reports(hand_pair, hand_mat
     assert len(res.info["handedness_orientations"]) == len(res.info["handedness_discrepancies"]) == n
     assert res.info["handedness_reversing"][0] is False and len(res.info["handedness_reversing"]) == n
     assert res.info["handedness_choice"] == 0 and not res.info["handedness_switched"]
-    assert res.info["orientation_first"] == pytest.approx(res.orientation)
+    assert res.info["orientation_first"] == pytest.approx(res.info["orientation_markers"])
     assert res.info["curvature_discrepancy"] == pytest.approx(res.info["handedness_discrepancies"][0], abs=1e-5)
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
     assert err.mean() < MEAN_BOUND, err
@@ -155,7 +155,7 @@ def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     n = res.info["turn_candidates"]
     assert len(res.info["turn_orientations"]) == len(res.info["turn_discrepancies"]) == n
     assert (res.info["turn_choice"] >= 0) == res.info["turn_switched"] and res.info["turn_choice"] < n
-    assert res.info["orientation_before_turn"] == pytest.approx(res.orientation) or res.info["turn_switched"]
+    assert res.info["orientation_before_turn"] == pytest.approx(res.info["orientation_markers"]) or res.info["turn_switched"]
     assert np.isnan(res.info["turn_ratio"]) or res.info["turn_ratio"] > 0
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
     assert err.mean() < MEAN_BOUND, err

@@ -10,8 +10,9 @@ restarts judged by curvature (:mod:`.turn`, :mod:`.curvature`). The faster optio
 (:mod:`.modes`), carry the answer to its twins (the turn above all), judged by orientation and
 curvature: :mod:`.decision`; with ``orientation="isometry"`` the same twins are judged by
 orientation and by how nearly isometric their refined maps are, no turn search, no curvature:
-:mod:`.isometry`. With ``isometry_fallback=True`` the default's answer is decided again that way
-where its refined map scores mirrored (:mod:`.fallback`, run by the matcher after :func:`decide`).
+:mod:`.isometry`. With ``isometry_fallback=True`` (the default) the search's answer is decided
+again that way where its refined map scores mirrored (:mod:`.fallback`, run by the matcher after
+:func:`decide`).
 Every threshold is in :class:`~.settings.HandednessSettings`.
 """
 
