@@ -1,7 +1,8 @@
-"""Build the native LBP sweep (pgse_torch/_sweep.c); everything else is in pyproject.toml.
+"""Build the native LBP sweep (pgse_torch/_sweep.c) and the simplification's loops
+(pgse_torch/mesh/_simplify.c); everything else is in pyproject.toml.
 
-The extension is optional: without a C compiler the install still succeeds and the
-matcher runs the (bit-identical, slower) torch kernels.
+The extensions are optional: without a C compiler the install still succeeds and the
+matcher runs the (bit-identical, slower) torch and numpy code.
 """
 
 import sys
@@ -15,4 +16,6 @@ else:
     args, link = ["-O3", "-ffp-contract=off", "-fno-trapping-math", "-pthread", "-Wno-psabi"], ["-pthread"]
 
 setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c"], extra_compile_args=args,
-                             extra_link_args=link, optional=True)])
+                             extra_link_args=link, optional=True),
+                   Extension("pgse_torch.mesh._simplify_native", ["pgse_torch/mesh/_simplify.c"],
+                             extra_compile_args=args, extra_link_args=link, optional=True)])

@@ -135,6 +135,33 @@ def test_simplify_keeps_topology(make):
     assert abs(face_areas(v, f).sum() / face_areas(m.vertices, m.faces).sum() - 1) < 0.05
 
 
+@pytest.mark.parametrize("make", [lambda: sphere(4), lambda: hand(0.05)[0]])
+def test_native_simplification_is_bit_identical_to_numpy(make, monkeypatch):
+    """The simplification's native loops (_simplify.c) give numpy's bits: the collapse costs, the
+    adjacency counts, and so the whole simplified mesh (a sphere; a hand, with a boundary)."""
+    import pgse_torch.mesh.simplify as S
+    from pgse_torch.mesh.topology import unique_edges
+
+    if S._NATIVE is None:
+        pytest.skip("the native simplification loops are not built (no C compiler at install)")
+    m = make()
+    rng = np.random.default_rng(0)
+    v = m.vertices + rng.normal(scale=1e-3, size=m.vertices.shape)
+    q = S._quadrics(v, m.faces)
+    q += rng.normal(size=q.shape)  # any quadrics: the same operations in the same order
+    u, w, _ = S._collapse_directions(m.faces, len(v))
+    assert np.array_equal(S._collapse_costs(v, q, u, w), S._collapse_costs(v, q, u, w, native=False))
+    edges = unique_edges(m.faces, len(v))[0]
+    (ip, ix), common = S._edge_links(edges, len(v))
+    (ip0, ix0), common0 = S._edge_links(edges, len(v), native=False)
+    assert np.array_equal(common, common0) and np.array_equal(ip, ip0)
+    assert all(np.array_equal(np.sort(ix[ip[i]:ip[i + 1]]), np.sort(ix0[ip0[i]:ip0[i + 1]])) for i in range(len(v)))
+    native = simplify_mesh(v, m.faces, 300)
+    monkeypatch.setattr(S, "_NATIVE", None)
+    for a, b in zip(native, simplify_mesh(v, m.faces, 300)):
+        assert np.array_equal(a, b)
+
+
 def test_prepare_with_target_maps_every_vertex():
     m, _ = hand(0.05)
     p = prepare_mesh(m, target_vertices=300)

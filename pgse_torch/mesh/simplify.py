@@ -6,6 +6,7 @@ maps back to the caller's ids stay exact.
 
 from __future__ import annotations
 
+import ctypes
 import logging
 
 import numpy as np
@@ -16,6 +17,26 @@ from .topology import unique_edges
 logger = logging.getLogger(__name__)
 
 __all__ = ["simplify_mesh"]
+
+
+def _load_native():
+    """The native loops of ``_simplify.c`` (``(costs, pick, links)`` ctypes functions), or None where the
+    extension was not built (the numpy code below computes the same bits, slower)."""
+    try:
+        from . import _simplify_native
+    except ImportError as exc:
+        logger.info("native simplification loops not built (%s); using numpy", exc)
+        return None
+    lib = ctypes.CDLL(_simplify_native.__file__)
+    P, I = ctypes.c_void_p, ctypes.c_int64
+    costs, pick, links = lib.pgse_collapse_costs, lib.pgse_pick_collapses, lib.pgse_edge_links
+    costs.restype, costs.argtypes = None, [P, P, P, P, I, P]
+    pick.restype, pick.argtypes = I, [P, I, P, P, P, P, P, I, I, P, P]
+    links.restype, links.argtypes = ctypes.c_int, [P, I, I, P, P, P]
+    return costs, pick, links
+
+
+_NATIVE = _load_native()
 
 
 def _quadrics(v, f, boundary_weight=10.0):
@@ -113,7 +134,7 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int,
         ``vertices (n, 3)``, ``faces (f, 3)``, ``kept (n,) int64`` input id of each
         output vertex, ``collapse (N,) int64`` output vertex each input vertex went into.
     """
-    v = np.asarray(vertices, np.float64)
+    v = np.ascontiguousarray(vertices, np.float64)
     f = np.asarray(faces, np.int64).copy()
     n = len(v)
     parent = np.arange(n)
@@ -156,15 +177,15 @@ def _collapse_directions(f: np.ndarray, n: int):
     """The half-edge collapses ``u -> w`` allowed on faces ``f``: the link condition holds, the
     opposite vertices keep degree 3, a boundary ``u`` only slides along a boundary edge.
 
-    Returns ``(u (C,), w (C,), vertex adjacency (CSR))``, or ``(None, None, None)`` if none is allowed.
+    Returns ``(u (C,), w (C,), vertex adjacency (CSR indptr, indices))``, or ``(None, None, None)`` if
+    none is allowed.
     """
     edges, face_edge, counts = unique_edges(f, n)
     ne = len(edges)
     bvert = np.zeros(n, bool)
     bvert[edges[counts == 1].reshape(-1)] = True
-    adj = sparse.coo_matrix((np.ones(2 * ne), (np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]))), shape=(n, n)).tocsr()
-    deg = np.diff(adj.indptr)
-    common = np.asarray(adj[edges[:, 0]].multiply(adj[edges[:, 1]]).sum(1)).reshape(-1)
+    adj, common = _edge_links(edges, n)
+    deg = np.diff(adj[0])
     link_ok = common == counts
     # opposite vertices must keep degree >= 3 after losing one edge
     opp_ok = np.ones(ne, bool)
@@ -182,12 +203,41 @@ def _collapse_directions(f: np.ndarray, n: int):
     return u_all[allowed], w_all[allowed], adj
 
 
-def _cheapest(v, q, u_all, w_all, candidate_fraction: float) -> np.ndarray:
-    """Indices of the ``candidate_fraction`` cheapest collapses by quadric error, cheapest first."""
+def _collapse_costs(v, q, u_all, w_all, native: bool = True) -> np.ndarray:
+    """The quadric error of each collapse ``u -> w`` (``w``'s position under ``q[u] + q[w]``), plus
+    a tiny edge-length term that prefers short edges on flat parts. ``native``: the same bits from
+    ``_simplify.c`` where it is built (``v (n, 3)``, ``q (n, 4, 4)`` C-contiguous float64)."""
+    if native and _NATIVE is not None:
+        out = np.empty(len(u_all))
+        u, w = np.ascontiguousarray(u_all, np.int64), np.ascontiguousarray(w_all, np.int64)
+        _NATIVE[0](v.ctypes.data, q.ctypes.data, u.ctypes.data, w.ctypes.data, len(u), out.ctypes.data)
+        return out
     ph = np.concatenate([v[w_all], np.ones((len(w_all), 1))], 1)
     qs = q[u_all] + q[w_all]
     cost = np.einsum("ij,ijk,ik->i", ph, qs, ph)
-    cost = cost + 1e-12 * np.sum((v[u_all] - v[w_all]) ** 2, 1)  # prefer short edges on flat parts
+    return cost + 1e-12 * np.sum((v[u_all] - v[w_all]) ** 2, 1)
+
+
+def _edge_links(edges: np.ndarray, n: int, native: bool = True):
+    """The vertex adjacency of ``edges (E, 2)`` (CSR ``(indptr, indices)``: each vertex's
+    neighbours) and, per edge, the number of neighbours its two ends share: ``(adj, common (E,))``.
+    ``native``: from ``_simplify.c`` where it is built (the same counts; each row's neighbours in
+    edge order instead of sorted)."""
+    ne = len(edges)
+    if native and _NATIVE is not None:
+        e = np.ascontiguousarray(edges, np.int64)
+        indptr, indices, common = np.empty(n + 1, np.int64), np.empty(2 * ne, np.int64), np.empty(ne, np.int64)
+        if _NATIVE[2](e.ctypes.data, ne, n, indptr.ctypes.data, indices.ctypes.data, common.ctypes.data) != 0:
+            raise MemoryError("the simplification's adjacency could not allocate its working memory")
+        return (indptr, indices), common
+    adj = sparse.coo_matrix((np.ones(2 * ne), (np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]))), shape=(n, n)).tocsr()
+    common = np.asarray(adj[edges[:, 0]].multiply(adj[edges[:, 1]]).sum(1)).reshape(-1)
+    return (adj.indptr, adj.indices), common
+
+
+def _cheapest(v, q, u_all, w_all, candidate_fraction: float) -> np.ndarray:
+    """Indices of the ``candidate_fraction`` cheapest collapses by quadric error, cheapest first."""
+    cost = _collapse_costs(v, q, u_all, w_all)
     k = max(1, int(candidate_fraction * len(cost)))
     if k >= len(cost):
         return np.argsort(cost, kind="stable")
@@ -206,8 +256,10 @@ def _independent_collapses(v, f, order, u_all, w_all, adj, n: int, need: int, ch
     checking every candidate first.
     """
     marked = np.zeros(n, bool)
-    indptr, indices = adj.indptr, adj.indices
+    indptr, indices = adj
     corners, faces_now = _corner_index(f, n), _geometry(v, f)
+    if _NATIVE is not None:
+        return _pick_native(v, f, order, u_all, w_all, indptr, indices, marked, corners, faces_now, need, chunk)
     sel_u, sel_w = [], []
     for s in range(0, len(order), chunk):
         part = order[s:s + chunk]
@@ -227,6 +279,25 @@ def _independent_collapses(v, f, order, u_all, w_all, adj, n: int, need: int, ch
             if len(sel_u) >= need:
                 return sel_u, sel_w
     return sel_u, sel_w
+
+
+def _pick_native(v, f, order, u_all, w_all, indptr, indices, marked, corners, faces_now, need: int, chunk: int):
+    """:func:`_independent_collapses` with its greedy pick in ``_simplify.c`` (the same picks)."""
+    u_all, w_all = np.ascontiguousarray(u_all, np.int64), np.ascontiguousarray(w_all, np.int64)
+    indptr, indices = np.ascontiguousarray(indptr, np.int64), np.ascontiguousarray(indices, np.int64)
+    sel_u, sel_w = np.empty(need, np.int64), np.empty(need, np.int64)
+    have = 0
+    for s in range(0, len(order), chunk):
+        part = order[s:s + chunk]
+        part = part[~(marked[u_all[part]] | marked[w_all[part]])]
+        if len(part) == 0:
+            continue
+        part = np.ascontiguousarray(part[_collapse_ok(v, f, corners, faces_now, u_all[part], w_all[part])], np.int64)
+        have = _NATIVE[1](part.ctypes.data, len(part), u_all.ctypes.data, w_all.ctypes.data, indptr.ctypes.data,
+                          indices.ctypes.data, marked.ctypes.data, need, have, sel_u.ctypes.data, sel_w.ctypes.data)
+        if have >= need:
+            break
+    return sel_u[:have].tolist(), sel_w[:have].tolist()
 
 
 def _compact(v, f, parent, alive):
