@@ -1,5 +1,5 @@
 """Build the native LBP sweep (pgse_torch/_sweep.c) and the simplification's loops
-(pgse_torch/mesh/_simplify.c); everything else is in pyproject.toml.
+(pgse_torch/mesh/_native.c); everything else is in pyproject.toml.
 
 The extensions are optional: without a C compiler the install still succeeds and the
 matcher runs the (bit-identical, slower) torch and numpy code.
@@ -17,5 +17,5 @@ else:
 
 setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c"], extra_compile_args=args,
                              extra_link_args=link, optional=True),
-                   Extension("pgse_torch.mesh._simplify_native", ["pgse_torch/mesh/_simplify.c"],
+                   Extension("pgse_torch.mesh._mesh_native", ["pgse_torch/mesh/_native.c"],
                              extra_compile_args=args, extra_link_args=link, optional=True)])

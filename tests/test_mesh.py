@@ -136,29 +136,42 @@ def test_simplify_keeps_topology(make):
 
 
 @pytest.mark.parametrize("make", [lambda: sphere(4), lambda: hand(0.05)[0]])
-def test_native_simplification_is_bit_identical_to_numpy(make, monkeypatch):
-    """The simplification's native loops (_simplify.c) give numpy's bits: the collapse costs, the
-    adjacency counts, and so the whole simplified mesh (a sphere; a hand, with a boundary)."""
+def test_native_mesh_loops_are_bit_identical_to_numpy(make, monkeypatch):
+    """The mesh code's native loops (mesh/_native.c) give numpy's bits: unique edges, the stable
+    corner order, the collapse costs, the adjacency counts, and so the whole simplified mesh (a
+    sphere; a hand, with a boundary)."""
+    import pgse_torch.mesh._native as N
     import pgse_torch.mesh.simplify as S
     from pgse_torch.mesh.topology import unique_edges
 
-    if S._NATIVE is None:
-        pytest.skip("the native simplification loops are not built (no C compiler at install)")
+    if N.LIB is None:
+        pytest.skip("the native mesh loops are not built (no C compiler at install)")
     m = make()
     rng = np.random.default_rng(0)
     v = m.vertices + rng.normal(scale=1e-3, size=m.vertices.shape)
-    q = S._quadrics(v, m.faces)
+    f = m.faces[rng.permutation(len(m.faces))]  # edges in no particular order
+    n = len(v)
+    q = S._quadrics(v, f)
     q += rng.normal(size=q.shape)  # any quadrics: the same operations in the same order
-    u, w, _ = S._collapse_directions(m.faces, len(v))
+    u, w, _ = S._collapse_directions(f, n)
     assert np.array_equal(S._collapse_costs(v, q, u, w), S._collapse_costs(v, q, u, w, native=False))
-    edges = unique_edges(m.faces, len(v))[0]
-    (ip, ix), common = S._edge_links(edges, len(v))
-    (ip0, ix0), common0 = S._edge_links(edges, len(v), native=False)
+    edges = unique_edges(f, n)[0]
+    (ip, ix), common = S._edge_links(edges, n)
+    (ip0, ix0), common0 = S._edge_links(edges, n, native=False)
     assert np.array_equal(common, common0) and np.array_equal(ip, ip0)
-    assert all(np.array_equal(np.sort(ix[ip[i]:ip[i + 1]]), np.sort(ix0[ip0[i]:ip0[i + 1]])) for i in range(len(v)))
-    native = simplify_mesh(v, m.faces, 300)
+    assert all(np.array_equal(np.sort(ix[ip[i]:ip[i + 1]]), np.sort(ix0[ip0[i]:ip0[i + 1]])) for i in range(n))
+    fast = [unique_edges(g, n) for g in (f, np.r_[f, f[:7], f[:3, ::-1]])]  # also repeated sides
+    order, ptr = S._corner_index(f, n)
+    native = simplify_mesh(v, f, 300)
+    assert N.unique_edges(np.r_[f, [[0, 1, n]]], n) is None  # a vertex id out of range: numpy's turn
+    monkeypatch.setattr(N, "LIB", None)
     monkeypatch.setattr(S, "_NATIVE", None)
-    for a, b in zip(native, simplify_mesh(v, m.faces, 300)):
+    for got, g in zip(fast, (f, np.r_[f, f[:7], f[:3, ::-1]])):
+        for a, b in zip(got, unique_edges(g, n)):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+    for a, b in zip((order, ptr), S._corner_index(f, n)):
+        assert np.array_equal(a, b)
+    for a, b in zip(native, simplify_mesh(v, f, 300)):
         assert np.array_equal(a, b)
 
 

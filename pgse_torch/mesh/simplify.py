@@ -6,12 +6,12 @@ maps back to the caller's ids stay exact.
 
 from __future__ import annotations
 
-import ctypes
 import logging
 
 import numpy as np
 from scipy import sparse
 
+from . import _native
 from .topology import unique_edges
 
 logger = logging.getLogger(__name__)
@@ -19,24 +19,9 @@ logger = logging.getLogger(__name__)
 __all__ = ["simplify_mesh"]
 
 
-def _load_native():
-    """The native loops of ``_simplify.c`` (``(costs, pick, links)`` ctypes functions), or None where the
-    extension was not built (the numpy code below computes the same bits, slower)."""
-    try:
-        from . import _simplify_native
-    except ImportError as exc:
-        logger.info("native simplification loops not built (%s); using numpy", exc)
-        return None
-    lib = ctypes.CDLL(_simplify_native.__file__)
-    P, I = ctypes.c_void_p, ctypes.c_int64
-    costs, pick, links = lib.pgse_collapse_costs, lib.pgse_pick_collapses, lib.pgse_edge_links
-    costs.restype, costs.argtypes = None, [P, P, P, P, I, P]
-    pick.restype, pick.argtypes = I, [P, I, P, P, P, P, P, I, I, P, P]
-    links.restype, links.argtypes = ctypes.c_int, [P, I, I, P, P, P]
-    return costs, pick, links
-
-
-_NATIVE = _load_native()
+#: the native loops (``_native.c``), or None where the extension was not built (the numpy code
+#: below computes the same bits, slower)
+_NATIVE = _native.LIB
 
 
 def _quadrics(v, f, boundary_weight=10.0):
@@ -76,6 +61,9 @@ def _corner_index(f, n):
     """Faces around each vertex: ``(order, ptr)``, the corners of vertex ``i`` are
     ``order[ptr[i]:ptr[i + 1]]`` (corner ``c`` is face ``c // 3``)."""
     corner_v = f.reshape(-1)
+    fast = _native.stable_buckets(corner_v, n)
+    if fast is not None:
+        return fast
     order = np.argsort(corner_v, kind="stable")
     return order, np.searchsorted(corner_v[order], np.arange(n + 1))
 
@@ -206,11 +194,11 @@ def _collapse_directions(f: np.ndarray, n: int):
 def _collapse_costs(v, q, u_all, w_all, native: bool = True) -> np.ndarray:
     """The quadric error of each collapse ``u -> w`` (``w``'s position under ``q[u] + q[w]``), plus
     a tiny edge-length term that prefers short edges on flat parts. ``native``: the same bits from
-    ``_simplify.c`` where it is built (``v (n, 3)``, ``q (n, 4, 4)`` C-contiguous float64)."""
+    ``_native.c`` where it is built (``v (n, 3)``, ``q (n, 4, 4)`` C-contiguous float64)."""
     if native and _NATIVE is not None:
         out = np.empty(len(u_all))
         u, w = np.ascontiguousarray(u_all, np.int64), np.ascontiguousarray(w_all, np.int64)
-        _NATIVE[0](v.ctypes.data, q.ctypes.data, u.ctypes.data, w.ctypes.data, len(u), out.ctypes.data)
+        _NATIVE.pgse_collapse_costs(v.ctypes.data, q.ctypes.data, u.ctypes.data, w.ctypes.data, len(u), out.ctypes.data)
         return out
     ph = np.concatenate([v[w_all], np.ones((len(w_all), 1))], 1)
     qs = q[u_all] + q[w_all]
@@ -221,13 +209,13 @@ def _collapse_costs(v, q, u_all, w_all, native: bool = True) -> np.ndarray:
 def _edge_links(edges: np.ndarray, n: int, native: bool = True):
     """The vertex adjacency of ``edges (E, 2)`` (CSR ``(indptr, indices)``: each vertex's
     neighbours) and, per edge, the number of neighbours its two ends share: ``(adj, common (E,))``.
-    ``native``: from ``_simplify.c`` where it is built (the same counts; each row's neighbours in
+    ``native``: from ``_native.c`` where it is built (the same counts; each row's neighbours in
     edge order instead of sorted)."""
     ne = len(edges)
     if native and _NATIVE is not None:
         e = np.ascontiguousarray(edges, np.int64)
         indptr, indices, common = np.empty(n + 1, np.int64), np.empty(2 * ne, np.int64), np.empty(ne, np.int64)
-        if _NATIVE[2](e.ctypes.data, ne, n, indptr.ctypes.data, indices.ctypes.data, common.ctypes.data) != 0:
+        if _NATIVE.pgse_edge_links(e.ctypes.data, ne, n, indptr.ctypes.data, indices.ctypes.data, common.ctypes.data) != 0:
             raise MemoryError("the simplification's adjacency could not allocate its working memory")
         return (indptr, indices), common
     adj = sparse.coo_matrix((np.ones(2 * ne), (np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]))), shape=(n, n)).tocsr()
@@ -282,7 +270,7 @@ def _independent_collapses(v, f, order, u_all, w_all, adj, n: int, need: int, ch
 
 
 def _pick_native(v, f, order, u_all, w_all, indptr, indices, marked, corners, faces_now, need: int, chunk: int):
-    """:func:`_independent_collapses` with its greedy pick in ``_simplify.c`` (the same picks)."""
+    """:func:`_independent_collapses` with its greedy pick in ``_native.c`` (the same picks)."""
     u_all, w_all = np.ascontiguousarray(u_all, np.int64), np.ascontiguousarray(w_all, np.int64)
     indptr, indices = np.ascontiguousarray(indptr, np.int64), np.ascontiguousarray(indices, np.int64)
     sel_u, sel_w = np.empty(need, np.int64), np.empty(need, np.int64)
@@ -293,7 +281,7 @@ def _pick_native(v, f, order, u_all, w_all, indptr, indices, marked, corners, fa
         if len(part) == 0:
             continue
         part = np.ascontiguousarray(part[_collapse_ok(v, f, corners, faces_now, u_all[part], w_all[part])], np.int64)
-        have = _NATIVE[1](part.ctypes.data, len(part), u_all.ctypes.data, w_all.ctypes.data, indptr.ctypes.data,
+        have = _NATIVE.pgse_pick_collapses(part.ctypes.data, len(part), u_all.ctypes.data, w_all.ctypes.data, indptr.ctypes.data,
                           indices.ctypes.data, marked.ctypes.data, need, have, sel_u.ctypes.data, sel_w.ctypes.data)
         if have >= need:
             break

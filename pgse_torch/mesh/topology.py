@@ -12,6 +12,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from ..errors import MeshError
+from . import _native
 
 __all__ = ["Topology", "unique_edges", "mesh_topology", "check_manifold", "face_areas", "vertex_areas",
            "nearly_closed", "orient_faces", "NEARLY_CLOSED"]
@@ -23,6 +24,9 @@ def unique_edges(faces: np.ndarray, n: int):
     Returns ``edges (E, 2) int64`` sorted per row, ``face_edge (F, 3)`` the edge of
     each face side (side j joins corners j and j+1), ``counts (E,)`` faces per edge.
     """
+    fast = _native.unique_edges(faces, n)
+    if fast is not None:
+        return fast
     sides = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     lo = sides.min(1)
     hi = sides.max(1)

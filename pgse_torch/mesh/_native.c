@@ -1,4 +1,5 @@
-/* Two inner loops of the quadric simplification (simplify.py), native and bit-identical.
+/* Inner loops of the mesh code (simplify.py, topology.py), native and bit-identical to the numpy
+ * code they replace (tests/test_mesh.py compares each).
  *
  * pgse_collapse_costs: the cost of each half-edge collapse u -> w, the quadric error of w's
  * position under q[u] + q[w] plus a tiny edge-length term. numpy computes it as
@@ -12,13 +13,20 @@
  * collapses within one ring of each other), and pgse_edge_links: the vertex adjacency and the
  * link condition's common-neighbour counts of _collapse_directions: integer work only.
  *
- * The module itself is empty; the functions are called through ctypes (simplify.py falls back to
- * numpy where the extension was not built).
+ * pgse_unique_edges: topology.unique_edges (np.unique of the sides' keys lo * n + hi) by buckets
+ * of the smaller end, each sorted by the larger: the same sorted edges, inverse and counts.
+ * pgse_stable_buckets: a stable argsort of small non-negative integers (a counting sort), with
+ * each value's first position: the same order as np.argsort(kind="stable").
+ *
+ * The module itself is empty; the functions are called through ctypes (_native.py; the numpy code
+ * runs where the extension was not built).
  */
+#define _GNU_SOURCE /* qsort_r */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 void pgse_collapse_costs(const double *v, const double *q, const int64_t *u, const int64_t *w, int64_t n,
                          double *out) {
@@ -86,7 +94,77 @@ int pgse_edge_links(const int64_t *edges, int64_t E, int64_t n, int64_t *indptr,
     return 0;
 }
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_simplify_native",
-                                    "native loops of the quadric simplification (called through ctypes)", -1, NULL};
+/* The order that sorts values (n of them, each in [0, m)) stably, and ptr (m + 1): value v's
+ * positions are order[ptr[v]:ptr[v + 1]]. Returns 0, or -1 for a value outside [0, m). */
+int pgse_stable_buckets(const int64_t *values, int64_t n, int64_t m, int64_t *order, int64_t *ptr) {
+    for (int64_t v = 0; v <= m; v++) ptr[v] = 0;
+    for (int64_t i = 0; i < n; i++) {
+        if (values[i] < 0 || values[i] >= m) return -1;
+        ptr[values[i] + 1]++;
+    }
+    for (int64_t v = 0; v < m; v++) ptr[v + 1] += ptr[v];
+    int64_t *fill = malloc((size_t)(m + 1) * sizeof(int64_t));
+    if (!fill) return -2;
+    memcpy(fill, ptr, (size_t)(m + 1) * sizeof(int64_t));
+    for (int64_t i = 0; i < n; i++) order[fill[values[i]]++] = i;
+    free(fill);
+    return 0;
+}
 
-PyMODINIT_FUNC PyInit__simplify_native(void) { return PyModule_Create(&module); }
+static int cmp_side(const void *x, const void *y, void *ctx) {
+    const int64_t *hi = ctx, a = hi[*(const int64_t *)x], b = hi[*(const int64_t *)y];
+    return (a > b) - (a < b);
+}
+
+/* The unique undirected edges of faces (F, 3) on n vertices: side s = 3 f + j joins corners j and
+ * j + 1 of face f. Writes edges (E, 2) in increasing order of lo * n + hi (lo < hi... or lo = hi
+ * for a degenerate side), face_edge (3 F) the edge of each side, counts (E) the sides of each edge;
+ * returns E, -1 for a vertex id outside [0, n), -2 if out of memory. */
+int64_t pgse_unique_edges(const int64_t *faces, int64_t F, int64_t n, int64_t *edges, int64_t *face_edge,
+                          int64_t *counts) {
+    const int64_t S = 3 * F;
+    int64_t *lo = malloc((size_t)(S + 1) * sizeof(int64_t)), *hi = malloc((size_t)(S + 1) * sizeof(int64_t));
+    int64_t *order = malloc((size_t)(S + 1) * sizeof(int64_t)), *ptr = malloc((size_t)(n + 1) * sizeof(int64_t));
+    int64_t E = -2;
+    if (!lo || !hi || !order || !ptr) goto done;
+    for (int64_t s = 0; s < S; s++) {
+        const int64_t f = s / 3, j = s % 3, a = faces[3 * f + j], b = faces[3 * f + (j + 1) % 3];
+        if (a < 0 || a >= n || b < 0 || b >= n) { E = -1; goto done; }
+        lo[s] = a < b ? a : b;
+        hi[s] = a < b ? b : a;
+    }
+    E = pgse_stable_buckets(lo, S, n, order, ptr);
+    if (E != 0) goto done;
+    for (int64_t v = 0; v < n; v++) { /* each bucket (same lo) by hi: insertion sort, qsort if long */
+        int64_t *o = order + ptr[v];
+        const int64_t d = ptr[v + 1] - ptr[v];
+        if (d > 32) {
+            qsort_r(o, (size_t)d, sizeof(int64_t), cmp_side, hi);
+            continue;
+        }
+        for (int64_t i = 1; i < d; i++) {
+            const int64_t t = o[i], h = hi[t];
+            int64_t k = i - 1;
+            while (k >= 0 && hi[o[k]] > h) { o[k + 1] = o[k]; k--; }
+            o[k + 1] = t;
+        }
+    }
+    for (int64_t t = 0; t < S; t++) {
+        const int64_t s = order[t];
+        if (E == 0 || edges[2 * (E - 1)] != lo[s] || edges[2 * (E - 1) + 1] != hi[s]) {
+            edges[2 * E] = lo[s];
+            edges[2 * E + 1] = hi[s];
+            counts[E++] = 0;
+        }
+        face_edge[s] = E - 1;
+        counts[E - 1]++;
+    }
+done:
+    free(lo); free(hi); free(order); free(ptr);
+    return E;
+}
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_mesh_native",
+                                    "native loops of the mesh code (called through ctypes)", -1, NULL};
+
+PyMODINIT_FUNC PyInit__mesh_native(void) { return PyModule_Create(&module); }
