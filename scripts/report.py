@@ -498,14 +498,26 @@ def summary_table(runs: list[tuple[dict, str, str]]) -> list[str]:
     return out
 
 
-def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.6, 0.7, 0.8, 0.85), refined: bool = False) -> list[str]:
-    """Can ``result.orientation`` flag the mirrored answers? The score of every mirrored and every
-    correct answer over all pairs of ``runs``, and the share of each a threshold would flag.
-    ``refined``: the refined map's score at the markers (``info["refined_orientation"]``) instead."""
+def flag_score(p: dict, which: str):
+    """An answer's orientation score: ``"result"``, ``result.orientation`` (the refined map's score
+    where stage 5 refined, ``info["refined_orientation"]``; rows written before that was
+    ``result.orientation`` carry it there too), or ``"markers"``, the PGSE answer's own
+    (``info["orientation_markers"]``; before it existed, the row's ``orientation``)."""
+    info = p.get("info", {})
+    if which == "result":
+        return info.get("refined_orientation", p.get("orientation"))
+    return info.get("orientation_markers", p.get("orientation"))
+
+
+def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.85),
+               which: str = "result", flag: float = 0.5) -> list[str]:
+    """Can the orientation score flag the mirrored answers? The score (:func:`flag_score`) of every
+    mirrored and every correct answer over all pairs of ``runs``, and the share of each a threshold
+    would flag (``flag``: the line ``result.flagged`` uses)."""
     good, bad = [], []
     for d, label, _ in runs:
         for p in d["pairs"]:
-            score = p["info"].get("refined_orientation") if refined else p.get("orientation")
+            score = flag_score(p, which)
             if "flipped" not in p or score is None:
                 continue
             tag = f"{d['experiment']} {p['source']}->{p['target']}" + "".join(
@@ -514,16 +526,17 @@ def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.6, 0.7, 0.8
     if not good:
         return []
     g = np.array([x for x, _ in good])
-    title = ("### The refined map's orientation score as a flag (not yet `result.orientation`)" if refined
-             else "### The orientation score as a flag")
+    title = ("### `result.orientation` (the refined map's orientation score) as a flag" if which == "result"
+             else "### The PGSE answer's own orientation score (`info[\"orientation_markers\"]`) as a flag")
     out = [title, "",
            f"Over {len(good) + len(bad)} answers of the runs above ({len(bad)} mirrored). Correct answers' scores: "
-           f"min {g.min():.3f}, 5% {np.quantile(g, 0.05):.3f}, median {np.median(g):.3f}. Mirrored answers: "
-           + (", ".join(f"{t} {x:.3f}" for x, t in sorted(bad)) if bad else "none") + ".", "",
+           f"min {g.min():.3f}, 1% {np.quantile(g, 0.01):.3f}, 5% {np.quantile(g, 0.05):.3f}, median {np.median(g):.3f}. "
+           "Mirrored answers: " + (", ".join(f"{t} {x:.3f}" for x, t in sorted(bad)) if bad else "none") + ".", "",
            "| flag when orientation < | mirrored answers flagged | correct answers flagged |", "| --- | --- | --- |"]
     for th in thresholds:
         nb = sum(x < th for x, _ in bad)
-        out.append(f"| {th} | {nb} of {len(bad)} | {100 * float(np.mean(g < th)):.1f}% |")
+        mark = " (`result.flagged`)" if which == "result" and th == flag else ""
+        out.append(f"| {th}{mark} | {nb} of {len(bad)} | {100 * float(np.mean(g < th)):.1f}% |")
     return out + [""]
 
 
@@ -570,8 +583,8 @@ def main(argv=None):
     if args.ablation:
         lines += ablation_table(args.ablation)
     if args.flags:
-        lines += flag_table(runs)
-        lines += flag_table(runs, refined=True)
+        lines += flag_table(runs, which="result")
+        lines += flag_table(runs, which="markers")
     lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]
     if args.speed and Path(args.speed).exists():
         lines += speed_section(Path(args.speed), Path(args.labelling))

@@ -68,8 +68,17 @@ def test_flag_table_counts_mirrored_and_correct_answers():
     pairs = [{"source": f"s{i}", "target": "t", "flipped": i < 2, "orientation": o}
              for i, o in enumerate([0.2, 0.75, 0.9, 0.8, 0.65, 0.95])]
     lines = report.flag_table([({"experiment": "E6", "pairs": pairs}, "x", "x")], thresholds=(0.5, 0.7, 0.8))
-    rows = {ln.split(" | ")[0].strip("| "): ln for ln in lines if ln.startswith("| 0.")}
+    rows = {ln.split()[1]: ln for ln in lines if ln.startswith("| 0.")}
     assert "1 of 2" in rows["0.5"] and "0.0%" in rows["0.5"]  # only the low-scoring mirrored answer
+    assert "result.flagged" in rows["0.5"] and "result.flagged" not in rows["0.7"]
     assert "1 of 2" in rows["0.7"] and "25.0%" in rows["0.7"]  # one correct answer (0.65) flagged too
     assert "2 of 2" in rows["0.8"] and "25.0%" in rows["0.8"]
     assert "E6 s1->t 0.750" in lines[2]
+    # the refined map's score is result.orientation; the answer's own is in info (or, in older
+    # rows, where result.orientation was the answer's own, the row's orientation)
+    for p in pairs:
+        p["info"] = {"refined_orientation": 1.0 - p["orientation"], "orientation_markers": p["orientation"]}
+    res = report.flag_table([({"experiment": "E6", "pairs": pairs}, "x", "x")], thresholds=(0.5,))
+    assert "E6 s1->t 0.250" in res[2] and "refined map" in res[0]
+    own = report.flag_table([({"experiment": "E6", "pairs": pairs}, "x", "x")], thresholds=(0.5,), which="markers")
+    assert "E6 s1->t 0.750" in own[2] and "orientation_markers" in own[0]
