@@ -308,7 +308,7 @@ class PGSEMatcher(nn.Module):
         """Clean/simplify a data mesh, sample K markers and compute their geodesics (stage 1)."""
         c = self.config
         return prepare_data(as_mesh(data, name), c.num_markers, c.target_vertices, c.geodesic_backend, c.seed,
-                            c.descriptor, spectrum=bool(c.dense and c.zoomout) or c.orientation == "isometry",
+                            c.descriptor, spectrum=bool(c.dense and c.zoomout) or c.orientation in ("isometry", "hybrid"),
                             workers=min(torch.get_num_threads(), os.cpu_count() or 1))
 
     # ------------------------------------------------------------------ inference
@@ -434,7 +434,7 @@ for _name in SETTING_NAMES:
 
 
 #: orientation settings that use the template's modes
-MODE_USERS = ("isometry", "modes", "symmetry")
+MODE_USERS = ("hybrid", "isometry", "modes", "symmetry")
 #: ``modes_version`` of a template whose modes were not searched
 NOT_SEARCHED = -1
 

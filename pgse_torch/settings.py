@@ -18,7 +18,7 @@ from .lbp import KERNELS, parse_memory
 __all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES"]
 
 DESCRIPTORS = ("wks", "none")
-ORIENTATION_MODES = ("isometry", "modes", "search", "symmetry", "report")
+ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "report")
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,9 @@ class MatcherSettings:
             judged by orientation and curvature: matches about 1.6x faster, less accurate on
             SCAPE (BENCHMARKS.md); "isometry": the answer's images under the template's modes,
             judged by orientation and by how nearly isometric their ZoomOut-refined maps are
-            (:mod:`pgse_torch.handedness.isometry`; no turn search); "symmetry": "search" plus the mirror image through the
+            (:mod:`pgse_torch.handedness.isometry`; no turn search); "hybrid": "isometry", then
+            "search" where that answer is not clear (:mod:`pgse_torch.handedness.hybrid`);
+            "symmetry": "search" plus the mirror image through the
             template's symmetry; "report": only score it.
         orientation_min: the orientation score of an orientation-preserving solution.
         orientation_margin: an alternative may be this much (relative) less probable than the first.

@@ -65,7 +65,7 @@ def main(argv=None):
                     help="keep the rows of --out if it was written at this commit with these settings, and run only the missing pairs")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
-    ap.add_argument("--orientation", default="search", choices=["search", "isometry", "modes", "symmetry", "report"],
+    ap.add_argument("--orientation", default="search", choices=["search", "hybrid", "isometry", "modes", "symmetry", "report"],
                     help="the matcher's orientation mode (default search, as in the matcher)")
     ap.add_argument("--descriptor", default="wks", choices=["wks", "none"], help="the matcher's unary descriptor (default wks; none: the paper's)")
     ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")

@@ -378,3 +378,32 @@ def test_the_isometry_fallback_decides_a_mirrored_answer_again(symmetric_matcher
     on = m(data)
     assert not on.info["fallback"] and "fallback" not in off.info
     assert np.array_equal(on.dense, off.dense) and np.array_equal(on.model_vertices, off.model_vertices)
+
+
+def test_the_hybrid_takes_a_clear_isometry_answer_and_searches_otherwise(symmetric_matcher, monkeypatch):
+    """orientation="hybrid" on the symmetric hand (a template with modes): where the isometry
+    decision's answer counts as clear it is the answer (orientation="isometry"'s labels); where it
+    does not, the search decides from the same first answer and its answer is taken (the default's
+    labels with the fallback off, as the search's answer keeps the orientation here)."""
+    from pgse_torch.handedness import hybrid
+
+    model, rx, m = symmetric_matcher
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    data = bend(fine, rz, thumb_radius=None)
+    hm = PGSEMatcher.from_state_dict(m.state_dict(), orientation="hybrid")  # searches the modes
+    sd = hm.state_dict()
+    assert hm.modes.shape[0] > 0
+    monkeypatch.setattr(hybrid, "is_clear", lambda *args: True)  # every answer is clear
+    res = PGSEMatcher.from_state_dict(sd, orientation="hybrid")(data)
+    iso = PGSEMatcher.from_state_dict(sd, orientation="isometry")(data)
+    assert res.info["hybrid_decision"] == "isometry" and not any(k.startswith("search_") for k in res.info)
+    assert np.array_equal(res.dense, iso.dense) and res.orientation == iso.orientation
+    monkeypatch.setattr(hybrid, "is_clear", lambda *args: False)  # none is
+    res = PGSEMatcher.from_state_dict(sd, orientation="hybrid")(data)
+    search = PGSEMatcher.from_state_dict(sd, isometry_fallback=False)(data)
+    assert res.info["hybrid_decision"] == "search" and res.info["search_turn_searched"]
+    assert res.info["search_refined_orientation"] >= 0.5 and res.orientation > 0.8
+    assert np.array_equal(res.dense, search.dense) and np.array_equal(res.model_vertices, search.model_vertices)
+    truth = ground_truth(rz, rx)
+    err = marker_errors(model, res, truth)
+    assert err.mean() < MEAN_BOUND, err

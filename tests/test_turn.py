@@ -256,3 +256,15 @@ def test_pick_isometric_takes_the_oriented_candidate_nearest_an_isometry():
     assert pick_isometric([0.8, 0.8], [0.2, 0.2], 0.5) == 0
     assert pick_isometric([0.3, 0.2, 0.4], [nan, nan, nan], 0.5) == -1
     assert pick_isometric([0.9], [0.3], 0.5) == 0  # a template without modes
+
+
+def test_the_isometry_margin_reads_the_decisions_candidates():
+    from pgse_torch.handedness.hybrid import is_clear, isometry_margin
+
+    info = {"handedness_choice": 1, "handedness_orientations": [0.9, 0.95, 0.2, 0.8],
+            "handedness_residuals": [0.30, 0.25, 0.10, 0.26]}
+    assert isometry_margin(info) == pytest.approx(0.04)  # 0.26 vs 0.25; the mirrored 0.10 is not a rival
+    assert is_clear(info, 0.95, 3, 0.85, 0.02) and not is_clear(info, 0.95, 3, 0.85, 0.05)
+    assert not is_clear(info, 0.8, 3, 0.85, 0.02) and not is_clear(info, 0.95, 0, 0.85, 0.02)
+    assert isometry_margin({**info, "handedness_orientations": [0.1, 0.95, 0.2, 0.3]}) == float("inf")
+    assert np.isnan(isometry_margin({**info, "handedness_choice": -1}))

@@ -12,7 +12,8 @@ curvature: :mod:`.decision`; with ``orientation="isometry"`` the same twins are 
 orientation and by how nearly isometric their refined maps are, no turn search, no curvature:
 :mod:`.isometry`. With ``isometry_fallback=True`` (the default) the search's answer is decided
 again that way where its refined map scores mirrored (:mod:`.fallback`, run by the matcher after
-:func:`decide`).
+:func:`decide`). ``orientation="hybrid"``: the isometry decision first, the search where its
+answer is not clear (:mod:`.hybrid`).
 Every threshold is in :class:`~.settings.HandednessSettings`.
 """
 
@@ -24,6 +25,8 @@ from ..potentials import CRFBatch
 from ..rounds import Solution
 from .context import Context
 from .decision import decide_by_modes
+from .fallback import refined_answer
+from .hybrid import decide_hybrid
 from .isometry import decide_by_isometry
 from .score import solution_orientation
 from .search import orientation_search
@@ -36,7 +39,10 @@ __all__ = ["Context", "HandednessSettings", "decide"]
 def decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list) -> tuple[np.ndarray, list[dict], list]:
     """The handedness stage for a batch: changes ``sol`` in place where a search finds a better
     oriented answer; returns each mesh's final orientation score, its info entries and the
-    answer's refined dense map where the decision made one (``orientation="isometry"``; else None)."""
+    answer's refined dense map where the decision made one (``orientation="isometry"`` and
+    ``"hybrid"``; else None)."""
+    if ctx.settings.mode == "hybrid":
+        return decide_hybrid(ctx, sol, batch, preps, decide, lambda prep, v: refined_answer(ctx, prep, v))
     B = len(preps)
     scores = np.array([solution_orientation(p, ctx.template, sol.v2[i]) for i, p in enumerate(preps)])
     first = scores.copy()

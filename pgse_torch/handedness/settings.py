@@ -16,7 +16,7 @@ __all__ = ["HandednessSettings"]
 
 @dataclass(frozen=True)
 class HandednessSettings:
-    #: "isometry", "modes", "search", "symmetry" or "report" (MatcherSettings.orientation)
+    #: "hybrid", "isometry", "modes", "search", "symmetry" or "report" (MatcherSettings.orientation)
     mode: str = "search"
     #: a solution scoring at least this keeps the orientation (tuned: E2, where true answers score 0.7-0.95)
     orientation_min: float = 0.7
@@ -34,6 +34,12 @@ class HandednessSettings:
 
     #: under this a solution scores mirrored (more triples flipped than kept)
     mirrored: float = 0.5
+    #: orientation="hybrid": the isometry decision's answer is taken without the search where its
+    #: refined map scores at least ``isometry_accept`` and the next orientation-keeping candidate's
+    #: residual is more than ``isometry_margin`` (relative) larger (tuned: E2 + E4 offline, runs at
+    #: 6618f85 and a821fef, results/hybrid_offline.json; E5-E7 held out)
+    isometry_accept: float = 0.85
+    isometry_margin: float = 0.02
     #: two solutions whose markers lie this far apart on average are in different basins
     other_basin: float = 0.1
     #: a restart within this of an earlier solution (mean marker distance) came back to its basin
