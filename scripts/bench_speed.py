@@ -12,8 +12,9 @@ Run by hand on a quiet machine (never a test): it records wall times.
   call, compilation included, is in its figures). The baseline runs from a temporary git
   worktree at ``--baseline`` (its own code, its own default kernel). Pairs: TOSCA cat1 -> cat0,
   michael2 -> michael0, SCAPE mesh010 -> mesh000 (``../shared``), else the built-in hand pair.
-* ``orientation="modes"`` (the template's modes instead of the turn search), the same pairs, and
-  ``orientation="isometry"`` (the modes' images judged on refined maps).
+* ``orientation="modes"`` (the template's modes instead of the turn search), the same pairs,
+  ``orientation="isometry"`` (the modes' images judged on refined maps) and ``orientation="hybrid"``
+  (the isometry decision, the search where its answer is not clear).
 * The fast mode: the same pairs with ``geodesic_backend="dijkstra"`` (data geodesics along edges).
 * One round-1 sweep (K = 100, L = 150) of the native sequential sweep and of the eager kernel,
   against the ceiling: every message of a sweep as one fused max-plus expression under
@@ -196,6 +197,9 @@ def main(argv=None) -> int:
                     entry["isometry"] = run_worker(root, pairs, args.cache_dir, {"orientation": "isometry"}, env)
                     for r in entry["isometry"]:
                         print(f"{label} orientation=isometry: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
+                    entry["hybrid"] = run_worker(root, pairs, args.cache_dir, {"orientation": "hybrid"}, env)
+                    for r in entry["hybrid"]:
+                        print(f"{label} orientation=hybrid: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
                     entry["fast"] = run_worker(root, pairs, args.cache_dir, {"geodesic_backend": "dijkstra"}, env)
                     for r in entry["fast"]:
                         print(f"{label} fast mode: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)

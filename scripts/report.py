@@ -457,6 +457,10 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
     if iso:
         out += ["", "`orientation=\"isometry\"` (the modes' images judged on refined maps, no turn search), the same pairs: "
                 + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in iso) + "."]
+    hyb = d["current"].get("hybrid", [])
+    if hyb:
+        out += ["", "`orientation=\"hybrid\"` (the isometry decision, the search where its answer is not clear), the same pairs: "
+                + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in hyb) + "."]
     modes = d["current"].get("modes", [])
     if modes:
         out += ["", "`orientation=\"modes\"` (the template's modes instead of the turn search), the same pairs: "
