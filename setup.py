@@ -1,4 +1,5 @@
-"""Build the native LBP sweep (pgse_torch/_sweep.c) and the simplification's loops
+"""Build the native LBP sweep (pgse_torch/_sweep.c: _sweep_impl.h for any CPU, and again for AVX2 in
+_sweep_avx2.c, chosen at run time) and the mesh code's loops
 (pgse_torch/mesh/_native.c); everything else is in pyproject.toml.
 
 The extensions are optional: without a C compiler the install still succeeds and the
@@ -15,7 +16,8 @@ else:
     # no floating-point contraction: the sweep must round exactly like torch's eager kernel
     args, link = ["-O3", "-ffp-contract=off", "-fno-trapping-math", "-pthread", "-Wno-psabi"], ["-pthread"]
 
-setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c"], extra_compile_args=args,
-                             extra_link_args=link, optional=True),
+setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c", "pgse_torch/_sweep_avx2.c"],
+                             depends=["pgse_torch/_sweep_impl.h"], extra_compile_args=args, extra_link_args=link,
+                             optional=True),
                    Extension("pgse_torch.mesh._mesh_native", ["pgse_torch/mesh/_native.c"],
                              extra_compile_args=args, extra_link_args=link, optional=True)])

@@ -28,7 +28,10 @@ that cannot reach it (by a margin far above float32 rounding) are skipped. Once 
 have peaked (two or three sweeps), 2-5% of the terms are computed; the max is exact, so the
 messages are the same bits (``tests/test_lbp.py``, on CRF potentials, masked and unmasked).
 
-The C file is compiled by ``pip install`` (setuptools, as the extension module
+The implementation (``_sweep_impl.h``) is compiled twice, for any CPU (``_sweep.c``) and for
+AVX2 (``_sweep_avx2.c``: the loop nest in 256-bit vectors, the pruning's state scan by movemask,
+about 1.4x faster on captured round-1 problems), and the CPU chooses at run time (:func:`build`);
+both give the same bits. The C files are compiled by ``pip install`` (setuptools, as the extension module
 ``pgse_torch._sweep_native``; the module itself is empty and the function is called
 through ctypes, which releases the GIL). Where it could not be built,
 :data:`AVAILABLE` is False and the LBP falls back to the torch kernels.
@@ -43,7 +46,7 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["AVAILABLE", "sequential_sweep", "gather_blocks"]
+__all__ = ["AVAILABLE", "build", "sequential_sweep", "gather_blocks"]
 
 _P = ctypes.c_void_p
 _I = ctypes.c_int64
@@ -62,11 +65,23 @@ def _load():
     gather = lib.pgse_gather_blocks
     gather.restype = ctypes.c_int
     gather.argtypes = [_P, _I, _P, _P, _I, _I, _I, _P, _P, _P]
-    return fn, gather
+    avx2 = lib.pgse_sweep_avx2
+    avx2.restype, avx2.argtypes = ctypes.c_int, [ctypes.c_int]
+    return fn, gather, avx2
 
 
-_FN, _GATHER = _load() or (None, None)
+_FN, _GATHER, _AVX2 = _load() or (None, None, None)
 AVAILABLE = _FN is not None
+
+
+def build(use: str | None = None) -> str | None:
+    """Which build of the native sweep runs: ``"avx2"`` (the CPU has AVX2) or ``"generic"``
+    (None: not built). ``use``: set it (``"avx2"`` only takes where the CPU has it; tests compare
+    the two builds, which give the same bits)."""
+    if _AVX2 is None:
+        return None
+    mode = _AVX2(-1 if use is None else int(use == "avx2"))
+    return "avx2" if mode else "generic"
 
 
 def _ptr(arr: np.ndarray | None):

@@ -219,17 +219,29 @@ def _native_problem(B, K, L, seed, nx=None):
     return unary, a, b, D, dom, mask
 
 
+@pytest.fixture(params=["generic", "avx2"])
+def native_build(request):
+    """Each build of the native sweep in turn (the CPU picks one; the other is forced here): both
+    must give eager's bits."""
+    import pgse_torch._sweep as native
+
+    if not native.AVAILABLE:
+        pytest.skip("the native LBP sweep was not built")
+    before = native.build()
+    if native.build(request.param) != request.param:
+        native.build(before)
+        pytest.skip(f"this CPU cannot run the {request.param} build")
+    yield request.param
+    native.build(before)
+
+
 @pytest.mark.parametrize("B,K,L,nx,padded,damping,budget,threads", [
     (1, 30, 40, None, False, 0.5, "1GB", 2),     # round 1
     (3, 15, 25, None, True, 0.5, "1GB", 2),      # padded states, meshes converging apart
     (2, 12, 16, 200, True, 0.3, "1GB", 1),       # round 2 (domains), another damping
     (2, 12, 16, 200, False, 0.0, "2MB", 3),      # no damping; a budget that makes eager chunk
 ])
-def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, budget, threads):
-    import pgse_torch._sweep as native
-
-    if not native.AVAILABLE:
-        pytest.skip("the native LBP sweep was not built")
+def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, budget, threads, native_build):
     unary, a, b, D, dom, mask = _native_problem(B, K, L, seed=B * K + L, nx=nx)
     mask = mask if padded else None
     kw = dict(damping=damping, max_memory=budget, max_iter=40)
@@ -246,15 +258,12 @@ def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, bu
 
 
 @pytest.mark.parametrize("masked", [False, True])
-def test_native_round1_pruning_is_bit_identical_on_crf_potentials(masked):
+def test_native_round1_pruning_is_bit_identical_on_crf_potentials(masked, native_build):
     """Round 1 as the matcher builds it (geodesic-like distances on a sphere, the CRF's sharp
     Gaussian pair terms from marker distances, some pairs without a term), where the native
     sweep skips most sender states by its bounds: the same bits as eager, sweep after sweep."""
-    import pgse_torch._sweep as native
     from pgse_torch.potentials import pairwise_coefficients
 
-    if not native.AVAILABLE:
-        pytest.skip("the native LBP sweep was not built")
     g = torch.Generator().manual_seed(7)
     B, K, L = 2, 24, 150
 
