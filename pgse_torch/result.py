@@ -15,9 +15,10 @@ __all__ = ["MatchResult", "make_result", "dense_on_original", "labels_on_origina
 #: an answer whose orientation score falls under this is flagged as possibly mirrored: more of its
 #: marker triples flip their sense of rotation than keep it (the handedness stage's own line,
 #: ``HandednessSettings.mirrored``).
-#: Measured over 500 answers of E2/E4/E5 (all pairs)/E6/E7 (BENCHMARKS.md, "The orientation score
-#: as a flag"): it flags 15 of the 31 mirrored answers (all on meshes with holes) and 1.1% of the
-#: correct ones; the other 16 score 0.67-0.86, like correct ones, and are not caught.
+#: Measured over the 568 answers of the protocol run at bc2fa52 (E1-E7, BENCHMARKS.md, "`result.orientation`
+#: ... as a flag"): it flags 1 of the 25 mirrored answers and 0.2% of the correct ones. The
+#: fallback has decided again every answer scoring under it; the 24 other mirrored answers score
+#: 0.57-0.90, like correct ones (a line of 0.8 would catch 12 of them and flag 6.6%).
 MIRRORED_FLAG = HandednessSettings.mirrored
 
 
