@@ -1,8 +1,8 @@
 """Write BENCHMARKS.md from the results JSON files of scripts/benchmark.py (and bench_matcher.py).
 
-    P=results/protocol_6618f85   # one run_protocol.sh run (BENCHMARKS.md as it is now):
-    python scripts/report.py $P/e2_tosca.json $P/e2_scape.json $P/e4.json $P/e3.json+$P/e3_b.json $P/e5.json \
-        $P/e6.json $P/e7.json $P/e1.json+$P/e1_b.json --flags --out BENCHMARKS.md
+    P=results/fallback_protocol_bc2fa52   # one run_protocol.sh run (BENCHMARKS.md as it is now):
+    python scripts/report.py $P/e2_tosca.json $P/e2_scape.json $P/e4.json $P/e3.json+$P/e3_b.json $P/e5.json+$P/e5_c.json \
+        $P/e6.json $P/e7.json $P/e1.json+$P/e1_c.json+$P/e1_b.json+$P/e1_d.json --flags --out BENCHMARKS.md
 
 ``a+b`` pools the halves of one experiment (a pair in both is an error; ``a~b``: b's row replaces
 a's). The paragraph under the title of BENCHMARKS.md (which run, which commit) is written by hand.
