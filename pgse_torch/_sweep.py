@@ -40,11 +40,10 @@ through ctypes, which releases the GIL). Where it could not be built,
 from __future__ import annotations
 
 import ctypes
-import logging
 
 import numpy as np
 
-logger = logging.getLogger(__name__)
+from ._extension import load_extension
 
 __all__ = ["AVAILABLE", "build", "sequential_sweep", "gather_blocks"]
 
@@ -52,25 +51,16 @@ _P = ctypes.c_void_p
 _I = ctypes.c_int64
 
 
-def _load():
-    try:
-        from . import _sweep_native
-    except ImportError as exc:
-        logger.info("native LBP sweep not built (%s); using the torch kernels", exc)
-        return None
-    lib = ctypes.CDLL(_sweep_native.__file__)
-    fn = lib.pgse_sequential_sweep
-    fn.restype = ctypes.c_int
-    fn.argtypes = [_P, _P, _P, _P, _P, _P, _P, _P, _P, _I, _P, ctypes.c_double, _P, _I, _I, _I, _P, ctypes.c_int]
-    gather = lib.pgse_gather_blocks
-    gather.restype = ctypes.c_int
-    gather.argtypes = [_P, _I, _P, _P, _I, _I, _I, _P, _P, _P]
-    avx2 = lib.pgse_sweep_avx2
-    avx2.restype, avx2.argtypes = ctypes.c_int, [ctypes.c_int]
-    return fn, gather, avx2
-
-
-_FN, _GATHER, _AVX2 = _load() or (None, None, None)
+#: the native functions and their ctypes signatures
+SIGNATURES = {
+    "pgse_sequential_sweep": (ctypes.c_int, [_P, _P, _P, _P, _P, _P, _P, _P, _P, _I, _P, ctypes.c_double, _P, _I, _I,
+                                             _I, _P, ctypes.c_int]),
+    "pgse_gather_blocks": (ctypes.c_int, [_P, _I, _P, _P, _I, _I, _I, _P, _P, _P]),
+    "pgse_sweep_avx2": (ctypes.c_int, [ctypes.c_int]),
+}
+_LIB = load_extension("pgse_torch._sweep_native", SIGNATURES, "the torch kernels")
+_FN, _GATHER, _AVX2 = ((_LIB.pgse_sequential_sweep, _LIB.pgse_gather_blocks, _LIB.pgse_sweep_avx2) if _LIB is not None
+                       else (None, None, None))
 AVAILABLE = _FN is not None
 
 

@@ -25,13 +25,11 @@ from pathlib import Path
 import numpy as np
 from benchmarks import DATA, machine
 
-_P, _I = ctypes.c_void_p, ctypes.c_int64
-
-
 def _load(path: str):
+    from pgse_torch._sweep import SIGNATURES
+
     fn = ctypes.CDLL(path).pgse_sequential_sweep
-    fn.restype = ctypes.c_int
-    fn.argtypes = [_P, _P, _P, _P, _P, _P, _P, _P, _P, _I, _P, ctypes.c_double, _P, _I, _I, _I, _P, ctypes.c_int]
+    fn.restype, fn.argtypes = SIGNATURES["pgse_sequential_sweep"]
     return fn
 
 

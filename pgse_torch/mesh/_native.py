@@ -8,35 +8,26 @@ numpy code runs.
 from __future__ import annotations
 
 import ctypes
-import logging
 
 import numpy as np
 
-logger = logging.getLogger(__name__)
+from .._extension import load_extension
 
 __all__ = ["LIB", "unique_edges", "stable_buckets"]
 
 _P, _I = ctypes.c_void_p, ctypes.c_int64
 
 
-def _load():
-    try:
-        from . import _mesh_native
-    except ImportError as exc:
-        logger.info("native mesh loops not built (%s); using numpy", exc)
-        return None
-    lib = ctypes.CDLL(_mesh_native.__file__)
-    for name, res, args in (("pgse_collapse_costs", None, [_P, _P, _P, _P, _I, _P]),
-                            ("pgse_pick_collapses", _I, [_P, _I, _P, _P, _P, _P, _P, _I, _I, _P, _P]),
-                            ("pgse_edge_links", ctypes.c_int, [_P, _I, _I, _P, _P, _P]),
-                            ("pgse_unique_edges", _I, [_P, _I, _I, _P, _P, _P]),
-                            ("pgse_stable_buckets", ctypes.c_int, [_P, _I, _I, _P, _P])):
-        fn = getattr(lib, name)
-        fn.restype, fn.argtypes = res, args
-    return lib
+#: the native functions and their ctypes signatures
+SIGNATURES = {
+    "pgse_collapse_costs": (None, [_P, _P, _P, _P, _I, _P]),
+    "pgse_pick_collapses": (_I, [_P, _I, _P, _P, _P, _P, _P, _I, _I, _P, _P]),
+    "pgse_edge_links": (ctypes.c_int, [_P, _I, _I, _P, _P, _P]),
+    "pgse_unique_edges": (_I, [_P, _I, _I, _P, _P, _P]),
+    "pgse_stable_buckets": (ctypes.c_int, [_P, _I, _I, _P, _P]),
+}
 
-
-LIB = _load()
+LIB = load_extension("pgse_torch.mesh._mesh_native", SIGNATURES, "numpy")
 
 
 def unique_edges(faces: np.ndarray, n: int):

@@ -244,35 +244,9 @@ def _independent_collapses(v, f, order, u_all, w_all, adj, n: int, need: int, ch
     checking every candidate first.
     """
     marked = np.zeros(n, bool)
-    indptr, indices = adj
-    corners, faces_now = _corner_index(f, n), _geometry(v, f)
-    if _NATIVE is not None:
-        return _pick_native(v, f, order, u_all, w_all, indptr, indices, marked, corners, faces_now, need, chunk)
-    sel_u, sel_w = [], []
-    for s in range(0, len(order), chunk):
-        part = order[s:s + chunk]
-        part = part[~(marked[u_all[part]] | marked[w_all[part]])]
-        if len(part) == 0:
-            continue
-        part = part[_collapse_ok(v, f, corners, faces_now, u_all[part], w_all[part])]
-        for i in part.tolist():
-            a, b = u_all[i], w_all[i]
-            if marked[a] or marked[b]:
-                continue
-            sel_u.append(a)
-            sel_w.append(b)
-            marked[indices[indptr[a]:indptr[a + 1]]] = True
-            marked[indices[indptr[b]:indptr[b + 1]]] = True
-            marked[a] = marked[b] = True
-            if len(sel_u) >= need:
-                return sel_u, sel_w
-    return sel_u, sel_w
-
-
-def _pick_native(v, f, order, u_all, w_all, indptr, indices, marked, corners, faces_now, need: int, chunk: int):
-    """:func:`_independent_collapses` with its greedy pick in ``_native.c`` (the same picks)."""
+    indptr, indices = (np.ascontiguousarray(x, np.int64) for x in adj)
     u_all, w_all = np.ascontiguousarray(u_all, np.int64), np.ascontiguousarray(w_all, np.int64)
-    indptr, indices = np.ascontiguousarray(indptr, np.int64), np.ascontiguousarray(indices, np.int64)
+    corners, faces_now = _corner_index(f, n), _geometry(v, f)
     sel_u, sel_w = np.empty(need, np.int64), np.empty(need, np.int64)
     have = 0
     for s in range(0, len(order), chunk):
@@ -281,11 +255,33 @@ def _pick_native(v, f, order, u_all, w_all, indptr, indices, marked, corners, fa
         if len(part) == 0:
             continue
         part = np.ascontiguousarray(part[_collapse_ok(v, f, corners, faces_now, u_all[part], w_all[part])], np.int64)
-        have = _NATIVE.pgse_pick_collapses(part.ctypes.data, len(part), u_all.ctypes.data, w_all.ctypes.data, indptr.ctypes.data,
-                          indices.ctypes.data, marked.ctypes.data, need, have, sel_u.ctypes.data, sel_w.ctypes.data)
+        have = _pick(part, u_all, w_all, indptr, indices, marked, need, have, sel_u, sel_w)
         if have >= need:
             break
     return sel_u[:have].tolist(), sel_w[:have].tolist()
+
+
+def _pick(part, u_all, w_all, indptr, indices, marked, need: int, have: int, sel_u, sel_w) -> int:
+    """The greedy pick of one chunk: each candidate of ``part`` in turn whose ends are both
+    unmarked is selected (into ``sel_u``, ``sel_w`` from ``have``), and its ends and their
+    neighbours are marked, until ``need`` are selected; returns the new count. Natively in
+    ``_native.c`` where it is built (the same picks)."""
+    if _NATIVE is not None:
+        return _NATIVE.pgse_pick_collapses(part.ctypes.data, len(part), u_all.ctypes.data, w_all.ctypes.data,
+                                           indptr.ctypes.data, indices.ctypes.data, marked.ctypes.data, need, have,
+                                           sel_u.ctypes.data, sel_w.ctypes.data)
+    for i in part.tolist():
+        if have >= need:
+            break
+        a, b = u_all[i], w_all[i]
+        if marked[a] or marked[b]:
+            continue
+        sel_u[have], sel_w[have] = a, b
+        have += 1
+        marked[indices[indptr[a]:indptr[a + 1]]] = True
+        marked[indices[indptr[b]:indptr[b + 1]]] = True
+        marked[a] = marked[b] = True
+    return have
 
 
 def _compact(v, f, parent, alive):
