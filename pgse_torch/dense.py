@@ -21,7 +21,7 @@ __all__ = ["dense_labels", "solution_labels", "labels_confidence"]
 
 
 def dense_labels(fields: torch.Tensor, model_rows: torch.Tensor, tau: float = 0.15, confidence_scale: float = 0.02,
-                 chunk: int = 2048, marker_valid: torch.Tensor | None = None):
+                 chunk: int = 256, marker_valid: torch.Tensor | None = None):
     """Label every data vertex.
 
     Args:

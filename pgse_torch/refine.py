@@ -30,7 +30,7 @@ __all__ = ["zoomout", "embedding_distances", "map_residual", "spectral_residual"
 
 
 def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, stop: int, step: int,
-            chunk: int = 4096) -> torch.Tensor:
+            chunk: int = 256) -> torch.Tensor:
     """ZoomOut from the point map ``labels (N_Z,) int64`` (data working vertex -> model working vertex).
 
     Returns the refined ``(N_Z,) int64`` map after the last size ``k <= stop``.
@@ -48,7 +48,7 @@ def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, s
     return T
 
 
-def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 4096) -> torch.Tensor:
+def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256) -> torch.Tensor:
     """``(N_Z,)``: each data vertex's distance from its spectral embedding ``Phi_Z[z]`` to the nearest
     model vertex carried by the functional map of ``labels`` at ``k`` eigenfunctions (see
     :func:`map_residual`, their mean over ``sqrt(k)``)."""
@@ -60,7 +60,7 @@ def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k
     return torch.cat([torch.cdist(q[s:s + chunk], emb).min(dim=1).values for s in range(0, len(q), chunk)])
 
 
-def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 4096) -> float:
+def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256) -> float:
     """How far the point map ``labels`` (data working vertex -> model working vertex) is from an
     isometry at the scale of ``k`` eigenfunctions: its functional map ``C`` there, then the mean
     distance from each data vertex's spectral embedding ``Phi_Z[z]`` to the nearest carried model
