@@ -30,9 +30,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                    help="simplify meshes with more vertices to this count; 0 keeps them (default %(default)s)")
     p.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact", help="geodesic backend (default %(default)s)")
     p.add_argument("--kernel", choices=["auto", "native", "compiled", "eager"], default="auto", help="LBP kernel (default %(default)s)")
-    p.add_argument("--orientation", choices=["search", "hybrid", "isometry", "modes", "symmetry", "report"], default="search",
-                   help="handedness: search (again when mirrored, then the turn search); hybrid (experimental: "
-                        "the isometry decision, the search where its answer is not clear); isometry (experimental: "
+    p.add_argument("--orientation", choices=["hybrid", "search", "isometry", "modes", "symmetry", "report"], default="hybrid",
+                   help="handedness: hybrid (the isometry decision, the search where its answer is not clear); "
+                        "search (again when mirrored, then the turn search); isometry (experimental: "
                         "the answer's images under the template's own mirror and turn, judged on their refined maps); "
                         "modes (the same images judged by curvature; about 1.6x faster, less accurate on SCAPE); "
                         "symmetry (the search plus the template's mirror); or report only (default %(default)s)")

@@ -52,18 +52,20 @@ class MatcherSettings:
         max_domain: the round-2 domain size: at most this many model vertices per marker.
 
     Handedness (:mod:`pgse_torch.handedness`):
-        orientation: "search" (default): a solution scoring under ``orientation_min`` gets
-            alternatives (an exclusion search and anchored restarts) and the most probable
-            oriented one wins, then the turn search (restarts judged by curvature); "modes":
-            the same search, then instead of the turn search the answer's images under the
-            template's own near-isometries (its mirror and turn, found once per template),
-            judged by orientation and curvature: matches about 1.6x faster, less accurate on
-            SCAPE (BENCHMARKS.md); "isometry": the answer's images under the template's modes,
-            judged by orientation and by how nearly isometric their ZoomOut-refined maps are
-            (:mod:`pgse_torch.handedness.isometry`; no turn search); "hybrid": "isometry", then
-            "search" where that answer is not clear (:mod:`pgse_torch.handedness.hybrid`);
-            "symmetry": "search" plus the mirror image through the
-            template's symmetry; "report": only score it.
+        orientation: "hybrid" (default): the isometry decision ("isometry", below) on every
+            answer, taken where it is clear (the template has modes, the refined map scores at
+            least 0.85, no other orientation-keeping candidate within 2% in residual); elsewhere
+            "search" from the same first answer, kept unless its refined map scores mirrored
+            (:mod:`pgse_torch.handedness.hybrid`); "search": a solution scoring under
+            ``orientation_min`` gets alternatives (an exclusion search and anchored restarts)
+            and the most probable oriented one wins, then the turn search (restarts judged by
+            curvature); "modes": the same search, then instead of the turn search the answer's
+            images under the template's own near-isometries (its mirror and turn, found once
+            per template), judged by orientation and curvature; "isometry": the answer's images
+            under the template's modes, judged by orientation and by how nearly isometric their
+            ZoomOut-refined maps are (:mod:`pgse_torch.handedness.isometry`; no turn search);
+            "symmetry": "search" plus the mirror image through the template's symmetry;
+            "report": only score it. BENCHMARKS.md compares them.
         orientation_min: the orientation score of an orientation-preserving solution.
         orientation_margin: an alternative may be this much (relative) less probable than the first.
         orientation_starts: anchored restarts (0: none, which also turns the turn search off).
@@ -75,7 +77,7 @@ class MatcherSettings:
         isometry_fallback: with ``orientation="search"`` and the refinement on, an answer whose
             refined map scores mirrored is decided again by the isometry decision
             (:mod:`pgse_torch.handedness.fallback`; the template's modes are searched on first use).
-            On by default: the whole protocol at one commit with it, BENCHMARKS.md.
+            On by default (it acts only with ``orientation="search"``; "hybrid" has it built in).
 
     Data side:
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -107,7 +109,7 @@ class MatcherSettings:
     dense: bool = True
     dense_tau: float = 0.15
     zoomout: tuple = (20, 100, 4)
-    orientation: str = "search"
+    orientation: str = "hybrid"
     orientation_margin: float = 0.02
     orientation_min: float = 0.7
     orientation_starts: int = 4

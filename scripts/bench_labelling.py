@@ -45,7 +45,7 @@ def main(argv=None):
     ap.add_argument("--data-vertices", type=int, default=None, help="simplify data meshes to this many vertices (default: --vertices)")
     ap.add_argument("--turn-search", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's turn search (default on, as in the matcher)")
-    ap.add_argument("--orientation", default="search", help="the handedness design (MatcherSettings.orientation)")
+    ap.add_argument("--orientation", default="hybrid", help="the handedness design (MatcherSettings.orientation)")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_labelling.json"))
     args = ap.parse_args(argv)

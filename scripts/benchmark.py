@@ -65,8 +65,8 @@ def main(argv=None):
                     help="keep the rows of --out if it was written at this commit with these settings, and run only the missing pairs")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--markers", type=int, default=100)
-    ap.add_argument("--orientation", default="search", choices=["search", "hybrid", "isometry", "modes", "symmetry", "report"],
-                    help="the matcher's orientation mode (default search, as in the matcher)")
+    ap.add_argument("--orientation", default="hybrid", choices=["hybrid", "search", "isometry", "modes", "symmetry", "report"],
+                    help="the matcher's orientation mode (default hybrid, as in the matcher)")
     ap.add_argument("--descriptor", default="wks", choices=["wks", "none"], help="the matcher's unary descriptor (default wks; none: the paper's)")
     ap.add_argument("--sigma-d", type=float, default=0.05, help="the descriptor term's sigma")
     ap.add_argument("--sigma-ratio", type=float, default=None, help="sigma_kl / h(k,l;Z) of the pairwise term (default: the matcher's)")

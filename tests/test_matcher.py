@@ -215,8 +215,9 @@ def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientatio
 
 def test_modes_are_searched_once_when_needed_and_kept_in_the_state(symmetric_matcher, hand_matcher):
     _, _, m = symmetric_matcher
-    # the default (orientation="search") does not use them: a template is built without the search
-    fresh = PGSEMatcher.from_state_dict({k: v for k, v in m.state_dict().items() if k not in ("modes", "modes_version")})
+    # orientation="search" does not use them: a template is built without their search
+    fresh = PGSEMatcher.from_state_dict({k: v for k, v in m.state_dict().items() if k not in ("modes", "modes_version")},
+                                        orientation="search")
     assert int(fresh.modes_version) == -1 and fresh.modes.shape == (0, m.num_model_vertices)
     assert fresh(hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)[0]).info["template_modes"] is None
     modes = m.ensure_modes()
@@ -227,11 +228,12 @@ def test_modes_are_searched_once_when_needed_and_kept_in_the_state(symmetric_mat
     # version of their search: searched again where a setting needs them
     old = {k: v for k, v in sd.items() if k not in ("modes", "modes_version")}
     old["symmetry"] = m.symmetry
+    old["_extra_state"] = {**sd["_extra_state"], "orientation": "search"}  # a setting that needs no modes
     again = PGSEMatcher.from_state_dict(old, orientation="modes")
     assert torch.equal(again.modes, modes) and torch.equal(again.symmetry, m.symmetry)
     other = {**sd, "modes": sd["modes"][:0], "modes_version": torch.tensor(MODES_VERSION - 1)}
     assert torch.equal(PGSEMatcher.from_state_dict(other, orientation="modes").modes, modes)
-    loaded = PGSEMatcher.from_state_dict(sd)
+    loaded = PGSEMatcher.from_state_dict(sd, orientation="search")
     assert torch.equal(loaded.modes, modes)  # stored modes of this version are used as they are
     loaded.load_state_dict(old, strict=True)  # no unexpected "symmetry", no missing "modes"
     assert int(loaded.modes_version) == -1 and torch.equal(loaded.ensure_modes(), modes)
@@ -350,7 +352,7 @@ def test_the_isometry_fallback_decides_a_mirrored_answer_again(symmetric_matcher
     from pgse_torch.rounds import Solution
 
     model, rx, m = symmetric_matcher
-    m = PGSEMatcher.from_state_dict(m.state_dict(), isometry_fallback=True)
+    m = PGSEMatcher.from_state_dict(m.state_dict(), orientation="search", isometry_fallback=True)
     fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
     data = bend(fine, rz, thumb_radius=None)
     prep = m.prepare(data)
@@ -374,7 +376,7 @@ def test_the_isometry_fallback_decides_a_mirrored_answer_again(symmetric_matcher
     assert decided[0].orientation >= 0.5 and scores[0] == decided[0].orientation
     iso = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry")(data)
     assert np.array_equal(m.model_index.numpy()[sol.v2[0].numpy()], iso.model_vertices)
-    off = PGSEMatcher.from_state_dict(m.state_dict(), isometry_fallback=False)(data)
+    off = PGSEMatcher.from_state_dict(m.state_dict(), orientation="search", isometry_fallback=False)(data)
     on = m(data)
     assert not on.info["fallback"] and "fallback" not in off.info
     assert np.array_equal(on.dense, off.dense) and np.array_equal(on.model_vertices, off.model_vertices)
@@ -400,7 +402,7 @@ def test_the_hybrid_takes_a_clear_isometry_answer_and_searches_otherwise(symmetr
     assert np.array_equal(res.dense, iso.dense) and res.orientation == iso.orientation
     monkeypatch.setattr(hybrid, "is_clear", lambda *args: False)  # none is
     res = PGSEMatcher.from_state_dict(sd, orientation="hybrid")(data)
-    search = PGSEMatcher.from_state_dict(sd, isometry_fallback=False)(data)
+    search = PGSEMatcher.from_state_dict(sd, orientation="search", isometry_fallback=False)(data)
     assert res.info["hybrid_decision"] == "search" and res.info["search_turn_searched"]
     assert res.info["search_refined_orientation"] >= 0.5 and res.orientation > 0.8
     assert np.array_equal(res.dense, search.dense) and np.array_equal(res.model_vertices, search.model_vertices)

@@ -146,8 +146,8 @@ def test_a_turn_needs_the_curvature_and_the_crf_or_a_clear_curvature_verdict():
 
 def test_turn_search_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     model, data, truth = hand_pair
-    m = hand_matcher
-    assert m.settings()["orientation"] == "search" and m.settings()["turn_search"] is True  # the defaults
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search")
+    assert m.settings()["turn_search"] is True  # the default
     res = m(data)
     assert res.info["turn_searched"] and res.info["turn_candidates"] >= 0
     assert set(res.info) >= {"turn_switched", "turn_ratio", "curvature_discrepancy", "orientation_before_turn",

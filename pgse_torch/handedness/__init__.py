@@ -4,16 +4,16 @@ Geodesics and the WKS are intrinsic, so the CRF cannot tell a solution from its 
 (left/right swapped) or from the turn (front/back and left/right swapped). Every answer is
 scored for orientation (:mod:`.score`); one scoring under ``orientation_min`` gets alternatives,
 and the most probable one that keeps the orientation is taken and polished (:mod:`.search`,
-:mod:`.polish`). Then the default (``orientation="search"``) looks for the turn on every pair with
-restarts judged by curvature (:mod:`.turn`, :mod:`.curvature`). The faster option
-(``orientation="modes"``): the template's own near-isometries, found once when it is built
-(:mod:`.modes`), carry the answer to its twins (the turn above all), judged by orientation and
-curvature: :mod:`.decision`; with ``orientation="isometry"`` the same twins are judged by
-orientation and by how nearly isometric their refined maps are, no turn search, no curvature:
-:mod:`.isometry`. With ``isometry_fallback=True`` (the default) the search's answer is decided
-again that way where its refined map scores mirrored (:mod:`.fallback`, run by the matcher after
-:func:`decide`). ``orientation="hybrid"``: the isometry decision first, the search where its
-answer is not clear (:mod:`.hybrid`).
+:mod:`.polish`). The default (``orientation="hybrid"``, :mod:`.hybrid`) first decides by the
+template's own near-isometries, found once when it is built (:mod:`.modes`): the answer and its
+twins (mirror, turn) are refined by ZoomOut and judged by the refined maps' orientation and by how
+nearly isometric they are (:mod:`.isometry`); where that answer is not clear, the search decides
+from the same first answer (``orientation="search"``: the orientation search, then the turn search,
+restarts judged by curvature: :mod:`.turn`, :mod:`.curvature`), and its answer is kept unless its
+refined map scores mirrored. Other options: ``"isometry"`` alone; ``"modes"`` (the twins judged by
+orientation and curvature, :mod:`.decision`); ``"search"`` with ``isometry_fallback=True`` (the
+search's answer decided again by the isometry decision where its refined map scores mirrored,
+:mod:`.fallback`, run by the matcher after :func:`decide`).
 Every threshold is in :class:`~.settings.HandednessSettings`.
 """
 

@@ -1,6 +1,5 @@
-"""The handedness decision by the template's modes (``orientation="modes"``; the default is
-``"search"``, whose turn search makes a match about 1.6x slower and is more accurate on SCAPE:
-BENCHMARKS.md).
+"""The handedness decision by the template's modes (``orientation="modes"``, an option; the turn
+search of ``"search"``, part of the default ``"hybrid"``, is more accurate on SCAPE: BENCHMARKS.md).
 
 The answer ``v`` (both rounds and the polish, and the orientation search's pick if the first
 answer scored under ``orientation_min``: :mod:`.search`; without it, templates on which no mirror

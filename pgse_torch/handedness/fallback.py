@@ -1,4 +1,5 @@
-"""The mirrored answer's fallback (``orientation="search"`` with ``isometry_fallback=True``, the default).
+"""The mirrored answer's fallback (``orientation="search"`` with ``isometry_fallback=True``; the
+default ``"hybrid"`` does the same within its own decision).
 
 The default decision (orientation search, turn search, :mod:`.search`, :mod:`.turn`) ends with an
 answer whose dense map stage 5 refines (ZoomOut). That refined map's orientation score separates

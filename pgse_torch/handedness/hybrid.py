@@ -1,4 +1,4 @@
-"""The isometry decision first, the search where it is not clear (``orientation="hybrid"``; opt-in).
+"""The isometry decision first, the search where it is not clear (``orientation="hybrid"``, the default).
 
 The two decisions fail on different pairs (BENCHMARKS.md, "The option orientation="isometry"").
 The isometry decision (:mod:`.isometry`) is about three times cheaper and rarely wrong when its

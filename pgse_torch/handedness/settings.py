@@ -17,7 +17,7 @@ __all__ = ["HandednessSettings"]
 @dataclass(frozen=True)
 class HandednessSettings:
     #: "hybrid", "isometry", "modes", "search", "symmetry" or "report" (MatcherSettings.orientation)
-    mode: str = "search"
+    mode: str = "hybrid"
     #: a solution scoring at least this keeps the orientation (tuned: E2, where true answers score 0.7-0.95)
     orientation_min: float = 0.7
     #: an alternative may be this much (relative CRF log-score) less probable than the first solution
