@@ -56,14 +56,19 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray):
 
 
 def laplacian_eigenpairs(vertices: np.ndarray, faces: np.ndarray, num_eigen: int = 100, name: str = "<mesh>"):
-    """Smallest ``num_eigen`` eigenpairs of ``W phi = lambda A phi`` (eigenvectors A-orthonormal)."""
+    """Smallest ``num_eigen`` eigenpairs of ``W phi = lambda A phi`` (eigenvectors A-orthonormal).
+
+    ARPACK starts from a fixed vector: left to itself it draws its start from a generator whose
+    state lives in the process, so the same mesh's eigenvectors would differ in their last bits
+    (and in sign) with what the process computed before, and so could a mesh's labels."""
     W, A = cotangent_laplacian(vertices, faces)
     n = W.shape[0]
     k = min(num_eigen, n - 2)
     if k < 2:
         raise MeshError(name, f"too few vertices ({n}) for a Laplacian spectrum")
     try:
-        lam, phi = splinalg.eigsh(W, k=k, M=A, sigma=-1e-8, which="LM")
+        v0 = np.random.default_rng(0).uniform(-1.0, 1.0, n)
+        lam, phi = splinalg.eigsh(W, k=k, M=A, sigma=-1e-8, which="LM", v0=v0)
     except (RuntimeError, splinalg.ArpackError) as exc:  # singular factor: degenerate mesh
         raise MeshError(name, f"Laplacian eigenproblem failed ({exc})") from exc
     order = np.argsort(lam)

@@ -126,3 +126,14 @@ def test_pick_oriented(hand_matcher):
     assert pick([100.0, 100.5, 99.8], [0.2, 0.6, 0.55]) == 1  # no oriented one: better oriented and as probable
     assert pick([100.0, 99.9], [0.2, 0.6]) == 0  # ... but not a less probable one
     assert pick([100.0, 99.9], [0.2, 0.1]) == 0
+
+
+def test_spectrum_does_not_depend_on_what_the_process_computed_before():
+    """ARPACK's own start vector comes from a generator whose state lives in the process: the same
+    mesh's eigenvectors then differ in their last bits and signs from one call to the next, and so
+    could its labels. The eigenproblem starts from a fixed vector instead."""
+    fine, _ = hand(0.08, jitter=0.2, seed=3)
+    first = laplacian_eigenpairs(fine.vertices, fine.faces, 30)
+    laplacian_eigenpairs(*_sphere(), 20)  # another mesh in between
+    again = laplacian_eigenpairs(fine.vertices, fine.faces, 30)
+    assert np.array_equal(first[0], again[0]) and np.array_equal(first[1], again[1])

@@ -409,3 +409,14 @@ def test_the_hybrid_takes_a_clear_isometry_answer_and_searches_otherwise(symmetr
     truth = ground_truth(rz, rx)
     err = marker_errors(model, res, truth)
     assert err.mean() < MEAN_BOUND, err
+
+
+def test_a_mesh_gets_the_same_labels_whatever_the_process_matched_before(hand_pair, hand_matcher):
+    """Labels depend on the inputs and the settings only: a mesh matched again after another one in
+    the same process (a labelling worker's life) gets the same bits."""
+    _, data, _ = hand_pair
+    first = hand_matcher(data)
+    hand_matcher(hand(0.09, jitter=0.2, seed=5, name="other")[0])
+    again = hand_matcher(data)
+    assert np.array_equal(first.model_vertices, again.model_vertices) and np.array_equal(first.dense, again.dense)
+    assert first.orientation == again.orientation
