@@ -28,11 +28,13 @@ import logging
 import os
 import time
 
+import numpy as np
 import torch
 from torch import nn
 
 from . import handedness
 from .dense import labels_confidence, solution_labels
+from .descriptors import Spectrum
 from .errors import PGSEError
 from .handedness import Context, HandednessSettings
 from .handedness.fallback import isometry_fallback
@@ -73,6 +75,12 @@ class PGSEMatcher(nn.Module):
         modes_version: ``() int64`` the version of the modes' search
             (:data:`~pgse_torch.handedness.modes.MODES_VERSION`), -1 while they are not searched;
             other versions' modes are searched again when needed.
+        spectrum_values, spectrum_vectors, spectrum_mass: ``(k,)``, ``(N_X, k)``, ``(N_X,)`` float64,
+            the working template's Laplace-Beltrami eigenpairs
+            (:func:`~pgse_torch.descriptors.unit_area_spectrum`: the WKS's and the refinement's
+            basis); empty until first computed (:meth:`ensure_spectrum`), then kept with the
+            template, so a process that loads it does not solve the eigenproblem again (the
+            same bits: the eigensolver starts from a fixed vector).
 
     Settings: the keyword arguments, declared in :class:`~pgse_torch.settings.MatcherSettings`
     (``matcher.config``; each also an attribute, ``matcher.num_markers``); saved as the module's
@@ -86,12 +94,16 @@ class PGSEMatcher(nn.Module):
     model_faces: torch.Tensor
     model_num_original: torch.Tensor
     modes: torch.Tensor
+    spectrum_values: torch.Tensor
+    spectrum_vectors: torch.Tensor
+    spectrum_mass: torch.Tensor
     signature: torch.Tensor
     sample_geodesics: torch.Tensor
 
     def __init__(self, geodesics: torch.Tensor, samples: torch.Tensor, model_index: torch.Tensor,
                  model_vertices: torch.Tensor, model_faces: torch.Tensor, model_num_original: int | None = None,
-                 modes: torch.Tensor | None = None, *, config: MatcherSettings | None = None, **settings):
+                 modes: torch.Tensor | None = None, *, spectrum: Spectrum | None = None,
+                 config: MatcherSettings | None = None, **settings):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
         n = geodesics.shape[0]
@@ -109,6 +121,11 @@ class PGSEMatcher(nn.Module):
         if model_num_original is None:
             model_num_original = int(self.model_index.max()) + 1
         self.register_buffer("model_num_original", torch.tensor(int(model_num_original), dtype=torch.int64))
+        self.register_buffer("spectrum_values", torch.empty(0, dtype=torch.float64))
+        self.register_buffer("spectrum_vectors", torch.empty(n, 0, dtype=torch.float64))
+        self.register_buffer("spectrum_mass", torch.empty(0, dtype=torch.float64))
+        if spectrum is not None:
+            self._set_spectrum(spectrum)
         self._build_derived()
         self.register_buffer("modes", no_modes(n))
         self.register_buffer("modes_version", torch.tensor(NOT_SEARCHED, dtype=torch.int64))
@@ -120,6 +137,27 @@ class PGSEMatcher(nn.Module):
             self.modes_version.fill_(MODES_VERSION)
         elif self.config.orientation in MODE_USERS:
             self.ensure_modes()
+
+    def _set_spectrum(self, spectrum: Spectrum) -> None:
+        n = self.geodesics.shape[0]
+        values, vectors, mass = (torch.as_tensor(np.asarray(x), dtype=torch.float64)
+                                 for x in (spectrum.values, spectrum.vectors, spectrum.mass))
+        if values.dim() != 1 or vectors.shape != (n, len(values)) or mass.shape != (n,):
+            raise ValueError(f"spectrum must be (k,), ({n}, k), ({n},), got {tuple(values.shape)}, "
+                             f"{tuple(vectors.shape)}, {tuple(mass.shape)}")
+        self.spectrum_values, self.spectrum_vectors, self.spectrum_mass = values, vectors, mass
+
+    def _stored_spectrum(self) -> Spectrum | None:
+        if self.spectrum_values.numel() == 0:
+            return None
+        return Spectrum(self.spectrum_values.numpy(), self.spectrum_vectors.numpy(), self.spectrum_mass.numpy())
+
+    def ensure_spectrum(self) -> Spectrum:
+        """The template's eigenpairs, computed now if they are not stored (about 0.3 s at 3,000
+        vertices, once), and stored in the buffers."""
+        if self.spectrum_values.numel() == 0:
+            self._set_spectrum(self.template.spectrum())
+        return self.template.spectrum()
 
     @property
     def modes_searched(self) -> bool:
@@ -141,7 +179,7 @@ class PGSEMatcher(nn.Module):
         t = self._template
         if t is None or t.geodesics is not self.geodesics or t.samples is not self.samples:
             t = self._template = Template(self.geodesics, self.samples, self.signature, self.sample_geodesics,
-                                          self.model_vertices, self.model_faces)
+                                          self.model_vertices, self.model_faces, self._stored_spectrum())
         return t
 
     @property
@@ -175,14 +213,23 @@ class PGSEMatcher(nn.Module):
         key = prefix + "modes"
         if key in state_dict and state_dict[key].shape != self.modes.shape:  # their number varies
             self.modes = torch.empty_like(state_dict[key])
+        spectrum = [prefix + k for k in SPECTRUM_KEYS]
+        for k in spectrum:  # their size varies (empty while not computed)
+            if k in state_dict and state_dict[k].shape != getattr(self, k[len(prefix):]).shape:
+                setattr(self, k[len(prefix):], torch.empty_like(state_dict[k]))
         super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs)
         self._build_derived()
         if prefix + "symmetry" in unexpected_keys:  # the symmetry buffer of older versions: now a mode
             unexpected_keys.remove(prefix + "symmetry")
         version = prefix + "modes_version"
-        for k in (key, version):
+        for k in (key, version, *spectrum):  # written before these buffers existed
             if k in missing_keys:
                 missing_keys.remove(k)
+        if any(k not in state_dict for k in spectrum):
+            self.spectrum_values = torch.empty(0, dtype=torch.float64)
+            self.spectrum_vectors = torch.empty(self.num_model_vertices, 0, dtype=torch.float64)
+            self.spectrum_mass = torch.empty(0, dtype=torch.float64)
+            self._template = None
         if int(state_dict.get(version, NOT_SEARCHED)) != MODES_VERSION or key not in state_dict:
             # from before the modes, not searched, or from another version of their search
             self.modes = no_modes(self.num_model_vertices)
@@ -197,7 +244,8 @@ class PGSEMatcher(nn.Module):
         settings.update(overrides)
         return cls(
             state_dict["geodesics"], state_dict["samples"], state_dict["model_index"], state_dict["model_vertices"],
-            state_dict["model_faces"], int(state_dict["model_num_original"]), current_modes(state_dict), **settings,
+            state_dict["model_faces"], int(state_dict["model_num_original"]), current_modes(state_dict),
+            spectrum=stored_spectrum(state_dict), **settings,
         )
 
     def save(self, path) -> None:
@@ -247,14 +295,18 @@ class PGSEMatcher(nn.Module):
             state = read_state(key)
             if state is not None:
                 matcher = cls.from_state_dict(state, **settings)
-                if current_modes(state) is None and matcher.modes_searched:
-                    matcher.save(key)  # written without these modes, which this matcher searched: add them
+                missing_spectrum = stored_spectrum(state) is None
+                if missing_spectrum:
+                    matcher.ensure_spectrum()
+                if missing_spectrum or (current_modes(state) is None and matcher.modes_searched):
+                    matcher.save(key)  # written without what this matcher computed: add it
                 return matcher
         t = build_template(mesh, num_model_samples, model_target_vertices, template_backend, template_seed,
                            progress=progress, workers=workers, dtype=dtype)
         matcher = cls(t.geodesics, t.samples, t.model_index, t.model_vertices, t.model_faces, t.model_num_original,
                       **settings)
         matcher.template_time = t.seconds
+        matcher.ensure_spectrum()
         if key is not None:
             os.makedirs(os.fspath(cache_dir), exist_ok=True)
             matcher.save(key)
@@ -437,6 +489,15 @@ for _name in SETTING_NAMES:
 MODE_USERS = ("hybrid", "isometry", "modes", "symmetry")
 #: ``modes_version`` of a template whose modes were not searched
 NOT_SEARCHED = -1
+#: the buffers of the template's stored spectrum
+SPECTRUM_KEYS = ("spectrum_values", "spectrum_vectors", "spectrum_mass")
+
+
+def stored_spectrum(state: dict) -> Spectrum | None:
+    """The template spectrum stored in a state dict, or None (not computed, or written before it was kept)."""
+    if any(k not in state for k in SPECTRUM_KEYS) or state["spectrum_values"].numel() == 0:
+        return None
+    return Spectrum(*(state[k].numpy() for k in SPECTRUM_KEYS))
 
 
 def current_modes(state: dict):

@@ -83,7 +83,8 @@ class Template:
     """
 
     def __init__(self, geodesics: torch.Tensor, samples: torch.Tensor, signature: torch.Tensor,
-                 sample_geodesics: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor):
+                 sample_geodesics: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor,
+                 spectrum: Spectrum | None = None):
         self.geodesics = geodesics
         self.samples = samples
         self.signature = signature
@@ -91,7 +92,7 @@ class Template:
         self.vertices = vertices.double().numpy()
         self.faces = faces.numpy()
         self._wks: torch.Tensor | None = None
-        self._spectrum: Spectrum | None = None
+        self._spectrum: Spectrum | None = spectrum  # computed on first use where not given
         self._normals: np.ndarray | None = None
         self._curvature: dict = {}
         self._curvature_range: dict = {}

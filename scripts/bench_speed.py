@@ -12,9 +12,9 @@ Run by hand on a quiet machine (never a test): it records wall times.
   call, compilation included, is in its figures). The baseline runs from a temporary git
   worktree at ``--baseline`` (its own code, its own default kernel). Pairs: TOSCA cat1 -> cat0,
   michael2 -> michael0, SCAPE mesh010 -> mesh000 (``../shared``), else the built-in hand pair.
-* ``orientation="modes"`` (the template's modes instead of the turn search), the same pairs,
-  ``orientation="isometry"`` (the modes' images judged on refined maps) and ``orientation="hybrid"``
-  (the isometry decision, the search where its answer is not clear).
+* The options, the same pairs (``OPTIONS``): ``orientation="search"`` (the previous default: the
+  orientation and turn searches with the fallback), ``"modes"`` (the template's modes judged by
+  curvature), ``"isometry"`` (the modes' images judged on refined maps, no search).
 * The fast mode: the same pairs with ``geodesic_backend="dijkstra"`` (data geodesics along edges).
 * One round-1 sweep (K = 100, L = 150) of the native sequential sweep and of the eager kernel,
   against the ceiling: every message of a sweep as one fused max-plus expression under
@@ -38,6 +38,11 @@ from pathlib import Path
 from benchmarks import DATA, machine
 
 ROOT = Path(__file__).resolve().parents[1]
+# the options timed beside the default: (key in the JSON, settings, what it is)
+OPTIONS = [("search", {"orientation": "search"}, "orientation=search (the orientation and turn searches, the fallback)"),
+           ("modes", {"orientation": "modes"}, "orientation=modes"),
+           ("isometry", {"orientation": "isometry"}, "orientation=isometry"),
+           ("fast", {"geodesic_backend": "dijkstra"}, "fast mode")]
 PAIRS = [("tosca", "cat1", "cat0"), ("tosca", "michael2", "michael0"), ("scape", "mesh010", "mesh000")]
 
 # run in a fresh process with the code under test first on sys.path
@@ -191,18 +196,10 @@ def main(argv=None) -> int:
                 entry["default"] = [dict(r, match_s=statistics.median(x[j]["match_s"] for x in runs[label]))
                                     for j, r in enumerate(runs[label][0])]
                 if label == "current":
-                    entry["modes"] = run_worker(root, pairs, args.cache_dir, {"orientation": "modes"}, env)
-                    for r in entry["modes"]:
-                        print(f"{label} orientation=modes: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
-                    entry["isometry"] = run_worker(root, pairs, args.cache_dir, {"orientation": "isometry"}, env)
-                    for r in entry["isometry"]:
-                        print(f"{label} orientation=isometry: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
-                    entry["hybrid"] = run_worker(root, pairs, args.cache_dir, {"orientation": "hybrid"}, env)
-                    for r in entry["hybrid"]:
-                        print(f"{label} orientation=hybrid: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
-                    entry["fast"] = run_worker(root, pairs, args.cache_dir, {"geodesic_backend": "dijkstra"}, env)
-                    for r in entry["fast"]:
-                        print(f"{label} fast mode: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
+                    for key, settings, what in OPTIONS:
+                        entry[key] = run_worker(root, pairs, args.cache_dir, settings, env)
+                        for r in entry[key]:
+                            print(f"{label} {what}: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
             entry["demo_wall_s"] = demo_wall(root, env)
             print(f"{label}: pgse demo {entry['demo_wall_s']:.1f} s wall", flush=True)
             rec[label] = entry

@@ -69,7 +69,7 @@ def _source(d: dict, label: str) -> str:
 
 def _run_tag(d: dict) -> str:
     """What tells tables of the same experiment apart in their headings: commit(s), handedness design."""
-    if d["settings"].get("orientation") in ("modes", "isometry"):
+    if d["settings"].get("orientation") in ("modes", "isometry", "hybrid"):
         return f" ({d['machine']['commit']}, orientation=\"{d['settings']['orientation']}\")"
     turn = ", turn search" if d["settings"].get("turn_search") else ""
     return f" ({d['machine']['commit']}{turn})"
@@ -453,18 +453,15 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
         if d.get("pyfm"):
             row += f" {d['pyfm'][i]['pyfm_s']:.1f} s |"
         out.append(row)
-    iso = d["current"].get("isometry", [])
-    if iso:
-        out += ["", "`orientation=\"isometry\"` (the modes' images judged on refined maps, no turn search), the same pairs: "
-                + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in iso) + "."]
-    hyb = d["current"].get("hybrid", [])
-    if hyb:
-        out += ["", "`orientation=\"hybrid\"` (the isometry decision, the search where its answer is not clear), the same pairs: "
-                + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in hyb) + "."]
-    modes = d["current"].get("modes", [])
-    if modes:
-        out += ["", "`orientation=\"modes\"` (the template's modes instead of the turn search), the same pairs: "
-                + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in modes) + "."]
+    options = [("search", "`orientation=\"search\"` (the orientation and turn searches with the fallback; the default before the hybrid)"),
+               ("hybrid", "`orientation=\"hybrid\"` (the isometry decision, the search where its answer is not clear)"),
+               ("isometry", "`orientation=\"isometry\"` (the modes' images judged on refined maps, no turn search)"),
+               ("modes", "`orientation=\"modes\"` (the template's modes judged by curvature, no turn search)")]
+    for key, what in options:  # the options timed beside the default (each run names its own)
+        rows = d["current"].get(key, [])
+        if rows:
+            out += ["", f"{what}, the same pairs: "
+                    + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in rows) + "."]
     fast = d["current"].get("fast", [])
     if fast:
         out += ["", "Fast mode (`geodesic_backend=\"dijkstra\"`), the same pairs: "

@@ -420,3 +420,28 @@ def test_a_mesh_gets_the_same_labels_whatever_the_process_matched_before(hand_pa
     again = hand_matcher(data)
     assert np.array_equal(first.model_vertices, again.model_vertices) and np.array_equal(first.dense, again.dense)
     assert first.orientation == again.orientation
+
+
+def test_the_template_spectrum_is_kept_with_the_template(hand_pair, hand_matcher, tmp_path):
+    """The eigenpairs (the WKS's and the refinement's basis) are stored with the template, so a
+    process that loads it does not solve the eigenproblem again, and the labels are the same bits;
+    a state written before they were kept loads and computes them."""
+    from pgse_torch.descriptors import unit_area_spectrum
+    from pgse_torch.matcher import SPECTRUM_KEYS
+
+    model, data, _ = hand_pair
+    m = PGSEMatcher.from_mesh(model, num_model_samples=80, num_markers=40, workers=1, cache_dir=tmp_path)
+    sd = m.state_dict()
+    assert sd["spectrum_vectors"].shape == (m.num_model_vertices, sd["spectrum_values"].shape[0]) > (0, 0)
+    fresh = unit_area_spectrum(m.template.vertices, m.template.faces, name="template")
+    assert np.array_equal(sd["spectrum_vectors"].numpy(), fresh.vectors)
+    cached = PGSEMatcher.from_mesh(model, num_model_samples=80, num_markers=40, workers=1, cache_dir=tmp_path)
+    assert cached.template.spectrum().vectors is not None and torch.equal(cached.spectrum_vectors, sd["spectrum_vectors"])
+    old = {k: v for k, v in sd.items() if k not in SPECTRUM_KEYS}
+    again = PGSEMatcher.from_state_dict(old)
+    assert again.spectrum_values.numel() == 0
+    a, b = cached(data), again(data)
+    assert np.array_equal(a.dense, b.dense) and np.array_equal(a.model_vertices, b.model_vertices)
+    loaded = PGSEMatcher.from_state_dict(sd)
+    loaded.load_state_dict(old)  # no missing keys: computed when needed
+    assert loaded.spectrum_values.numel() == 0 and np.array_equal(loaded.ensure_spectrum().vectors, fresh.vectors)
