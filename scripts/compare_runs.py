@@ -13,23 +13,10 @@ pair whose mirrored status differs, or whose no-flip error differs by more than 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from pathlib import Path
 
-
-def load_run(folder: Path) -> dict:
-    """``{(experiment, dataset): {pair key: row}}`` from every JSON in ``folder``."""
-    out: dict = {}
-    for f in sorted(folder.glob("*.json")):
-        d = json.loads(f.read_text())
-        if "pairs" not in d or "experiment" not in d:
-            continue
-        rows = out.setdefault((d["experiment"], d["dataset"]), {})
-        for r in d["pairs"]:
-            if "feature_no_flip" in r:
-                rows[(r["source"], r["target"], r.get("data_vertices"), r.get("holes"), r.get("variant"))] = r
-    return out
+from benchmarks import run_rows
 
 
 def variant(key) -> str:
@@ -52,7 +39,7 @@ def main(argv=None) -> int:
                          "then B's (what a design that runs B only for A's flagged answers would give)")
     args = ap.parse_args(argv)
     na, nb = args.names.split(",")
-    a, b = load_run(Path(args.run_a)), load_run(Path(args.run_b))
+    a, b = run_rows(Path(args.run_a)), run_rows(Path(args.run_b))
     fb = args.fallback_below
     head = (f"| experiment | pairs | {na}: flip allowed / no flip / mirrored | {na}: median match | "
             f"{nb}: flip allowed / no flip / mirrored | {nb}: median match |"

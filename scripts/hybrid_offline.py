@@ -21,21 +21,16 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from benchmarks import run_rows
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from pgse_torch.handedness.hybrid import is_clear, isometry_margin  # noqa: E402
+from pgse_torch.handedness.hybrid import is_clear, isometry_margin
 
-NAMES = ["e2_scape", "e2_tosca", "e4", "e5", "e6", "e7"]
+EXPERIMENTS = ("E2", "E4", "E5", "E6", "E7")
 
 
 def rows(folder: Path) -> dict:
-    out = {}
-    for n in NAMES:
-        for f in sorted(folder.glob(f"{n}.json")) + sorted(folder.glob(f"{n}_b.json")):
-            d = json.loads(f.read_text())
-            for p in d["pairs"]:
-                out[(d["experiment"], p["source"], p["target"], p.get("data_vertices"), p.get("holes"))] = p
-    return out
+    """``{(experiment, source, target, data_vertices, holes, variant): row}`` of the run's E2, E4-E7 rows."""
+    return {(e,) + k: r for (e, _), rs in run_rows(folder, EXPERIMENTS).items() for k, r in rs.items()}
 
 
 def combine(D: dict, I: dict, keys: list, accept: float, margin: float) -> list[dict]:

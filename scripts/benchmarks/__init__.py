@@ -1,5 +1,5 @@
 """What the benchmark scripts share: the protocol's pairs and truth (:mod:`.protocol`), the machine
-record (:mod:`.machine`) and synthetic LBP problems (:mod:`.problems`).
+record (:mod:`.machine`), results read back (:mod:`.runs`) and synthetic LBP problems (:mod:`.problems`).
 
 The scripts in ``scripts/`` import it as ``benchmarks`` (their folder is on ``sys.path`` when run
 as ``python scripts/NAME.py``; pytest adds it through ``pythonpath`` in pyproject.toml).
@@ -7,7 +7,8 @@ as ``python scripts/NAME.py``; pytest adds it through ``pythonpath`` in pyprojec
 
 from .machine import machine, rss_mb
 from .problems import random_lbp_problem
+from .runs import row_key, run_rows
 from .protocol import DATA, SHARED, corrs, cut_holes, dense_errors, e1_pairs, protocol_pairs, shared_available, truth_markers
 
 __all__ = ["DATA", "SHARED", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine", "protocol_pairs", "random_lbp_problem",
-           "rss_mb", "shared_available", "truth_markers"]
+           "row_key", "rss_mb", "run_rows", "shared_available", "truth_markers"]
