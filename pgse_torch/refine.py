@@ -26,7 +26,7 @@ from .descriptors import Spectrum
 from .handedness.score import solution_orientation
 from .result import MIRRORED_FLAG
 
-__all__ = ["zoomout", "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
+__all__ = ["zoomout", "zoomout_many", "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
 
 
 def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, stop: int, step: int,
@@ -35,17 +35,27 @@ def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, s
 
     Returns the refined ``(N_Z,) int64`` map after the last size ``k <= stop``.
     """
+    return zoomout_many(data, model, [labels], start, stop, step, chunk)[0]
+
+
+def zoomout_many(data: Spectrum, model: Spectrum, labels: list, start: int, stop: int, step: int,
+                 chunk: int = 256) -> list[torch.Tensor]:
+    """:func:`zoomout` of several point maps of one pair (``labels``: a list of ``(N_Z,) int64``), in
+    one pass: each step's nearest-neighbour search of all maps is one distance computation per
+    chunk of data vertices (the same bits as one map at a time: each distance is the same dot product)."""
     phi_z = torch.from_numpy(data.vectors)
     mass_z = torch.from_numpy(data.mass)
     phi_x = torch.from_numpy(model.vectors)
-    T = labels
+    maps, n, n_x = list(labels), len(labels), phi_x.shape[0]
     for k in range(start, stop + 1, step):
         pz, px = phi_z[:, :k], phi_x[:, :k]
-        C = pz.T @ (mass_z[:, None] * px[T])  # (k, k): functions on X -> functions on Z
-        emb = (px @ C.T).to(torch.float32)  # (N_X, k): each model vertex's delta, carried to Z
+        # per map: C = Phi_Z^T M_Z Phi_X[T] (k, k), functions on X -> functions on Z; each model
+        # vertex's delta carried to Z is Phi_X C^T (N_X, k)
+        emb = torch.cat([(px @ (pz.T @ (mass_z[:, None] * px[T])).T).to(torch.float32) for T in maps])
         q = pz.to(torch.float32)
-        T = torch.cat([torch.cdist(q[s:s + chunk], emb).argmin(dim=1) for s in range(0, len(q), chunk)])
-    return T
+        best = torch.cat([torch.cdist(q[s:s + chunk], emb).view(-1, n, n_x).argmin(dim=2) for s in range(0, len(q), chunk)])
+        maps = [best[:, j].contiguous() for j in range(n)]
+    return maps
 
 
 def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256) -> torch.Tensor:

@@ -37,14 +37,14 @@ import torch
 
 from ..dense import solution_labels
 from ..potentials import CRFBatch
-from ..refine import map_residual, zoomout
+from ..refine import map_residual, zoomout_many
 from ..rounds import Solution
 from .context import Context
 from .modes import mode_images
 from .score import solution_orientation
 from .search import orientation_search
 
-__all__ = ["decide_by_isometry", "pick_isometric", "refined_candidate", "RefinedCandidate"]
+__all__ = ["decide_by_isometry", "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate"]
 
 
 @dataclass
@@ -66,13 +66,21 @@ def refined_candidate(ctx: Context, prep, v: torch.Tensor, schedule: tuple, resi
     """The dense map of the solution ``v (K,)`` of data mesh ``prep``, refined by ZoomOut
     (``schedule = (start, stop, step)``), with its orientation score and spectral residual (NaN
     with ``residual=False``)."""
-    labels, _ = solution_labels(torch.from_numpy(prep.fields), ctx.template.geodesics, v, ctx.dense_tau)
+    return refined_candidates(ctx, prep, [v], schedule, residual)[0]
+
+
+def refined_candidates(ctx: Context, prep, vs: list, schedule: tuple, residual: bool = True) -> list[RefinedCandidate]:
+    """:func:`refined_candidate` of several solutions ``vs`` of one data mesh, their ZoomOuts in one
+    pass (:func:`~pgse_torch.refine.zoomout_many`: the same maps)."""
+    fields = torch.from_numpy(prep.fields)
+    dense = [solution_labels(fields, ctx.template.geodesics, v, ctx.dense_tau)[0] for v in vs]
     start, stop, step = schedule
     data, model = prep.spectrum, ctx.template.spectrum()
-    T = zoomout(data, model, labels, start, stop, step)
+    refined = zoomout_many(data, model, dense, start, stop, step)
     k = start + (stop - start) // step * step  # the last size ZoomOut used
-    ori = solution_orientation(prep, ctx.template, T[torch.from_numpy(prep.markers)])
-    return RefinedCandidate(T, ori, map_residual(data, model, T, k) if residual else float("nan"))
+    markers = torch.from_numpy(prep.markers)
+    return [RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]),
+                             map_residual(data, model, T, k) if residual else float("nan")) for T in refined]
 
 
 def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list,
@@ -111,7 +119,7 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
         cands = [(sol.v1[i].clone(), sol.v2[i].clone(), sol.conf[i].clone())]
         if alt is not None:
             cands += [(alt.v1[t], alt.v2[t], alt.conf[t]) for t in range(r * n, (r + 1) * n)]
-        refined = [refined_candidate(ctx, prep, c[1], schedule) for c in cands]
+        refined = refined_candidates(ctx, prep, [c[1] for c in cands], schedule)
         ori = [c.orientation for c in refined]
         residual = [c.residual for c in refined]
         j = pick_isometric(ori, residual, s.mirrored)
