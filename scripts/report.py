@@ -174,7 +174,21 @@ def e2_table(d: dict, label: str) -> list[str]:
     first_bad = sum(r["info"].get("orientation_first", 1.0) < omin for r in rows)
     polished = [r["info"]["polish_moves"] for r in rows if "polish_moves" in r["info"]]
     sym_part = f"the template's symmetry turned it around on {flips}, " if any("orientation_flipped" in r["info"] for r in rows) else ""
-    if any("handedness_switched" in r["info"] for r in rows):  # orientation="modes"
+    if any("hybrid_decision" in r["info"] for r in rows):  # orientation="hybrid" (the default)
+        dec = defaultdict(int)
+        for r in rows:
+            dec[r["info"]["hybrid_decision"]] += 1
+        clear = [r["info"] for r in rows if r["info"]["hybrid_decision"] == "isometry"]
+        searched_rows = [r["info"] for r in rows if r["info"]["hybrid_decision"] == "search"]
+        kept = len(rows) - len(clear) - len(searched_rows)
+        twin = sum(i.get("handedness_choice", 0) > 0 for i in clear)
+        turned = sum(bool(i.get("search_turn_switched")) for i in searched_rows)
+        redo = sum(bool(r["info"].get("orientation_searched") or r["info"].get("search_orientation_searched")) for r in rows)
+        search = (f"The isometry decision's answer was clear on {len(clear)} pairs (a twin under the template's modes replaced "
+                  f"the first answer on {twin} of them); the search decided on {len(searched_rows)} (its turn search switched "
+                  f"on {turned})" + (f", and on {kept} the search's answer scored mirrored and the isometry decision's was kept"
+                                    if kept else "") + f". The orientation search ran on {redo} pairs.")
+    elif any("handedness_switched" in r["info"] for r in rows):  # orientation="modes"
         first_bad = sum(r["info"].get("orientation_first", 1.0) < 0.5 for r in rows)
         took = [r["info"] for r in rows if r["info"].get("handedness_switched")]
         rev = sum(i["handedness_reversing"][i["handedness_choice"]] for i in took)
