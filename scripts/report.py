@@ -555,6 +555,36 @@ def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.3, 0.4, 0.5, 0.6
     return out + [""]
 
 
+def decision_flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.7, 0.8, 0.85, 0.9)) -> list[str]:
+    """The hybrid's decision as a flag: mirrored and correct answers by how the answer was decided
+    (the isometry decision clear, the search, or the isometry answer kept over a mirrored search
+    answer), and the flag "not clear, or orientation under t" for a few t."""
+    rows = [(p, d) for d, _, _ in runs for p in d["pairs"] if "flipped" in p and "hybrid_decision" in p.get("info", {})]
+    if not rows:
+        return []
+    kinds = [("isometry", "clear: the isometry decision's answer"), ("search", "not clear: the search's answer"),
+             ("isometry (the search's answer scored mirrored)", "not clear: the isometry answer, the search's scoring mirrored")]
+    out = ["### The hybrid's decision as a flag", "",
+           f"Over the {len(rows)} answers above decided by `orientation=\"hybrid\"`, by how each was decided "
+           "(`info[\"hybrid_decision\"]`):", "",
+           "| decided by | answers | mirrored | correct answers' orientation, min / 5% / median |", "| --- | --- | --- | --- |"]
+    for key, what in kinds:
+        rs = [p for p, _ in rows if p["info"]["hybrid_decision"] == key]
+        g = np.array([float(p["orientation"]) for p in rs if not p["flipped"]])
+        spread = f"{g.min():.3f} / {np.quantile(g, 0.05):.3f} / {np.median(g):.3f}" if len(g) else "-"
+        out.append(f"| {what} | {len(rs)} | {sum(p['flipped'] for p in rs)} | {spread} |")
+    bad = [p for p, _ in rows if p["flipped"]]
+    good = [p for p, _ in rows if not p["flipped"]]
+    out += ["", "| flag when the answer is not clear and its orientation < | mirrored answers flagged | correct answers flagged |",
+            "| --- | --- | --- |"]
+    for th in (*thresholds, None):
+        def flagged(p, th=th):
+            return p["info"]["hybrid_decision"] != "isometry" and (th is None or float(p["orientation"]) < th)
+        out.append(f"| {th if th is not None else 'any (every answer not clear)'} | {sum(map(flagged, bad))} of {len(bad)} | "
+                   f"{100 * np.mean([flagged(p) for p in good]):.1f}% |")
+    return out + [""]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+")
@@ -600,6 +630,7 @@ def main(argv=None):
     if args.flags:
         lines += flag_table(runs, which="result")
         lines += flag_table(runs, which="markers")
+        lines += decision_flag_table(runs)
     lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]
     if args.speed and Path(args.speed).exists():
         lines += speed_section(Path(args.speed), Path(args.labelling))
