@@ -49,13 +49,18 @@ def zoomout_many(data: Spectrum, model: Spectrum, labels: list, start: int, stop
     maps, n, n_x = list(labels), len(labels), phi_x.shape[0]
     for k in range(start, stop + 1, step):
         pz, px = phi_z[:, :k], phi_x[:, :k]
-        # per map: C = Phi_Z^T M_Z Phi_X[T] (k, k), functions on X -> functions on Z; each model
-        # vertex's delta carried to Z is Phi_X C^T (N_X, k)
-        emb = torch.cat([(px @ (pz.T @ (mass_z[:, None] * px[T])).T).to(torch.float32) for T in maps])
+        emb = torch.cat([_carried(pz, mass_z, px, T) for T in maps])
         q = pz.to(torch.float32)
         best = torch.cat([torch.cdist(q[s:s + chunk], emb).view(-1, n, n_x).argmin(dim=2) for s in range(0, len(q), chunk)])
         maps = [best[:, j].contiguous() for j in range(n)]
     return maps
+
+
+def _carried(pz: torch.Tensor, mass_z: torch.Tensor, px: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """``(N_X, k) float32``: each model vertex's delta carried to Z by the functional map of
+    ``labels`` in the first ``k`` eigenfunctions (``pz (N_Z, k)``, ``px (N_X, k)``):
+    ``Phi_X C^T`` with ``C = Phi_Z^T M_Z Phi_X[T]`` (functions on X -> functions on Z)."""
+    return (px @ (pz.T @ (mass_z[:, None] * px[labels])).T).to(torch.float32)
 
 
 def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256) -> torch.Tensor:
@@ -63,9 +68,7 @@ def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k
     model vertex carried by the functional map of ``labels`` at ``k`` eigenfunctions (see
     :func:`map_residual`, their mean over ``sqrt(k)``)."""
     phi_z = torch.from_numpy(data.vectors[:, :k])
-    phi_x = torch.from_numpy(model.vectors[:, :k])
-    C = phi_z.T @ (torch.from_numpy(data.mass)[:, None] * phi_x[labels])
-    emb = (phi_x @ C.T).to(torch.float32)
+    emb = _carried(phi_z, torch.from_numpy(data.mass), torch.from_numpy(model.vectors[:, :k]), labels)
     q = phi_z.to(torch.float32)
     return torch.cat([torch.cdist(q[s:s + chunk], emb).min(dim=1).values for s in range(0, len(q), chunk)])
 
