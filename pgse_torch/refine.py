@@ -24,6 +24,7 @@ import torch
 
 from .descriptors import Spectrum
 from .handedness.score import solution_orientation
+from .nearest import nearest_distances, nearest_in_groups
 from .result import MIRRORED_FLAG
 
 __all__ = ["zoomout", "zoomout_many", "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
@@ -42,16 +43,17 @@ def zoomout_many(data: Spectrum, model: Spectrum, labels: list, start: int, stop
                  chunk: int = 256) -> list[torch.Tensor]:
     """:func:`zoomout` of several point maps of one pair (``labels``: a list of ``(N_Z,) int64``), in
     one pass: each step's nearest-neighbour search of all maps is one distance computation per
-    chunk of data vertices (the same bits as one map at a time: each distance is the same dot product)."""
+    chunk of data vertices (the same bits as one map at a time: each distance is the same dot
+    product), its argmin found by :func:`~pgse_torch.nearest.nearest_in_groups` (torch.cdist's
+    argmin, bit for bit, without the roots and the second pass over memory)."""
     phi_z = torch.from_numpy(data.vectors)
     mass_z = torch.from_numpy(data.mass)
     phi_x = torch.from_numpy(model.vectors)
-    maps, n, n_x = list(labels), len(labels), phi_x.shape[0]
+    maps, n = list(labels), len(labels)
     for k in range(start, stop + 1, step):
         pz, px = phi_z[:, :k], phi_x[:, :k]
         emb = torch.cat([_carried(pz, mass_z, px, T) for T in maps])
-        q = pz.to(torch.float32)
-        best = torch.cat([torch.cdist(q[s:s + chunk], emb).view(-1, n, n_x).argmin(dim=2) for s in range(0, len(q), chunk)])
+        best = nearest_in_groups(pz.to(torch.float32), emb, n, chunk)
         maps = [best[:, j].contiguous() for j in range(n)]
     return maps
 
@@ -69,8 +71,7 @@ def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k
     :func:`map_residual`, their mean over ``sqrt(k)``)."""
     phi_z = torch.from_numpy(data.vectors[:, :k])
     emb = _carried(phi_z, torch.from_numpy(data.mass), torch.from_numpy(model.vectors[:, :k]), labels)
-    q = phi_z.to(torch.float32)
-    return torch.cat([torch.cdist(q[s:s + chunk], emb).min(dim=1).values for s in range(0, len(q), chunk)])
+    return nearest_distances(phi_z.to(torch.float32), emb, chunk)
 
 
 def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256) -> float:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from benchmarks import DATA, machine
 
+
 def _load(path: str):
     from pgse_torch._sweep import SIGNATURES
 
