@@ -19,6 +19,7 @@ coarse layout from the spectrum and flipped a limb on one SCAPE pair in the prob
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import torch
 
@@ -27,7 +28,7 @@ from .handedness.score import solution_orientation
 from .nearest import nearest_distances, nearest_in_groups
 from .result import MIRRORED_FLAG
 
-__all__ = ["zoomout", "zoomout_many", "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
+__all__ = ["zoomout", "zoomout_many", "zoomout_progress", "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
 
 
 def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, stop: int, step: int,
@@ -40,22 +41,42 @@ def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, s
 
 
 def zoomout_many(data: Spectrum, model: Spectrum, labels: list, start: int, stop: int, step: int,
-                 chunk: int = 256) -> list[torch.Tensor]:
+                 chunk: int = 256, stop_early: Callable[[int, int, torch.Tensor], bool] | None = None) -> list[torch.Tensor]:
     """:func:`zoomout` of several point maps of one pair (``labels``: a list of ``(N_Z,) int64``), in
     one pass: each step's nearest-neighbour search of all maps is one distance computation per
     chunk of data vertices (the same bits as one map at a time: each distance is the same dot
     product), its argmin found by :func:`~pgse_torch.nearest.nearest_in_groups` (torch.cdist's
-    argmin, bit for bit, without the roots and the second pass over memory)."""
+    argmin, bit for bit, without the roots and the second pass over memory).
+
+    ``stop_early(k, j, map)``: asked after each step (``k`` the size just used) of each map still
+    refined (``j`` its index in ``labels``); where it says True, that map is refined no further and returned as it stands. Use
+    :func:`zoomout_progress` to know where each map stopped (and :func:`zoomout` from the next
+    size on finishes it: ZoomOut's step depends on the map alone, so the result is the same as
+    never stopping)."""
+    return [T for T, _ in zoomout_progress(data, model, labels, start, stop, step, chunk, stop_early)]
+
+
+def zoomout_progress(data: Spectrum, model: Spectrum, labels: list, start: int, stop: int, step: int,
+                     chunk: int = 256, stop_early: Callable[[int, int, torch.Tensor], bool] | None = None) -> list[tuple]:
+    """:func:`zoomout_many`, each map with the size it was refined to: ``[(map, k), ...]`` (``k``
+    the schedule's last size where it ran to the end; ``start - step`` where it never ran)."""
     phi_z = torch.from_numpy(data.vectors)
     mass_z = torch.from_numpy(data.mass)
     phi_x = torch.from_numpy(model.vectors)
-    maps, n = list(labels), len(labels)
+    maps = list(labels)
+    reached = [start - step] * len(maps)
+    active = list(range(len(maps)))
     for k in range(start, stop + 1, step):
+        if not active:
+            break
         pz, px = phi_z[:, :k], phi_x[:, :k]
-        emb = torch.cat([_carried(pz, mass_z, px, T) for T in maps])
-        best = nearest_in_groups(pz.to(torch.float32), emb, n, chunk)
-        maps = [best[:, j].contiguous() for j in range(n)]
-    return maps
+        emb = torch.cat([_carried(pz, mass_z, px, maps[j]) for j in active])
+        best = nearest_in_groups(pz.to(torch.float32), emb, len(active), chunk)
+        for col, j in enumerate(active):
+            maps[j], reached[j] = best[:, col].contiguous(), k
+        if stop_early is not None:
+            active = [j for j in active if not stop_early(k, j, maps[j])]
+    return list(zip(maps, reached))
 
 
 def _carried(pz: torch.Tensor, mass_z: torch.Tensor, px: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

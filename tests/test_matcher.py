@@ -382,6 +382,33 @@ def test_the_isometry_fallback_decides_a_mirrored_answer_again(symmetric_matcher
     assert np.array_equal(on.dense, off.dense) and np.array_equal(on.model_vertices, off.model_vertices)
 
 
+def test_the_isometry_decision_stops_refining_a_mirrored_candidate_and_can_finish_it(symmetric_matcher):
+    """A candidate whose map scores mirrored on the way is refined no further (it could not be
+    taken); the others are refined exactly as without stopping, and the stopped one, finished,
+    is the map, score and residual of never stopping."""
+    from pgse_torch.handedness.isometry import finish_candidate, refined_candidates
+
+    model, rx, m = symmetric_matcher
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    prep = m.prepare(bend(fine, rz, thumb_radius=None))
+    batch, ctx = m.crf_batch([prep]), m.handedness_context()
+    right = ctx.rounds.solve(batch).v2[0]
+    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
+    mirrored = torch.tensor([to_work[int(p)] for p in partner])
+    schedule = ctx.refinement
+    plain = refined_candidates(ctx, prep, [right, mirrored], schedule)
+    stopped = refined_candidates(ctx, prep, [right, mirrored], schedule, stop_mirrored=True)
+    assert plain[0].orientation >= 0.5 > plain[1].orientation
+    assert not stopped[0].stopped and torch.equal(stopped[0].labels, plain[0].labels)
+    assert (stopped[0].orientation, stopped[0].residual) == (plain[0].orientation, plain[0].residual)
+    assert stopped[1].stopped and stopped[1].size < schedule[1] and np.isnan(stopped[1].residual)
+    assert stopped[1].orientation < ctx.settings.refine_stop
+    done = finish_candidate(ctx, prep, stopped[1], schedule)
+    assert not done.stopped and torch.equal(done.labels, plain[1].labels)
+    assert (done.orientation, done.residual) == (plain[1].orientation, plain[1].residual)
+
+
 def test_the_hybrid_takes_a_clear_isometry_answer_and_searches_otherwise(symmetric_matcher, monkeypatch):
     """orientation="hybrid" on the symmetric hand (a template with modes): where the isometry
     decision's answer counts as clear it is the answer (orientation="isometry"'s labels); where it

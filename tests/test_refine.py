@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 from pgse_torch import PGSEMatcher
 from pgse_torch.descriptors import unit_area_spectrum, wave_kernel_signature
 from pgse_torch.markers import prepare_data
-from pgse_torch.refine import refine_dense, spectral_residual, zoomout
+from pgse_torch.refine import refine_dense, spectral_residual, zoomout, zoomout_many, zoomout_progress
 from pgse_torch.synthetic import bend, hand, mirror
 from pgse_torch.template import Template
 
@@ -37,6 +37,32 @@ def test_zoomout_sharpens_a_coarse_map_of_a_bent_shape():
     assert refined.shape == coarse.shape and refined.dtype == torch.int64
     before, after = _error(rx, coarse.numpy(), truth), _error(rx, refined.numpy(), truth)
     assert after < 0.5 * before, (before, after)
+
+
+def test_a_zoomout_stopped_early_and_finished_is_the_same_map():
+    """The isometry decision stops refining candidates that score mirrored and finishes one where
+    it is needed after all: ZoomOut's step depends on the map alone, so stopping at size k and
+    going on from k + step gives the map of never stopping, and the maps not stopped are those
+    of refining each alone."""
+    model, rx = hand(0.1)
+    data = bend(model, rx)
+    truth = np.arange(len(model.vertices))
+    sz = unit_area_spectrum(data.vertices, data.faces)
+    sx = unit_area_spectrum(model.vertices, model.faces)
+    maps = [_coarse(rx, truth, 12, seed=s) for s in range(3)]
+    whole = zoomout_many(sz, sx, maps, 20, 60, 4)
+    assert all(torch.equal(w, zoomout(sz, sx, m, 20, 60, 4)) for w, m in zip(whole, maps))
+    asked = []
+
+    def stop_early(k, j, T):
+        asked.append((k, j))
+        return j == 1 and k == 32  # map 1 stops after the size 32
+    progress = zoomout_progress(sz, sx, maps, 20, 60, 4, stop_early=stop_early)
+    assert [k for _, k in progress] == [60, 32, 60]
+    assert torch.equal(progress[0][0], whole[0]) and torch.equal(progress[2][0], whole[2])
+    assert not torch.equal(progress[1][0], whole[1])  # stopped: not yet the refined map
+    assert torch.equal(zoomout(sz, sx, progress[1][0], 36, 60, 4), whole[1])
+    assert (36, 1) not in asked and (36, 0) in asked
 
 
 def test_wks_from_a_given_spectrum_is_the_same_descriptor():

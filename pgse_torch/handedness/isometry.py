@@ -37,14 +37,14 @@ import torch
 
 from ..dense import solution_labels
 from ..potentials import CRFBatch
-from ..refine import map_residual, zoomout_many
+from ..refine import map_residual, zoomout, zoomout_progress
 from ..rounds import Solution
 from .context import Context
 from .modes import mode_images
 from .score import solution_orientation
 from .search import orientation_search
 
-__all__ = ["decide_by_isometry", "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate"]
+__all__ = ["decide_by_isometry", "finish_candidate", "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate"]
 
 
 @dataclass
@@ -54,12 +54,18 @@ class RefinedCandidate:
     Attributes:
         labels: ``(N_Z,) int64`` model working vertex per data working vertex (after ZoomOut).
         orientation: the orientation score of ``labels`` at the markers.
-        residual: :func:`~pgse_torch.refine.map_residual` of ``labels`` at the schedule's last size.
+        residual: :func:`~pgse_torch.refine.map_residual` of ``labels`` at the schedule's last size
+            (NaN where not computed, or where the refinement stopped early).
+        size: the ZoomOut size ``labels`` was refined to (the schedule's last unless it stopped early).
+        stopped: whether the refinement stopped early (its map scored mirrored on the way:
+            ``labels`` is then a map of size ``size``, not yet the refined one).
     """
 
     labels: torch.Tensor
     orientation: float
     residual: float
+    size: int = 0
+    stopped: bool = False
 
 
 def refined_candidate(ctx: Context, prep, v: torch.Tensor, schedule: tuple, residual: bool = True) -> RefinedCandidate:
@@ -69,18 +75,50 @@ def refined_candidate(ctx: Context, prep, v: torch.Tensor, schedule: tuple, resi
     return refined_candidates(ctx, prep, [v], schedule, residual)[0]
 
 
-def refined_candidates(ctx: Context, prep, vs: list, schedule: tuple, residual: bool = True) -> list[RefinedCandidate]:
+def refined_candidates(ctx: Context, prep, vs: list, schedule: tuple, residual: bool = True,
+                       stop_mirrored: bool = False) -> list[RefinedCandidate]:
     """:func:`refined_candidate` of several solutions ``vs`` of one data mesh, their ZoomOuts in one
-    pass (:func:`~pgse_torch.refine.zoomout_many`: the same maps)."""
+    pass (:func:`~pgse_torch.refine.zoomout_many`: the same maps).
+
+    ``stop_mirrored``: a candidate whose map scores under ``refine_stop`` at two successive sizes
+    is refined no further (its refined map would score mirrored: the decision never takes it; see
+    :class:`~.settings.HandednessSettings`); it comes back ``stopped``, with the score it had and
+    no residual, and :func:`finish_candidate` completes it where it is needed after all."""
     fields = torch.from_numpy(prep.fields)
     dense = [solution_labels(fields, ctx.template.geodesics, v, ctx.dense_tau)[0] for v in vs]
     start, stop, step = schedule
     data, model = prep.spectrum, ctx.template.spectrum()
-    refined = zoomout_many(data, model, dense, start, stop, step)
-    k = start + (stop - start) // step * step  # the last size ZoomOut used
     markers = torch.from_numpy(prep.markers)
-    return [RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]),
-                             map_residual(data, model, T, k) if residual else float("nan")) for T in refined]
+    last = start + (stop - start) // step * step  # the last size ZoomOut uses
+    stop_early, scored = None, {}
+    if stop_mirrored:
+        line, under = ctx.settings.refine_stop, [0] * len(dense)
+
+        def stop_early(k: int, j: int, T: torch.Tensor) -> bool:
+            scored[j] = o = solution_orientation(prep, ctx.template, T[markers])
+            under[j] = under[j] + 1 if o < line else 0
+            return k < last and under[j] >= 2
+    out = []
+    for j, (T, k) in enumerate(zoomout_progress(data, model, dense, start, stop, step, stop_early=stop_early)):
+        if k < last:
+            out.append(RefinedCandidate(T, scored[j], float("nan"), k, True))
+        else:
+            out.append(RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]),
+                                        map_residual(data, model, T, last) if residual else float("nan"), last))
+    return out
+
+
+def finish_candidate(ctx: Context, prep, cand: RefinedCandidate, schedule: tuple) -> RefinedCandidate:
+    """A candidate whose refinement stopped early, refined to the end (the same map as never
+    stopping), with its orientation score and residual; any other candidate as it is."""
+    if not cand.stopped:
+        return cand
+    start, stop, step = schedule
+    last = start + (stop - start) // step * step
+    data, model = prep.spectrum, ctx.template.spectrum()
+    T = zoomout(data, model, cand.labels, cand.size + step, stop, step) if cand.size < last else cand.labels
+    markers = torch.from_numpy(prep.markers)
+    return RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]), map_residual(data, model, T, last), last)
 
 
 def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list,
@@ -119,10 +157,13 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
         cands = [(sol.v1[i].clone(), sol.v2[i].clone(), sol.conf[i].clone())]
         if alt is not None:
             cands += [(alt.v1[t], alt.v2[t], alt.conf[t]) for t in range(r * n, (r + 1) * n)]
-        refined = refined_candidates(ctx, prep, [c[1] for c in cands], schedule)
+        refined = refined_candidates(ctx, prep, [c[1] for c in cands], schedule, stop_mirrored=True)
         ori = [c.orientation for c in refined]
         residual = [c.residual for c in refined]
         j = pick_isometric(ori, residual, s.mirrored)
+        if j < 0:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
+            refined[0] = finish_candidate(ctx, prep, refined[0], schedule)
+            ori[0], residual[0] = refined[0].orientation, refined[0].residual
         if j > 0:
             sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
         scores[i] = ori[max(j, 0)]
@@ -132,7 +173,8 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
                       "handedness_markers_orientations": [round(solution_orientation(prep, ctx.template, c[1]), 4)
                                                           for c in cands],
                       "handedness_orientations": [round(o, 4) for o in ori],
-                      "handedness_residuals": [round(x, 5) for x in residual]})
+                      "handedness_residuals": [round(x, 5) for x in residual],
+                      "handedness_refined_to": [c.size for c in refined]})
     return infos, chosen
 
 

@@ -40,6 +40,12 @@ class HandednessSettings:
     #: 6618f85 and a821fef, results/hybrid_offline.json; E5-E7 held out)
     isometry_accept: float = 0.85
     isometry_margin: float = 0.02
+    #: the isometry decision refines a candidate no further once its map scores under this at two
+    #: successive ZoomOut sizes (it would end mirrored: the decision never takes it). Mirrored
+    #: candidates score 0.05-0.35 from the first size on and stay there, orientation-keeping ones
+    #: 0.57-0.95 (18 pairs against michael0 and SCAPE mesh000, docs/notes.md, session 21); a
+    #: stopped candidate that would have ended at 0.5 or more is the only way this changes an answer
+    refine_stop: float = 0.3
     #: two solutions whose markers lie this far apart on average are in different basins
     other_basin: float = 0.1
     #: a restart within this of an earlier solution (mean marker distance) came back to its basin
