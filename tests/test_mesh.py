@@ -209,3 +209,22 @@ def test_nearly_closed_tells_a_body_with_a_pinhole_from_a_holed_one():
     assert not nearly_closed(v, f[~top])
     m, _ = hand(0.2)
     assert not nearly_closed(m.vertices, m.faces)  # an open sheet
+
+
+def test_the_integer_keys_give_unique_rows_as_numpy_does():
+    """Duplicate faces and bow-tie fans are found through one integer key per row: the same
+    rows, order, first indices and inverse as ``np.unique(..., axis=0)``."""
+    from pgse_torch.mesh.prepare import _unique_rows
+    from pgse_torch.mesh.topology import vertex_fans
+
+    rng = np.random.default_rng(0)
+    rows = rng.integers(0, 40, size=(500, 3))
+    rows[100:120] = rows[:20]  # repeated rows: the first occurrence must be reported
+    want, want_first = np.unique(rows, axis=0, return_index=True)
+    got, got_first = _unique_rows(rows, return_index=True)
+    assert np.array_equal(got, want) and np.array_equal(got_first, want_first)
+    vertex, fan = rng.integers(0, 50, size=900), rng.integers(0, 7, size=900)
+    want, want_inv = np.unique(np.stack([vertex, fan], 1), axis=0, return_inverse=True)
+    got, got_inv = vertex_fans(vertex, fan, return_inverse=True)
+    assert np.array_equal(got, want) and np.array_equal(got_inv, want_inv.reshape(-1))
+    assert np.array_equal(vertex_fans(vertex, fan), want)

@@ -22,7 +22,7 @@ from scipy.sparse import csgraph
 from ..errors import MeshError
 from .io import Mesh
 from .simplify import simplify_mesh
-from .topology import _bowtie_fans, face_areas, orient_faces, unique_edges
+from .topology import _bowtie_fans, face_areas, orient_faces, unique_edges, vertex_fans
 
 logger = logging.getLogger(__name__)
 
@@ -165,11 +165,24 @@ def _drop_bad_faces(v, f, report, name):
         f = f[~degenerate]
     if len(f) == 0:
         raise MeshError(name, "no face has positive area (all vertices on a point or a line?)")
-    _, uf = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    _, uf = _unique_rows(np.sort(f, axis=1), return_index=True)
     if len(uf) < len(f):
         _repair(report, name, f"dropped {len(f) - len(uf)} duplicate face(s)")
         f = f[np.sort(uf)]
     return f
+
+
+def _unique_rows(a: np.ndarray, return_index: bool = False):
+    """``np.unique(a, axis=0, return_index=...)`` of non-negative integer rows of width 3, through
+    one integer key per row where the keys fit in 63 bits (the same rows, order and first
+    indices; unique rows are several times slower)."""
+    n = int(a.max()) + 1 if a.size else 1
+    if a.shape[1] != 3 or n > 2_000_000 or (a.size and a.min() < 0):
+        return np.unique(a, axis=0, return_index=return_index)
+    key = (a[:, 0].astype(np.int64) * n + a[:, 1]) * n + a[:, 2]
+    uniq, first = np.unique(key, return_index=True)
+    rows = np.stack([uniq // (n * n), uniq // n % n, uniq % n], 1)
+    return (rows, first) if return_index else rows
 
 
 def _refuse_nonmanifold_edges(f, n0, name) -> None:
@@ -193,9 +206,7 @@ def _split_bowties(v, f, n0, report, name):
     index = np.arange(n0)
     if not len(bowties):
         return f, index, v
-    corner_vertex = f.reshape(-1)
-    pairs, inv = np.unique(np.stack([corner_vertex, labels], 1), axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
+    pairs, inv = vertex_fans(f.reshape(-1), labels, return_inverse=True)
     # first fan of each vertex keeps the vertex; others get new ids
     is_first = np.ones(len(pairs), bool)
     is_first[1:] = pairs[1:, 0] != pairs[:-1, 0]

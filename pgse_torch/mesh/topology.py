@@ -89,11 +89,24 @@ def _corner_components(faces: np.ndarray, n: int):
     return labels
 
 
+def vertex_fans(corner_vertex: np.ndarray, labels: np.ndarray, return_inverse: bool = False):
+    """The distinct ``(vertex, fan)`` pairs of the corners, sorted (vertex first), as
+    ``np.unique(np.stack([corner_vertex, labels], 1), axis=0)`` gives them (with
+    ``return_inverse``: and each corner's pair), through one integer key per corner (a
+    one-dimensional unique is several times faster than unique rows)."""
+    width = int(labels.max()) + 1 if len(labels) else 1
+    key = corner_vertex.astype(np.int64) * width + labels
+    if return_inverse:
+        uniq, inv = np.unique(key, return_inverse=True)
+        return np.stack([uniq // width, uniq % width], 1), inv.reshape(-1)
+    uniq = np.unique(key)
+    return np.stack([uniq // width, uniq % width], 1)
+
+
 def _bowtie_fans(faces: np.ndarray, n: int):
     """Per corner, a fan id; plus the vertices whose corners form more than one fan."""
     labels = _corner_components(faces, n)
-    corner_vertex = faces.reshape(-1)
-    pairs = np.unique(np.stack([corner_vertex, labels], 1), axis=0)
+    pairs = vertex_fans(faces.reshape(-1), labels)
     fans_per_vertex = np.bincount(pairs[:, 0], minlength=n)
     return labels, np.nonzero(fans_per_vertex > 1)[0]
 
