@@ -17,9 +17,9 @@ else:
     args, link = ["-O3", "-ffp-contract=off", "-fno-trapping-math", "-pthread", "-Wno-psabi"], ["-pthread"]
 
 setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c", "pgse_torch/_sweep_avx2.c"],
-                             depends=["pgse_torch/_sweep_impl.h"], extra_compile_args=args, extra_link_args=link,
+                             depends=["pgse_torch/_sweep_impl.h", "pgse_torch/_cpu.h"], extra_compile_args=args, extra_link_args=link,
                              optional=True),
-                   Extension("pgse_torch._nearest_native", ["pgse_torch/_nearest.c"], extra_compile_args=args,
+                   Extension("pgse_torch._nearest_native", ["pgse_torch/_nearest.c"], depends=["pgse_torch/_cpu.h"], extra_compile_args=args,
                              extra_link_args=link, optional=True),
                    Extension("pgse_torch.mesh._mesh_native", ["pgse_torch/mesh/_native.c"],
                              extra_compile_args=args, extra_link_args=link, optional=True)])

@@ -16,6 +16,8 @@
 #include <math.h>
 #include <stdint.h>
 
+#include "_cpu.h"
+
 static PyModuleDef nearest_module = {PyModuleDef_HEAD_INIT, "_nearest_native", NULL, -1, NULL};
 PyMODINIT_FUNC PyInit__nearest_native(void) { return PyModule_Create(&nearest_module); }
 
@@ -86,17 +88,8 @@ __attribute__((target("avx2"))) static void group_avx2(const float *d, int64_t n
     }
     *index = first_at_most(d, n, m, has_nan, value);
 }
-static int has_avx2(void) {
-    static int has = -1;
-    if (has < 0) {
-        __builtin_cpu_init();
-        has = __builtin_cpu_supports("avx2") ? 1 : 0;
-    }
-    return has;
-}
 #else
 #define group_avx2 group_generic
-static int has_avx2(void) { return 0; }
 #endif
 
 /* d: (rows, groups * width) squared distances, row-major. index: (rows, groups) the first
@@ -105,7 +98,7 @@ static int has_avx2(void) { return 0; }
  * Returns the build used (0 / 1). */
 int pgse_nearest_groups(const float *d, int64_t rows, int64_t groups, int64_t width, int64_t *index, float *value,
                         int use) {
-    int avx2 = use < 0 ? has_avx2() : (use && has_avx2());
+    int avx2 = use < 0 ? pgse_cpu_has_avx2() : (use && pgse_cpu_has_avx2());
     for (int64_t r = 0; r < rows; r++)
         for (int64_t g = 0; g < groups; g++) {
             const float *seg = d + (r * groups + g) * width;

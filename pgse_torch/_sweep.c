@@ -30,6 +30,8 @@
 #define SWEEP_ENTRY sweep_generic
 #define GATHER_ENTRY gather_generic
 #include "_sweep_impl.h"
+#include "_cpu.h"
+#define use_avx2 pgse_cpu_has_avx2
 
 #if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
 int pgse_sequential_sweep_avx2(float *, float *, const float *, const float *, const float *, const float *,
@@ -37,16 +39,7 @@ int pgse_sequential_sweep_avx2(float *, float *, const float *, const float *, c
                                const int64_t *, int64_t, int64_t, int64_t, float *, int);
 int pgse_gather_blocks_avx2(const float *, int64_t, const int64_t *, const uint8_t *, int64_t, int64_t, int64_t,
                             const int64_t *, float *, float *);
-static int use_avx2(void) {
-    static int has = -1;
-    if (has < 0) {
-        __builtin_cpu_init();
-        has = __builtin_cpu_supports("avx2") ? 1 : 0;
-    }
-    return has;
-}
 #else
-static int use_avx2(void) { return 0; }
 #define pgse_sequential_sweep_avx2 sweep_generic
 #define pgse_gather_blocks_avx2 gather_generic
 #endif
