@@ -56,19 +56,27 @@ def native_groups(d: torch.Tensor, groups: int, use: int = -1) -> tuple[torch.Te
     return index, value
 
 
+def _chunks(queries: torch.Tensor, targets: torch.Tensor, groups: int, chunk: int):
+    """Per chunk of ``chunk`` queries: ``(index, distance)``, both ``(C, groups)``, each block's
+    first nearest target and its distance (the native pass where :func:`_native`, else cdist)."""
+    n, q, t = len(targets) // groups, padded_queries(queries), padded_targets(targets)
+    for s in range(0, len(queries), chunk):
+        if _native(len(q[s:s + chunk]), len(t)):
+            index, value = native_groups((q[s:s + chunk] @ t.mT).contiguous(), groups)
+            yield index, value.sqrt()
+        else:
+            d = torch.cdist(queries[s:s + chunk], targets).view(-1, groups, n)
+            yield d.argmin(dim=2), d.min(dim=2).values
+
+
 def nearest_in_groups(queries: torch.Tensor, targets: torch.Tensor, groups: int, chunk: int = 256) -> torch.Tensor:
     """``(N, groups) int64``: for each query row of ``queries (N, k) float32``, the index of its
     nearest row in each of ``groups`` equal blocks of ``targets (groups * M, k) float32`` (the
     first one on a tie): ``torch.cdist(queries, targets).view(N, groups, M).argmin(2)``, bit for bit."""
-    n, q, t = len(targets) // groups, padded_queries(queries), padded_targets(targets)
-    return torch.cat([native_groups((q[s:s + chunk] @ t.mT).contiguous(), groups)[0] if _native(len(q[s:s + chunk]), len(t))
-                      else torch.cdist(queries[s:s + chunk], targets).view(-1, groups, n).argmin(dim=2)
-                      for s in range(0, len(q), chunk)])
+    return torch.cat([index for index, _ in _chunks(queries, targets, groups, chunk)])
 
 
 def nearest_distances(queries: torch.Tensor, targets: torch.Tensor, chunk: int = 256) -> torch.Tensor:
     """``(N,) float32``: each query's distance to its nearest target,
     ``torch.cdist(queries, targets).min(1).values``, bit for bit."""
-    q, t = padded_queries(queries), padded_targets(targets)
-    return torch.cat([native_groups((q[s:s + chunk] @ t.mT).contiguous(), 1)[1][:, 0].sqrt() if _native(len(q[s:s + chunk]), len(t))
-                      else torch.cdist(queries[s:s + chunk], targets).min(dim=1).values for s in range(0, len(q), chunk)])
+    return torch.cat([dist[:, 0] for _, dist in _chunks(queries, targets, 1, chunk)])

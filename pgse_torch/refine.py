@@ -49,8 +49,8 @@ def zoomout_many(data: Spectrum, model: Spectrum, labels: list, start: int, stop
     argmin, bit for bit, without the roots and the second pass over memory).
 
     ``stop_early(k, j, map)``: asked after each step (``k`` the size just used) of each map still
-    refined (``j`` its index in ``labels``); where it says True, that map is refined no further and returned as it stands. Use
-    :func:`zoomout_progress` to know where each map stopped (and :func:`zoomout` from the next
+    refined (``j`` its index in ``labels``); where it says True, that map is refined no further
+    and returned as it stands. Use :func:`zoomout_progress` to know where each map stopped (and :func:`zoomout` from the next
     size on finishes it: ZoomOut's step depends on the map alone, so the result is the same as
     never stopping)."""
     return [T for T, _ in zoomout_progress(data, model, labels, start, stop, step, chunk, stop_early)]
