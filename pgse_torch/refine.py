@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
 import torch
 
 from .descriptors import Spectrum
@@ -28,7 +29,8 @@ from .handedness.score import solution_orientation
 from .nearest import nearest_distances, nearest_in_groups
 from .result import MIRRORED_FLAG
 
-__all__ = ["zoomout", "zoomout_many", "zoomout_progress", "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
+__all__ = ["zoomout", "zoomout_many", "zoomout_progress", "zoomout_on_subsets",
+           "embedding_distances", "map_residual", "spectral_residual", "refine_dense", "Refined"]
 
 
 def zoomout(data: Spectrum, model: Spectrum, labels: torch.Tensor, start: int, stop: int, step: int,
@@ -77,6 +79,45 @@ def zoomout_progress(data: Spectrum, model: Spectrum, labels: list, start: int, 
         if stop_early is not None:
             active = [j for j in active if not stop_early(k, j, maps[j])]
     return list(zip(maps, reached))
+
+
+def zoomout_on_subsets(data: Spectrum, model: Spectrum, labels: list, data_subset: np.ndarray,
+                       model_subset: np.ndarray, start: int, stop: int, step: int,
+                       chunk: int = 256) -> tuple[list[torch.Tensor], list[float]]:
+    """:func:`zoomout_many` restricted to subsets of both meshes' vertices: a cheap judgment of
+    several candidate maps, not a refinement.
+
+    ``data_subset (S_Z,)`` and ``model_subset (S_X,)``: sorted vertex ids (int64 arrays);
+    ``labels``: point maps ``(S_Z,) int64`` from the data subset to model vertices (any). The first
+    functional map is theirs, with the subset's lumped masses rescaled to the whole area; every step
+    sends each data subset vertex to the nearest carried model subset vertex. Returns each map on
+    the data subset (model vertex ids, in ``model_subset``) after the last size ``k <= stop``, and
+    its residual there (:func:`map_residual`'s measure over the subsets). About ``(S_Z S_X) /
+    (N_Z N_X)`` of the full ZoomOut's cost."""
+    sz, sx = np.asarray(data_subset), np.asarray(model_subset)
+    phi_z = torch.from_numpy(data.vectors[sz])
+    mass = torch.from_numpy(data.mass[sz]) * float(data.mass.sum() / data.mass[sz].sum())
+    phi_x_all = torch.from_numpy(model.vectors)
+    phi_x = phi_x_all[torch.from_numpy(sx)]
+    model_subset = torch.from_numpy(sx)
+    maps = list(labels)
+    k = start
+    for k in range(start, stop + 1, step):
+        pz = phi_z[:, :k]
+        emb = torch.cat([_carried_subset(pz, mass, phi_x[:, :k], phi_x_all[:, :k], T) for T in maps])
+        best = nearest_in_groups(pz.to(torch.float32), emb, len(maps), chunk)
+        maps = [model_subset[best[:, j]] for j in range(len(maps))]
+    pz = phi_z[:, :k].to(torch.float32)
+    residual = [float(nearest_distances(pz, _carried_subset(phi_z[:, :k], mass, phi_x[:, :k], phi_x_all[:, :k], T),
+                                        chunk).mean()) / k ** 0.5 for T in maps]
+    return maps, residual
+
+
+def _carried_subset(pz: torch.Tensor, mass: torch.Tensor, px: torch.Tensor, px_all: torch.Tensor,
+                    labels: torch.Tensor) -> torch.Tensor:
+    """:func:`_carried` on subsets: ``pz (S_Z, k)``, ``mass (S_Z,)`` of the data subset, ``px
+    (S_X, k)`` of the model subset, ``px_all (N_X, k)`` indexed by ``labels (S_Z,)`` (model ids)."""
+    return (px @ (pz.T @ (mass[:, None] * px_all[labels])).T).to(torch.float32)
 
 
 def _carried(pz: torch.Tensor, mass_z: torch.Tensor, px: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

@@ -54,7 +54,8 @@ class MatcherSettings:
     Handedness (:mod:`pgse_torch.handedness`):
         orientation: "hybrid" (default): the isometry decision ("isometry", below) on every
             answer, taken where it is clear (the template has modes, the refined map scores at
-            least 0.85, no other orientation-keeping candidate within 2% in residual); elsewhere
+            least 0.85, no other orientation-keeping candidate within 0.5% in residual, judged on
+            ``judge_vertices``); elsewhere
             "search" from the same first answer, kept unless its refined map scores mirrored
             (:mod:`pgse_torch.handedness.hybrid`); "search": a solution scoring under
             ``orientation_min`` gets alternatives (an exclusion search and anchored restarts)
@@ -78,6 +79,10 @@ class MatcherSettings:
             refined map scores mirrored is decided again by the isometry decision
             (:mod:`pgse_torch.handedness.fallback`; the template's modes are searched on first use).
             On by default (it acts only with ``orientation="search"``; "hybrid" has it built in).
+        judge_vertices: the isometry decision ("hybrid", "isometry") judges its candidates on
+            ZoomOuts restricted to this many random data and model vertices and refines only the
+            one it takes (0: every candidate refined on the whole meshes, also where a mesh has no
+            more vertices than this; the hybrid's margin line is then 2%).
 
     Data side:
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -120,13 +125,14 @@ class MatcherSettings:
     turn_search: bool = True
     turn_margin: float = 0.05
     isometry_fallback: bool = True
+    judge_vertices: int = 1000
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
                 "tol": float, "max_iter": int, "patience": int, "refine": bool, "max_domain": int,
                 "radius_factor": float, "dense": bool, "dense_tau": float, "orientation_margin": float,
                 "orientation_min": float, "orientation_starts": int, "sigma_d": float, "turn_search": bool,
-                "turn_margin": float, "isometry_fallback": bool}
+                "turn_margin": float, "isometry_fallback": bool, "judge_vertices": int}
         for name, kind in conv.items():
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))
@@ -155,6 +161,8 @@ class MatcherSettings:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
         if self.descriptor_cap is not None and not self.descriptor_cap > 0:
             raise ValueError(f"descriptor_cap must be positive or None, got {self.descriptor_cap!r}")
+        if self.judge_vertices < 0:
+            raise ValueError(f"judge_vertices must be 0 or more, got {self.judge_vertices!r}")
         if not 0 <= self.turn_margin < 1:
             raise ValueError(f"turn_margin must be in [0, 1), got {self.turn_margin!r}")
 

@@ -34,7 +34,7 @@ __all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir
 CACHE_VERSION = 1
 #: raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings, so labels cached by an older version are not reused (:func:`label_key`)
-ALGORITHM_VERSION = 6
+ALGORITHM_VERSION = 7
 #: environment variable that overrides :func:`default_cache_dir`
 CACHE_ENV = "PGSE_CACHE_DIR"
 

@@ -10,10 +10,11 @@ templates as the protocol caches them; ``--done``: only the pairs already in tha
 whose templates are cached).
 
 Each pair is matched with default settings (data at 3,000 vertices, the template cached in
-results/cache). At every call of the decision's candidate refinement, each candidate is also
-refined by ZoomOut on ``--samples`` data and model vertices only (a fixed random subset, the
-markers included; the functional map from the subset with its masses rescaled; the same schedule),
-and judged as the decision judges: the orientation score at the markers, the residual at the last
+results/cache) and the candidates judged on the whole meshes (``judge_vertices`` = 0). At every
+call of the decision's candidate refinement, each candidate is also refined by ZoomOut on
+``--samples`` data and model vertices only (the matcher's ``judge_vertices`` judgment:
+:func:`~pgse_torch.handedness.isometry.judgment_subsets`, the markers included, masses rescaled,
+the same schedule), and judged as the decision judges: the orientation score at the markers, the residual at the last
 size over the subset. Recorded per call: both judgments' orientations, residuals, the twin each
 picks (:func:`~pgse_torch.handedness.isometry.pick_isometric`) and the margin the hybrid reads.
 """
@@ -26,48 +27,22 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from benchmarks import DATA
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
-from pgse_torch.dense import solution_labels  # noqa: E402
 from pgse_torch.handedness import isometry as I  # noqa: E402
 from pgse_torch.handedness.hybrid import isometry_margin  # noqa: E402
-from pgse_torch.handedness.score import solution_orientation  # noqa: E402
-from pgse_torch.nearest import nearest_distances, nearest_in_groups  # noqa: E402
+
+full_subsets = I.judgment_subsets
 
 
 def subsampled_judgment(ctx, prep, vs, schedule, samples: int, seed: int = 0):
-    """Orientation scores and residuals of the candidates ``vs`` from ZoomOut on subsets."""
-    data, model = prep.spectrum, ctx.template.spectrum()
-    nz, nx = data.vectors.shape[0], model.vectors.shape[0]
-    rng = np.random.default_rng(seed)
-    markers = prep.markers
-    sz = np.unique(np.concatenate([markers, rng.choice(nz, min(samples, nz), replace=False)]))
-    sx = np.sort(rng.choice(nx, min(samples, nx), replace=False))
-    at_marker = np.searchsorted(sz, markers)
-    fields = torch.from_numpy(prep.fields)
-    maps = [solution_labels(fields, ctx.template.geodesics, v, ctx.dense_tau)[0][torch.from_numpy(sz)] for v in vs]
-    phi_z = torch.from_numpy(data.vectors[sz])
-    mass = torch.from_numpy(data.mass[sz]) * float(data.mass.sum() / data.mass[sz].sum())
-    phi_x_all = torch.from_numpy(model.vectors)
-    phi_x = phi_x_all[torch.from_numpy(sx)]
-    start, stop, step = schedule
-    k = start
-    for k in range(start, stop + 1, step):
-        pz = phi_z[:, :k]
-        emb = torch.cat([(phi_x[:, :k] @ (pz.T @ (mass[:, None] * phi_x_all[T, :k])).T).float() for T in maps])
-        best = nearest_in_groups(pz.float(), emb, len(maps))
-        maps = [torch.from_numpy(sx)[best[:, j]] for j in range(len(maps))]
-    ori, res = [], []
-    for T in maps:
-        ori.append(solution_orientation(prep, ctx.template, T[torch.from_numpy(at_marker)]))
-        pz = phi_z[:, :k]
-        emb = (phi_x[:, :k] @ (pz.T @ (mass[:, None] * phi_x_all[T, :k])).T).float()
-        res.append(float(nearest_distances(pz.float(), emb).mean()) / k ** 0.5)
-    return ori, res
+    """Orientation scores and residuals of the candidates ``vs`` from ZoomOut on subsets (the
+    matcher's own judgment, :func:`~pgse_torch.handedness.isometry.judge_on_subsets`)."""
+    subsets = full_subsets(prep, ctx.template, samples, seed)
+    return I.judge_on_subsets(ctx, prep, vs, schedule, subsets)
 
 
 def summary(paths: list, accept: float = 0.85, lines=(0.005, 0.01, 0.02)) -> None:
@@ -134,6 +109,7 @@ def main() -> None:
         return res
 
     I.refined_candidates = spy
+    I.judgment_subsets = lambda *a, **k: None  # the matcher judges on the whole meshes; the spy on subsets
     cache = str(Path(__file__).resolve().parents[1] / "results" / "cache")
     if args.protocol:
         from benchmarks import protocol_pairs

@@ -213,6 +213,60 @@ def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientatio
     assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
 
 
+@pytest.mark.parametrize("orientation", ["isometry", "hybrid"])
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_the_isometry_decision_judged_on_subsets(symmetric_matcher, mirrored, orientation):
+    """With ``judge_vertices`` under both meshes' sizes the candidates are judged on ZoomOuts of
+    random subsets and only the pick is refined on the whole meshes: the right twin on the
+    symmetric hand and on its mirror image, the answer's score is the pick's refined map's, and the
+    same labels twice (the subsets are seeded)."""
+    model, rx, m = symmetric_matcher
+    sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
+    sub = PGSEMatcher.from_state_dict(sd, orientation=orientation, judge_vertices=300)
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    data = bend(fine, rz, thumb_radius=None)
+    truth = ground_truth(rz, rx)
+    if mirrored:
+        data = mirror(data)
+        truth = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)
+    res = sub(data)
+    info = res.info
+    n = info["handedness_candidates"]
+    assert n == 1 + sub.modes.shape[0] > 1 and "handedness_refined_to" not in info
+    num_data = len(np.unique(res.markers)) + 300
+    assert 300 < info["handedness_judged_on"][0] <= num_data and info["handedness_judged_on"][1] == 300
+    assert len(info["handedness_orientations"]) == len(info["handedness_residuals"]) == n
+    assert info["handedness_choice"] >= 0 and not info["orientation_searched"]
+    if orientation == "isometry":
+        assert res.orientation == info["handedness_refined_orientation"] or \
+            res.orientation == pytest.approx(info["handedness_refined_orientation"], abs=1e-4)
+    assert res.orientation > 0.8
+    err = marker_errors(model, res, truth)
+    assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
+    again = sub(data)
+    assert np.array_equal(res.dense, again.dense) and res.orientation == again.orientation
+    whole = PGSEMatcher.from_state_dict(sd, orientation=orientation, judge_vertices=0)(data)
+    assert "handedness_judged_on" not in whole.info and len(whole.info["handedness_refined_to"]) == n
+
+
+def test_judgment_subsets_hold_the_markers_and_are_seeded(hand_pair, hand_matcher):
+    from pgse_torch.handedness.isometry import judgment_subsets
+
+    _, data, _ = hand_pair
+    prep = hand_matcher.prepare(data)
+    template = hand_matcher.template
+    nz, nx = prep.prepared.num_vertices, hand_matcher.num_model_vertices
+    sz, sx = judgment_subsets(prep, template, 200)
+    assert np.all(np.diff(sz) > 0) and np.all(np.diff(sx) > 0) and len(sx) == 200
+    assert np.isin(prep.markers, sz).all() and 200 <= len(sz) <= 200 + len(prep.markers) and sz[-1] < nz
+    assert sx[-1] < nx
+    again = judgment_subsets(prep, template, 200)
+    assert np.array_equal(again[0], sz) and np.array_equal(again[1], sx)
+    assert not np.array_equal(judgment_subsets(prep, template, 200, seed=1)[1], sx)
+    assert judgment_subsets(prep, template, 0) is None
+    assert judgment_subsets(prep, template, min(nz, nx)) is None  # a mesh not larger: the whole meshes
+
+
 def test_modes_are_searched_once_when_needed_and_kept_in_the_state(symmetric_matcher, hand_matcher):
     _, _, m = symmetric_matcher
     # orientation="search" does not use them: a template is built without their search

@@ -141,3 +141,29 @@ def test_spectral_residual_tells_an_isometry_from_the_turn():
     assert r["turn"] > 1.3 * r["mirror"], r
     # k at or under ZoomOut's start: the map's own residual, no iteration
     assert spectral_residual(spec, spec, ident, 20) < 0.02
+
+
+def test_zoomout_on_whole_subsets_is_zoomout(hand_pair, hand_matcher):
+    """:func:`zoomout_on_subsets` with every vertex in both subsets is :func:`zoomout_many` (the
+    same maps) with :func:`map_residual`'s residuals; on real subsets its maps land in the model
+    subset."""
+    from pgse_torch.dense import solution_labels
+    from pgse_torch.refine import map_residual, zoomout_many, zoomout_on_subsets
+
+    _, data, _ = hand_pair
+    m = hand_matcher
+    prep = m.prepare(data)
+    sol = m.handedness_context().rounds.solve(m.crf_batch([prep]))
+    fields = torch.from_numpy(prep.fields)
+    dense = solution_labels(fields, m.template.geodesics, sol.v2[0], 0.15)[0]
+    other = torch.roll(dense, 7)
+    spec_z, spec_x = prep.spectrum, m.template.spectrum()
+    nz, nx = len(dense), m.num_model_vertices
+    maps, res = zoomout_on_subsets(spec_z, spec_x, [dense, other], np.arange(nz), np.arange(nx), 20, 40, 4)
+    ref = zoomout_many(spec_z, spec_x, [dense, other], 20, 40, 4)
+    assert all(torch.equal(a, b) for a, b in zip(maps, ref))
+    assert res == pytest.approx([map_residual(spec_z, spec_x, T, 40) for T in ref], rel=1e-6)
+    sz = np.arange(0, nz, 3)
+    sx = np.arange(1, nx, 2)
+    maps, res = zoomout_on_subsets(spec_z, spec_x, [dense[sz]], sz, sx, 20, 40, 4)
+    assert maps[0].shape == (len(sz),) and np.isin(maps[0].numpy(), sx).all() and res[0] > 0

@@ -11,10 +11,14 @@ is kept unless its refined map scores mirrored (then the isometry decision's ans
 ``isometry_fallback`` does; it is already made).
 
 An isometry answer is clear where the template has modes, its refined map scores at least
-``isometry_accept`` and the next orientation-keeping candidate's residual is more than
-``isometry_margin`` (relative) larger. Both lines were chosen offline on E2 and E4 (143 pairs of
-the runs at 6618f85 and a821fef, ``results/hybrid_offline.json``); E5-E7 were held out (the
-figures of both groups are in BENCHMARKS.md).
+``isometry_accept`` and the next orientation-keeping candidate's residual is more than the margin
+line (relative) larger: ``isometry_margin_full`` where the candidates were refined on the whole
+meshes, ``isometry_margin`` where they were judged on subsets (``judge_vertices``, the default:
+the subsets' residuals differ less). The lines were chosen on E2 and E4 (the accept line and the
+full line offline on the 143 pairs of the runs at 6618f85 and a821fef,
+``results/hybrid_offline.json``; the subsets' line on 94 first decisions of E2 + E4,
+``scripts/probe_subsampled_judgment.py``); E5-E7 were held out (the figures of both groups are
+in BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from .context import Context
 from .isometry import decide_by_isometry
 from .score import solution_orientation
 
-__all__ = ["decide_hybrid", "isometry_margin", "is_clear"]
+__all__ = ["decide_hybrid", "isometry_margin", "is_clear", "margin_line"]
 
 
 def isometry_margin(info: dict) -> float:
@@ -52,6 +56,12 @@ def is_clear(info: dict, orientation: float, num_modes: int, accept: float, marg
     return num_modes > 0 and orientation >= accept and isometry_margin(info) > margin
 
 
+def margin_line(settings, info: dict) -> float:
+    """The margin line for a decision's info: ``isometry_margin`` where its candidates were judged on
+    subsets (``handedness_judged_on``), ``isometry_margin_full`` where on the whole meshes."""
+    return settings.isometry_margin if "handedness_judged_on" in info else settings.isometry_margin_full
+
+
 def decide_hybrid(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, search: Callable,
                   refined: Callable) -> tuple[np.ndarray, list[dict], list]:
     """The hybrid decision for a batch, in place on ``sol``: the isometry decision (``ctx``: with the
@@ -67,8 +77,8 @@ def decide_hybrid(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, sea
     iso = replace(ctx, settings=replace(s, mode="isometry"))
     infos, chosen = decide_by_isometry(iso, sol, batch, preps, scores)
     infos = [{"orientation_first": float(marker_first[i]), **infos[i]} for i in range(B)]
-    rest = [i for i in range(B) if not is_clear(infos[i], chosen[i].orientation, len(ctx.modes),
-                                                s.isometry_accept, s.isometry_margin)]
+    rest = [i for i in range(B) if not is_clear(infos[i], chosen[i].orientation, len(ctx.modes), s.isometry_accept,
+                                                margin_line(s, infos[i]))]
     for i in range(B):
         infos[i]["hybrid_margin"] = round(isometry_margin(infos[i]), 5)
         infos[i]["hybrid_decision"] = "isometry"

@@ -37,14 +37,15 @@ import torch
 
 from ..dense import solution_labels
 from ..potentials import CRFBatch
-from ..refine import map_residual, zoomout, zoomout_progress
+from ..refine import map_residual, zoomout, zoomout_on_subsets, zoomout_progress
 from ..rounds import Solution
 from .context import Context
 from .modes import mode_images
 from .score import solution_orientation
 from .search import orientation_search
 
-__all__ = ["decide_by_isometry", "finish_candidate", "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate"]
+__all__ = ["decide_by_isometry", "finish_candidate", "judge_on_subsets", "judgment_subsets",
+           "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate"]
 
 
 @dataclass
@@ -157,25 +158,70 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
         cands = [(sol.v1[i].clone(), sol.v2[i].clone(), sol.conf[i].clone())]
         if alt is not None:
             cands += [(alt.v1[t], alt.v2[t], alt.conf[t]) for t in range(r * n, (r + 1) * n)]
-        refined = refined_candidates(ctx, prep, [c[1] for c in cands], schedule, stop_mirrored=True)
-        ori = [c.orientation for c in refined]
-        residual = [c.residual for c in refined]
-        j = pick_isometric(ori, residual, s.mirrored)
-        if j < 0:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
-            refined[0] = finish_candidate(ctx, prep, refined[0], schedule)
-            ori[0], residual[0] = refined[0].orientation, refined[0].residual
+        vs = [c[1] for c in cands]
+        extra = {}
+        subsets = judgment_subsets(prep, ctx.template, s.judge_vertices)
+        if subsets is not None:  # judged on subsets; only the pick is refined on the whole meshes
+            ori, residual = judge_on_subsets(ctx, prep, vs, schedule, subsets)
+            j = pick_isometric(ori, residual, s.mirrored)
+            pick = refined_candidates(ctx, prep, [vs[max(j, 0)]], schedule, residual=False)[0]
+            if j >= 0 and not pick.orientation >= s.mirrored:  # refined, it reverses the orientation:
+                if j > 0:  # as the judgment on the whole meshes would find, none keeps it
+                    pick = refined_candidates(ctx, prep, [vs[0]], schedule, residual=False)[0]
+                j = -1
+            answer = pick
+            extra = {"handedness_judged_on": [len(subsets[0]), len(subsets[1])],
+                     "handedness_refined_orientation": round(pick.orientation, 4)}
+        else:
+            refined = refined_candidates(ctx, prep, vs, schedule, stop_mirrored=True)
+            ori = [c.orientation for c in refined]
+            residual = [c.residual for c in refined]
+            j = pick_isometric(ori, residual, s.mirrored)
+            if j < 0:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
+                refined[0] = finish_candidate(ctx, prep, refined[0], schedule)
+                ori[0], residual[0] = refined[0].orientation, refined[0].residual
+            answer = refined[max(j, 0)]
+            extra = {"handedness_refined_to": [c.size for c in refined]}
         if j > 0:
             sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
-        scores[i] = ori[max(j, 0)]
-        chosen.append(refined[max(j, 0)])
+        scores[i] = answer.orientation
+        chosen.append(answer)
         infos.append({"handedness_candidates": len(cands), "handedness_choice": int(j),
                       "handedness_switched": bool(j > 0),
-                      "handedness_markers_orientations": [round(solution_orientation(prep, ctx.template, c[1]), 4)
-                                                          for c in cands],
+                      "handedness_markers_orientations": [round(solution_orientation(prep, ctx.template, v), 4)
+                                                          for v in vs],
                       "handedness_orientations": [round(o, 4) for o in ori],
-                      "handedness_residuals": [round(x, 5) for x in residual],
-                      "handedness_refined_to": [c.size for c in refined]})
+                      "handedness_residuals": [round(x, 5) for x in residual], **extra})
     return infos, chosen
+
+
+def judgment_subsets(prep, template, vertices: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray] | None:
+    """The data and model vertices the candidates of ``prep`` are judged on (sorted ``int64``): the
+    data's markers and ``vertices`` random data vertices, ``vertices`` random model vertices (a
+    generator seeded with ``seed``, so the same meshes give the same subsets); None where
+    ``vertices`` is 0 or either mesh is not larger than it (the whole meshes are judged)."""
+    nz, nx = prep.spectrum.vectors.shape[0], template.spectrum().vectors.shape[0]
+    if vertices <= 0 or nz <= vertices or nx <= vertices:
+        return None
+    rng = np.random.default_rng(seed)
+    data = np.unique(np.concatenate([prep.markers, rng.choice(nz, vertices, replace=False)]))
+    model = np.sort(rng.choice(nx, vertices, replace=False))
+    return data.astype(np.int64), model.astype(np.int64)
+
+
+def judge_on_subsets(ctx: Context, prep, vs: list, schedule: tuple,
+                     subsets: tuple[np.ndarray, np.ndarray]) -> tuple[list[float], list[float]]:
+    """Orientation scores (at the markers) and residuals of the candidates ``vs`` from ZoomOuts on
+    the ``subsets`` of :func:`judgment_subsets` (:func:`~pgse_torch.refine.zoomout_on_subsets`,
+    the refinement's schedule): what the decision reads of a candidate, at a fraction of the cost
+    of refining it. The residuals compare candidates of one call only."""
+    fields = torch.from_numpy(prep.fields[:, subsets[0]])  # the dense maps at the data subset only
+    dense = [solution_labels(fields, ctx.template.geodesics, v, ctx.dense_tau)[0] for v in vs]
+    start, stop, step = schedule
+    maps, residual = zoomout_on_subsets(prep.spectrum, ctx.template.spectrum(), dense, subsets[0], subsets[1],
+                                        start, stop, step)
+    at_markers = torch.from_numpy(np.searchsorted(subsets[0], prep.markers))
+    return [solution_orientation(prep, ctx.template, T[at_markers]) for T in maps], residual
 
 
 def pick_isometric(orientation: list, residual: list, mirrored: float) -> int:
