@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 from scipy.sparse import linalg as splinalg
+from threadpoolctl import threadpool_limits
 
 from .errors import MeshError
 from .mesh import vertex_areas
@@ -60,7 +61,12 @@ def laplacian_eigenpairs(vertices: np.ndarray, faces: np.ndarray, num_eigen: int
 
     ARPACK starts from a fixed vector: left to itself it draws its start from a generator whose
     state lives in the process, so the same mesh's eigenvectors would differ in their last bits
-    (and in sign) with what the process computed before, and so could a mesh's labels."""
+    (and in sign) with what the process computed before, and so could a mesh's labels.
+
+    The solve runs with one BLAS thread: ARPACK's BLAS calls (a few vectors of N at a time) are
+    too small to share, and OpenBLAS's threads (one per core by default) then spin between them.
+    On a 3,000-vertex mesh they took 1.75 s of CPU against 0.11 s for the whole solve on one
+    thread, time taken from the rest of a match (the same eigenpairs, bit for bit)."""
     W, A = cotangent_laplacian(vertices, faces)
     n = W.shape[0]
     k = min(num_eigen, n - 2)
@@ -68,7 +74,8 @@ def laplacian_eigenpairs(vertices: np.ndarray, faces: np.ndarray, num_eigen: int
         raise MeshError(name, f"too few vertices ({n}) for a Laplacian spectrum")
     try:
         v0 = np.random.default_rng(0).uniform(-1.0, 1.0, n)
-        lam, phi = splinalg.eigsh(W, k=k, M=A, sigma=-1e-8, which="LM", v0=v0)
+        with threadpool_limits(1, user_api="blas"):  # see below
+            lam, phi = splinalg.eigsh(W, k=k, M=A, sigma=-1e-8, which="LM", v0=v0)
     except (RuntimeError, splinalg.ArpackError) as exc:  # singular factor: degenerate mesh
         raise MeshError(name, f"Laplacian eigenproblem failed ({exc})") from exc
     order = np.argsort(lam)
