@@ -77,6 +77,8 @@ def main(argv=None):
                     help="the matcher's turn_search (180-degree turn check on every pair; default on, as in the matcher)")
     ap.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's isometry_fallback (decide again where the refined map scores mirrored; default on, as in the matcher)")
+    ap.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact",
+                    help="the data meshes' geodesic backend (the matcher's geodesic_backend; dijkstra: the fast mode; templates stay exact)")
     ap.add_argument("--judge-vertices", type=int, default=1000,
                     help="the matcher's judge_vertices (the isometry decision's candidates judged on this many vertices; 0: whole meshes)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
@@ -122,6 +124,7 @@ def main(argv=None):
                     descriptor_cap=args.descriptor_cap if args.descriptor_cap > 0 else None, orientation_min=args.orientation_min,
                     orientation_starts=args.orientation_starts, turn_search=args.turn_search,
                     isometry_fallback=args.isometry_fallback, judge_vertices=args.judge_vertices,
+                    geodesic_backend=args.geodesics,
                     polish=tuple(int(x) for x in args.polish.split(",") if x),
                     zoomout=() if args.zoomout == "off" else tuple(int(x) for x in args.zoomout.split(":")))
     if args.sigma_ratio is not None:
