@@ -436,7 +436,9 @@ class PGSEMatcher(nn.Module):
         it), on original ids: ``((labels, confidence), info, seconds of the refinement)``."""
         c = self.config
         fields = torch.from_numpy(prep.fields)
-        labels, conf = solution_labels(fields, self.geodesics, v, c.dense_tau)
+        labels = conf = None
+        if not (c.zoomout and refined is not None):  # else needed only where the guard refuses the refined map
+            labels, conf = solution_labels(fields, self.geodesics, v, c.dense_tau)
         info: dict = {"refinement": "off"}
         t0 = time.perf_counter()
         if c.zoomout:
@@ -449,6 +451,8 @@ class PGSEMatcher(nn.Module):
             if r.taken:
                 labels = r.labels
                 conf = labels_confidence(fields, self.geodesics[v], labels, c.dense_tau)
+            elif labels is None:
+                labels, conf = solution_labels(fields, self.geodesics, v, c.dense_tau)
         return labels_on_original(prep, self.model_index.numpy(), labels, conf), info, time.perf_counter() - t0
 
     def _solution_info(self, prep: DataPrep, sol, i: int) -> dict:

@@ -170,12 +170,13 @@ class Refined:
     orientation: float
 
 
-def refine_dense(prep, template, labels: torch.Tensor, schedule: tuple, orientation: float,
+def refine_dense(prep, template, labels: torch.Tensor | None, schedule: tuple, orientation: float,
                  refined: torch.Tensor | None = None) -> Refined:
     """ZoomOut (``schedule = (start, stop, step)``) from the dense map ``labels`` of data mesh ``prep``
     (a :class:`~pgse_torch.markers.DataPrep` with its spectrum) onto ``template``; the PGSE answer's
     orientation score ``orientation`` decides the guard (see the module docstring). ``refined``:
-    that ZoomOut's result where it was already made (the handedness decision's), not made again."""
+    that ZoomOut's result where it was already made (the handedness decision's), not made again;
+    ``labels`` may then be None (the result's ``labels`` is None where the guard refuses it)."""
     start, stop, step = schedule
     if refined is None:
         refined = zoomout(prep.spectrum, template.spectrum(), labels, start, stop, step)

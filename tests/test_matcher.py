@@ -463,6 +463,29 @@ def test_the_isometry_decision_stops_refining_a_mirrored_candidate_and_can_finis
     assert (done.orientation, done.residual) == (plain[1].orientation, plain[1].residual)
 
 
+def test_stage_5_keeps_the_trilaterated_map_where_its_guard_refuses_the_decisions_map(symmetric_matcher):
+    """A refined map handed over by the handedness decision that scores mirrored while the answer
+    does not is refused: the dense labels are then the answer's trilaterated map, as computed
+    without a handed-over map."""
+    from pgse_torch.dense import solution_labels
+    from pgse_torch.result import labels_on_original
+
+    model, rx, m = symmetric_matcher
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    prep = m.prepare(bend(fine, rz, thumb_radius=None))
+    batch, ctx = m.crf_batch([prep]), m.handedness_context()
+    right = ctx.rounds.solve(batch).v2[0]
+    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
+    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
+    mirrored = torch.tensor([to_work[int(p)] for p in partner])
+    fields = torch.from_numpy(prep.fields)
+    mirrored_map = solution_labels(fields, m.geodesics, mirrored, m.dense_tau)[0]
+    (labels, conf), info, _ = m.dense_map(prep, right, 0.9, refined=mirrored_map)
+    assert info["refinement"] == "kept: refined map scores mirrored" and info["refined_orientation"] < 0.5
+    want = labels_on_original(prep, m.model_index.numpy(), *solution_labels(fields, m.geodesics, right, m.dense_tau))
+    assert np.array_equal(labels, want[0]) and np.array_equal(conf, want[1])
+
+
 def test_the_hybrid_takes_a_clear_isometry_answer_and_searches_otherwise(symmetric_matcher, monkeypatch):
     """orientation="hybrid" on the symmetric hand (a template with modes): where the isometry
     decision's answer counts as clear it is the answer (orientation="isometry"'s labels); where it
