@@ -1,0 +1,147 @@
+"""Does the isometry decision's residual choose the truth over the turn on meshes with holes when
+it is read away from the holes? (A probe for issue 21; nothing in the matcher uses it.)
+
+    python scripts/probe_open_residual.py results/probe_open_residual.json [--rows mirrored|all] [--limit N]
+
+The pairs: E5 rows (SCAPE pairs with 1% / 3% / 5% holes, the protocol's cuts, 2,000 working
+vertices, default settings, templates cached in results/cache) of ``--run`` (default the a081cc0
+protocol run): the mirrored ones, then as many correct ones as controls (``--rows all``: every
+row up to ``--limit``). Each pair is matched with default settings; at every call of the isometry
+decision's judgment, each candidate twin is also refined on the whole meshes (the full
+judgment) and recorded with:
+
+* its marker error against the truth (SCAPE meshes share vertex ids: data marker ``i``'s truth is
+  template vertex ``i``, taken at the nearest working vertex; normalized template geodesics);
+* its refined map's orientation score;
+* its residual (:func:`~pgse_torch.refine.map_residual`, every data vertex), and the same mean over
+  the data vertices farther than ``r`` from the holes' boundary (edge-graph distance normalized by
+  the graph's distance from the first marker to its farthest vertex; ``r`` in ``--radii``).
+
+The summary (``--summary FILE``) counts, per way of reading the residual, how often the
+orientation-keeping candidate it prefers is the one with the smallest marker error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from benchmarks import SHARED, cut_holes, protocol_pairs
+from scipy import sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
+from pgse_torch.handedness import isometry as I  # noqa: E402
+from pgse_torch.refine import embedding_distances  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+HOLES = [0.01, 0.03, 0.05]
+
+
+def boundary_distance(vertices: np.ndarray, faces: np.ndarray, start: int) -> np.ndarray:
+    """Edge-graph distance of every vertex to the nearest boundary vertex, over the graph's
+    distance from ``start`` to its farthest vertex (inf where there is no boundary)."""
+    e = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    uniq, count = np.unique(e, axis=0, return_counts=True)
+    w = np.linalg.norm(vertices[uniq[:, 0]] - vertices[uniq[:, 1]], axis=1)
+    n = len(vertices)
+    g = sparse.coo_matrix((w, (uniq[:, 0], uniq[:, 1])), shape=(n, n)).tocsr()
+    border = np.unique(uniq[count == 1])
+    scale = csgraph.dijkstra(g, directed=False, indices=start).max()
+    if len(border) == 0:
+        return np.full(n, np.inf)
+    return csgraph.dijkstra(g, directed=False, indices=border, min_only=True) / scale
+
+
+def summary(path: str) -> None:
+    rows = json.loads(Path(path).read_text())
+    ways = [k for k in rows[0]["calls"][0]["candidates"][0] if k.startswith("residual")] if rows else []
+    for way in ways:
+        right = total = 0
+        for r in rows:
+            for c in r["calls"]:
+                ok = [x for x in c["candidates"] if x["orientation"] >= 0.5 and np.isfinite(x[way])]
+                if len(ok) < 2:
+                    continue
+                total += 1
+                right += min(ok, key=lambda x: x[way]) is min(ok, key=lambda x: x["marker_error"])
+        print(f"{way}: the smallest residual is the best candidate in {right} of {total} calls")
+
+
+def main() -> None:
+    if sys.argv[1:2] == ["--summary"]:
+        summary(sys.argv[2])
+        return
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out")
+    ap.add_argument("--run", default=str(ROOT / "results" / "protocol_a081cc0" / "e5.json"))
+    ap.add_argument("--rows", choices=["mirrored", "all"], default="mirrored")
+    ap.add_argument("--limit", type=int, default=40)
+    ap.add_argument("--radii", default="0.03,0.06,0.1")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    radii = [float(x) for x in args.radii.split(",")]
+    done = json.loads(Path(args.run).read_text())["pairs"]
+    key = lambda r: (r["source"], r["target"], r["holes"])  # noqa: E731
+    mirrored = [key(r) for r in done if r["flipped"]]
+    others = [key(r) for r in done if not r["flipped"]]
+    jobs = (mirrored + others[::max(1, len(others) // max(1, len(mirrored)))][:len(mirrored)]
+            if args.rows == "mirrored" else [key(r) for r in done])[:args.limit]
+    pairs, src_set, tgt_set = protocol_pairs("e5")
+    position = {(p["source"], p["target"]): n for n, p in enumerate(pairs)}
+    cache = str(ROOT / "results" / "cache")
+    calls: list = []
+    state: dict = {}
+    orig = I.judge_on_subsets
+
+    def spy(ctx, prep, vs, schedule, subsets):
+        out = orig(ctx, prep, vs, schedule, subsets)
+        full = I.refined_candidates(ctx, prep, vs, schedule)
+        data, model = prep.spectrum, ctx.template.spectrum()
+        k = schedule[0] + (schedule[1] - schedule[0]) // schedule[2] * schedule[2]
+        far = boundary_distance(prep.prepared.vertices, prep.prepared.faces, int(prep.markers[0]))
+        truth = state["truth_working"][state["kept_ids"][prep.prepared.index[prep.markers]]]
+        geo = ctx.template.geodesics
+        cands = []
+        for j, c in enumerate(full):
+            d = embedding_distances(data, model, c.labels, k).numpy()
+            row = {"orientation": c.orientation, "residual": c.residual,
+                   "marker_error": float(geo[c.labels[torch.from_numpy(prep.markers)], torch.from_numpy(truth)].mean()),
+                   "subset_orientation": out[0][j], "subset_residual": out[1][j]}
+            for r in radii:
+                mask = far > r
+                row[f"residual_far_{r}"] = float(d[mask].mean()) / k ** 0.5 if mask.any() else float("nan")
+            cands.append(row)
+        calls.append({"candidates": cands, "interior_share": {str(r): float(np.mean(far > r)) for r in radii}})
+        return out
+
+    I.judge_on_subsets = spy
+    rows = []
+    matcher = None
+    for src, tgt, holes in jobs:
+        if matcher is None or state.get("target") != tgt:
+            X = load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off")
+            matcher = PGSEMatcher.from_mesh(X, cache_dir=cache, num_model_samples=150, model_target_vertices=2000,
+                                            target_vertices=2000, num_markers=100)
+            working = X.vertices[matcher.model_index.numpy()]
+            state.update(target=tgt, truth_working=cKDTree(working).query(X.vertices)[1])
+        Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
+        Z, kept = cut_holes(Z, holes, seed=position[(src, tgt)] * len(HOLES) + HOLES.index(holes))
+        state["kept_ids"] = np.arange(len(kept))  # the cut mesh keeps every vertex id
+        calls.clear()
+        res = matcher(Z)
+        info = res.info
+        rows.append({"source": src, "target": tgt, "holes": holes, "decision": info.get("hybrid_decision"),
+                     "choice": info.get("handedness_choice"), "orientation": res.orientation, "calls": list(calls)})
+        Path(args.out).write_text(json.dumps(rows, indent=1, default=float))
+        print(src, tgt, holes, info.get("hybrid_decision"), flush=True)
+
+
+if __name__ == "__main__":
+    main()
