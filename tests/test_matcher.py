@@ -191,6 +191,16 @@ def test_template_symmetry_found_on_a_symmetric_shape(symmetric_matcher, hand_ma
     assert hand_matcher.symmetry.numel() == 0  # the asymmetric hand has none
 
 
+def _symmetric_hand_data(rx, mirrored: bool):
+    """The symmetric hand bent and remeshed, or its mirror image, with the truth on the model
+    vertices ``rx`` (the mirror partner of each vertex where mirrored)."""
+    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
+    data = bend(fine, rz, thumb_radius=None)
+    if mirrored:
+        return mirror(data), ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)
+    return data, ground_truth(rz, rx)
+
+
 @pytest.mark.parametrize("orientation", ["modes", "symmetry", "isometry"])
 @pytest.mark.parametrize("mirrored", [False, True])
 def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientation):
@@ -201,12 +211,7 @@ def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientatio
     """
     model, rx, m = symmetric_matcher
     m = PGSEMatcher.from_state_dict(m.state_dict(), orientation=orientation)
-    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
-    data = bend(fine, rz, thumb_radius=None)
-    truth = ground_truth(rz, rx)
-    if mirrored:
-        data = mirror(data)
-        truth = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)
+    data, truth = _symmetric_hand_data(rx, mirrored)
     res = m(data)
     err = marker_errors(model, res, truth)
     assert res.orientation > 0.8
@@ -223,12 +228,7 @@ def test_the_isometry_decision_judged_on_subsets(symmetric_matcher, mirrored, or
     model, rx, m = symmetric_matcher
     sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
     sub = PGSEMatcher.from_state_dict(sd, orientation=orientation, judge_vertices=300)
-    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
-    data = bend(fine, rz, thumb_radius=None)
-    truth = ground_truth(rz, rx)
-    if mirrored:
-        data = mirror(data)
-        truth = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)
+    data, truth = _symmetric_hand_data(rx, mirrored)
     res = sub(data)
     info = res.info
     n = info["handedness_candidates"]
@@ -436,20 +436,23 @@ def test_the_isometry_fallback_decides_a_mirrored_answer_again(symmetric_matcher
     assert np.array_equal(on.dense, off.dense) and np.array_equal(on.model_vertices, off.model_vertices)
 
 
+def _right_and_mirrored(symmetric_matcher):
+    """The symmetric hand's bent copy prepared, the handedness context, LBP's answer (right: the
+    data is not mirrored) and its mirror image (each marker at its mirror partner)."""
+    model, rx, m = symmetric_matcher
+    prep, to_work, _, partner, _ = _bent_symmetric_hand(m, rx)
+    ctx = m.handedness_context()
+    right = ctx.rounds.solve(m.crf_batch([prep])).v2[0]
+    return m, prep, ctx, right, torch.tensor([to_work[int(p)] for p in partner])
+
+
 def test_the_isometry_decision_stops_refining_a_mirrored_candidate_and_can_finish_it(symmetric_matcher):
     """A candidate whose map scores mirrored on the way is refined no further (it could not be
     taken); the others are refined exactly as without stopping, and the stopped one, finished,
     is the map, score and residual of never stopping."""
     from pgse_torch.handedness.isometry import finish_candidate, refined_candidates
 
-    model, rx, m = symmetric_matcher
-    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
-    prep = m.prepare(bend(fine, rz, thumb_radius=None))
-    batch, ctx = m.crf_batch([prep]), m.handedness_context()
-    right = ctx.rounds.solve(batch).v2[0]
-    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
-    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
-    mirrored = torch.tensor([to_work[int(p)] for p in partner])
+    m, prep, ctx, right, mirrored = _right_and_mirrored(symmetric_matcher)
     schedule = ctx.refinement
     plain = refined_candidates(ctx, prep, [right, mirrored], schedule)
     stopped = refined_candidates(ctx, prep, [right, mirrored], schedule, stop_mirrored=True)
@@ -470,14 +473,7 @@ def test_stage_5_keeps_the_trilaterated_map_where_its_guard_refuses_the_decision
     from pgse_torch.dense import solution_labels
     from pgse_torch.result import labels_on_original
 
-    model, rx, m = symmetric_matcher
-    fine, rz = hand(0.08, jitter=0.2, seed=3, rects=SYMMETRIC_HAND_RECTS)
-    prep = m.prepare(bend(fine, rz, thumb_radius=None))
-    batch, ctx = m.crf_batch([prep]), m.handedness_context()
-    right = ctx.rounds.solve(batch).v2[0]
-    to_work = {int(o): w for w, o in enumerate(m.model_index.tolist())}
-    partner = ground_truth(np.c_[3.0 - rz[:, 0], rz[:, 1]], rx)[prep.prepared.index[prep.markers]]
-    mirrored = torch.tensor([to_work[int(p)] for p in partner])
+    m, prep, ctx, right, mirrored = _right_and_mirrored(symmetric_matcher)
     fields = torch.from_numpy(prep.fields)
     mirrored_map = solution_labels(fields, m.geodesics, mirrored, m.dense_tau)[0]
     (labels, conf), info, _ = m.dense_map(prep, right, 0.9, refined=mirrored_map)
