@@ -42,9 +42,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=True,
                    help="with --orientation search: an answer whose refined map scores mirrored is decided again by "
                         "the isometry decision (default on)")
-    p.add_argument("--judge-vertices", type=int, default=1000,
-                   help="the isometry decision judges its candidates on this many vertices of each mesh and refines "
-                        "only the one it takes (0: every candidate on the whole meshes; default %(default)s)")
+    p.add_argument("--judge-vertices", type=int, default=0,
+                   help="faster, an option: the isometry decision judges its candidates on this many vertices of each "
+                        "mesh and refines only the one it takes (0: every candidate on the whole meshes, the default)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,

@@ -54,8 +54,7 @@ class MatcherSettings:
     Handedness (:mod:`pgse_torch.handedness`):
         orientation: "hybrid" (default): the isometry decision ("isometry", below) on every
             answer, taken where it is clear (the template has modes, the refined map scores at
-            least 0.85, no other orientation-keeping candidate within 0.5% in residual, judged on
-            ``judge_vertices``); elsewhere
+            least 0.85, no other orientation-keeping candidate within 2% in residual); elsewhere
             "search" from the same first answer, kept unless its refined map scores mirrored
             (:mod:`pgse_torch.handedness.hybrid`); "search": a solution scoring under
             ``orientation_min`` gets alternatives (an exclusion search and anchored restarts)
@@ -79,10 +78,11 @@ class MatcherSettings:
             refined map scores mirrored is decided again by the isometry decision
             (:mod:`pgse_torch.handedness.fallback`; the template's modes are searched on first use).
             On by default (it acts only with ``orientation="search"``; "hybrid" has it built in).
-        judge_vertices: the isometry decision ("hybrid", "isometry") judges its candidates on
-            ZoomOuts restricted to this many random data and model vertices and refines only the
-            one it takes (0: every candidate refined on the whole meshes, also where a mesh has no
-            more vertices than this; the hybrid's margin line is then 2%).
+        judge_vertices: 0 (default): the isometry decision ("hybrid", "isometry") refines every
+            candidate on the whole meshes; n > 0 (an option, faster): judges them on ZoomOuts
+            restricted to n random data and model vertices and refines only the one it takes
+            (the hybrid's margin line is then 0.5%). Not the default: at n = 1000 it left one E2
+            SCAPE pair mirrored that the default gets right (BENCHMARKS.md).
 
     Data side:
         geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
@@ -125,7 +125,7 @@ class MatcherSettings:
     turn_search: bool = True
     turn_margin: float = 0.05
     isometry_fallback: bool = True
-    judge_vertices: int = 1000
+    judge_vertices: int = 0
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,

@@ -14,7 +14,8 @@ Run by hand on a quiet machine (never a test): it records wall times.
   michael2 -> michael0, SCAPE mesh010 -> mesh000 (``../shared``), else the built-in hand pair.
 * The options, the same pairs (``OPTIONS``): ``orientation="search"`` (the previous default: the
   orientation and turn searches with the fallback), ``"modes"`` (the template's modes judged by
-  curvature), ``"isometry"`` (the modes' images judged on refined maps, no search).
+  curvature), ``"isometry"`` (the modes' images judged on refined maps, no search),
+  ``judge_vertices=1000`` (the default's twins judged on ZoomOuts of vertex subsets).
 * The fast mode: the same pairs with ``geodesic_backend="dijkstra"`` (data geodesics along edges).
 * One round-1 sweep (K = 100, L = 150) of the native sequential sweep and of the eager kernel,
   against the ceiling: every message of a sweep as one fused max-plus expression under
@@ -42,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OPTIONS = [("search", {"orientation": "search"}, "orientation=search (the orientation and turn searches, the fallback)"),
            ("modes", {"orientation": "modes"}, "orientation=modes"),
            ("isometry", {"orientation": "isometry"}, "orientation=isometry"),
+           ("subsets", {"judge_vertices": 1000}, "judge_vertices=1000 (the twins judged on subsets)"),
            ("fast", {"geodesic_backend": "dijkstra"}, "fast mode")]
 PAIRS = [("tosca", "cat1", "cat0"), ("tosca", "michael2", "michael0"), ("scape", "mesh010", "mesh000")]
 

@@ -79,7 +79,7 @@ def main(argv=None):
                     help="the matcher's isometry_fallback (decide again where the refined map scores mirrored; default on, as in the matcher)")
     ap.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact",
                     help="the data meshes' geodesic backend (the matcher's geodesic_backend; dijkstra: the fast mode; templates stay exact)")
-    ap.add_argument("--judge-vertices", type=int, default=1000,
+    ap.add_argument("--judge-vertices", type=int, default=0,
                     help="the matcher's judge_vertices (the isometry decision's candidates judged on this many vertices; 0: whole meshes)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--zoomout", default="20:100:4", help="the refinement's start:stop:step ('off': none)")

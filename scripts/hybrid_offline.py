@@ -84,10 +84,10 @@ def main(argv=None) -> int:
                   f"{h['mean_time_s']:.1f} s (default {h['default_mirrored']}, {h['default_no_flip']:.4f}, "
                   f"{h['default_mean_time_s']:.1f} s); isometry alone on {t['isometry_only']:.0%} / {h['isometry_only']:.0%}")
     from pgse_torch.handedness.settings import HandednessSettings as H
-    chosen = combine(D, I, keys, H.isometry_accept, H.isometry_margin_full)
+    chosen = combine(D, I, keys, H.isometry_accept, H.isometry_margin)
     if args.out:
         Path(args.out).write_text(json.dumps({"default": args.default, "isometry": args.isometry, "tune": sorted(tune),
-                                              "grid": grid, "chosen": {"accept": H.isometry_accept, "margin": H.isometry_margin_full},
+                                              "grid": grid, "chosen": {"accept": H.isometry_accept, "margin": H.isometry_margin},
                                               "rows": chosen}, indent=1, default=float))
     return 0
 

@@ -470,7 +470,8 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
     options = [("search", "`orientation=\"search\"` (the orientation and turn searches with the fallback; the default before the hybrid)"),
                ("hybrid", "`orientation=\"hybrid\"` (the isometry decision, the search where its answer is not clear)"),
                ("isometry", "`orientation=\"isometry\"` (the modes' images judged on refined maps, no turn search)"),
-               ("modes", "`orientation=\"modes\"` (the template's modes judged by curvature, no turn search)")]
+               ("modes", "`orientation=\"modes\"` (the template's modes judged by curvature, no turn search)"),
+               ("subsets", "`judge_vertices=1000` (the default's twins judged on ZoomOuts of 1,000-vertex subsets, the pick refined)")]
     for key, what in options:  # the options timed beside the default (each run names its own)
         rows = d["current"].get(key, [])
         if rows:

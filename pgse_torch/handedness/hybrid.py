@@ -12,10 +12,10 @@ is kept unless its refined map scores mirrored (then the isometry decision's ans
 
 An isometry answer is clear where the template has modes, its refined map scores at least
 ``isometry_accept`` and the next orientation-keeping candidate's residual is more than the margin
-line (relative) larger: ``isometry_margin_full`` where the candidates were refined on the whole
-meshes, ``isometry_margin`` where they were judged on subsets (``judge_vertices``, the default:
-the subsets' residuals differ less). The lines were chosen on E2 and E4 (the accept line and the
-full line offline on the 143 pairs of the runs at 6618f85 and a821fef,
+line (relative) larger: ``isometry_margin`` where the candidates were refined on the whole meshes
+(the default), ``isometry_margin_subsets`` where they were judged on subsets (the option
+``judge_vertices``: the subsets' residuals differ less). The lines were chosen on E2 and E4 (the
+accept line and the full line offline on the 143 pairs of the runs at 6618f85 and a821fef,
 ``results/hybrid_offline.json``; the subsets' line on 94 first decisions of E2 + E4,
 ``scripts/probe_subsampled_judgment.py``); E5-E7 were held out (the figures of both groups are
 in BENCHMARKS.md).
@@ -57,9 +57,9 @@ def is_clear(info: dict, orientation: float, num_modes: int, accept: float, marg
 
 
 def margin_line(settings, info: dict) -> float:
-    """The margin line for a decision's info: ``isometry_margin`` where its candidates were judged on
-    subsets (``handedness_judged_on``), ``isometry_margin_full`` where on the whole meshes."""
-    return settings.isometry_margin if "handedness_judged_on" in info else settings.isometry_margin_full
+    """The margin line for a decision's info: ``isometry_margin`` where its candidates were refined
+    on the whole meshes, ``isometry_margin_subsets`` where judged on subsets (``handedness_judged_on``)."""
+    return settings.isometry_margin_subsets if "handedness_judged_on" in info else settings.isometry_margin
 
 
 def decide_hybrid(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, search: Callable,

@@ -24,17 +24,19 @@ half-mirrored mixture whose images are mixtures too), the orientation search (:m
 gives alternatives and the decision is made again among them and their images. The answer's
 orientation score is then its refined map's.
 
-Both properties are read from cheap ZoomOuts (``judge_vertices``, default 1,000): each candidate's
-map is refined on a random subset of the data's and the model's vertices (the data's markers
-included, the same subsets for every candidate of a mesh), and only the candidate taken is refined
-on the whole meshes, for stage 5 and for its score. On the probed pairs the subsets pick the same
-candidate as refining every candidate fully (``scripts/probe_subsampled_judgment.py``); their
-residuals differ less between candidates, so the hybrid's margin line is lower for them
-(:mod:`.hybrid`). A pick whose full refinement scores mirrored counts as no pick.
+The option ``judge_vertices`` (default 0: off) reads both properties from cheap ZoomOuts: each
+candidate's map refined on a random subset of the data's and the model's vertices (the data's
+markers included, the same subsets for every candidate of a mesh), and only the candidate taken
+refined on the whole meshes, for stage 5 and for its score; a pick whose full refinement scores
+mirrored counts as no pick. Their residuals differ less between candidates, so the hybrid's margin
+line is lower for them (:mod:`.hybrid`). On the probed pairs the subsets picked the same candidate
+as refining every candidate fully (``scripts/probe_subsampled_judgment.py``), but on the protocol
+one E2 SCAPE pair whose full residuals nearly tie passed as clear on the subsets and came out
+turned (BENCHMARKS.md), so it is not the default.
 
-Cost per mesh: one LBP solve per mode (one batch for all meshes and modes), a dense map and a
-ZoomOut on the subsets per candidate, one full ZoomOut. No turn search, no curvature, no polish of
-the candidates.
+Cost per mesh: one LBP solve per mode (one batch for all meshes and modes) and a dense map and a
+ZoomOut per candidate (with ``judge_vertices``: a ZoomOut on the subsets per candidate and one
+full ZoomOut). No turn search, no curvature, no polish of the candidates.
 """
 
 from __future__ import annotations

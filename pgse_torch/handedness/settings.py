@@ -34,23 +34,25 @@ class HandednessSettings:
 
     #: under this a solution scores mirrored (more triples flipped than kept)
     mirrored: float = 0.5
-    #: (MatcherSettings.judge_vertices) the isometry decision judges its candidates on ZoomOuts
-    #: restricted to this many random data and model vertices (the data's markers added), then
-    #: refines only the one it picks on the whole meshes (0, or a mesh not larger than this: every
-    #: candidate refined on the whole meshes). On 18 pairs at 3,000 vertices 1,000 picked the full judgment's candidate 18 times,
-    #: 500 8 of 10 times (scripts/probe_subsampled_judgment.py, results/probe_subsampled_*.json)
-    judge_vertices: int = 1000
+    #: (MatcherSettings.judge_vertices; an option, default 0) the isometry decision judges its
+    #: candidates on ZoomOuts restricted to this many random data and model vertices (the data's
+    #: markers added), then refines only the one it picks on the whole meshes (0, or a mesh not
+    #: larger than this: every candidate refined on the whole meshes). On 18 pairs at 3,000
+    #: vertices 1,000 picked the full judgment's candidate 18 times, 500 8 of 10 times
+    #: (scripts/probe_subsampled_judgment.py, results/probe_subsampled_*.json); on the protocol
+    #: (results/protocol_db9b60a/) it mirrored E2 SCAPE mesh069 -> mesh024: a near tie of the full
+    #: residuals (0.013%) that the subsets saw as a 2.1% margin, so its answer passed as clear
+    judge_vertices: int = 0
     #: orientation="hybrid": the isometry decision's answer is taken without the search where its
     #: refined map scores at least ``isometry_accept`` and the next orientation-keeping candidate's
-    #: residual is more than ``isometry_margin`` (relative) larger. The accept line and
-    #: ``isometry_margin_full`` (the line of the judgment on the whole meshes) were tuned on E2 + E4
-    #: offline (runs at 6618f85 and a821fef, results/hybrid_offline.json; E5-E7 held out). The
-    #: judgment on subsets leaves margins about 0.45x as large; its line ``isometry_margin`` was
-    #: chosen on 94 E2 + E4 first decisions at 2,000 vertices (the same route and answer as the
+    #: residual is more than ``isometry_margin`` (relative) larger (tuned: E2 + E4 offline, runs at
+    #: 6618f85 and a821fef, results/hybrid_offline.json; E5-E7 held out). With ``judge_vertices``
+    #: the subsets' margins are about 0.45x as large, and the line is ``isometry_margin_subsets``
+    #: (chosen on 94 E2 + E4 first decisions at 2,000 vertices: the same route and answer as the
     #: full judgment at 2% on 91 of 94; 2%: 86; results/probe_subsampled_e2_*.json, _e4.json)
     isometry_accept: float = 0.85
-    isometry_margin: float = 0.005
-    isometry_margin_full: float = 0.02
+    isometry_margin: float = 0.02
+    isometry_margin_subsets: float = 0.005
     #: the isometry decision refines a candidate no further once its map scores under this at two
     #: successive ZoomOut sizes (it would end mirrored: the decision never takes it). Mirrored
     #: candidates score 0.05-0.35 from the first size on and stay there, orientation-keeping ones
