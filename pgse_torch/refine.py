@@ -52,9 +52,9 @@ def zoomout_many(data: Spectrum, model: Spectrum, labels: list, start: int, stop
 
     ``stop_early(k, j, map)``: asked after each step (``k`` the size just used) of each map still
     refined (``j`` its index in ``labels``); where it says True, that map is refined no further
-    and returned as it stands. Use :func:`zoomout_progress` to know where each map stopped (and :func:`zoomout` from the next
-    size on finishes it: ZoomOut's step depends on the map alone, so the result is the same as
-    never stopping)."""
+    and returned as it stands. Use :func:`zoomout_progress` to know where each map stopped (and
+    :func:`zoomout` from the next size on finishes it: ZoomOut's step depends on the map alone, so
+    the result is the same as never stopping)."""
     return [T for T, _ in zoomout_progress(data, model, labels, start, stop, step, chunk, stop_early)]
 
 
@@ -97,34 +97,31 @@ def zoomout_on_subsets(data: Spectrum, model: Spectrum, labels: list, data_subse
     sz, sx = np.asarray(data_subset), np.asarray(model_subset)
     phi_z = torch.from_numpy(data.vectors[sz])
     mass = torch.from_numpy(data.mass[sz]) * float(data.mass.sum() / data.mass[sz].sum())
+    ids_x = torch.from_numpy(sx)
     phi_x_all = torch.from_numpy(model.vectors)
-    phi_x = phi_x_all[torch.from_numpy(sx)]
-    model_subset = torch.from_numpy(sx)
+    phi_x = phi_x_all[ids_x]
     maps = list(labels)
     k = start
     for k in range(start, stop + 1, step):
         pz = phi_z[:, :k]
-        emb = torch.cat([_carried_subset(pz, mass, phi_x[:, :k], phi_x_all[:, :k], T) for T in maps])
+        emb = torch.cat([_carried(pz, mass, phi_x[:, :k], T, phi_x_all[:, :k]) for T in maps])
         best = nearest_in_groups(pz.to(torch.float32), emb, len(maps), chunk)
-        maps = [model_subset[best[:, j]] for j in range(len(maps))]
-    pz = phi_z[:, :k].to(torch.float32)
-    residual = [float(nearest_distances(pz, _carried_subset(phi_z[:, :k], mass, phi_x[:, :k], phi_x_all[:, :k], T),
+        maps = [ids_x[best[:, j]] for j in range(len(maps))]
+    pz = phi_z[:, :k]
+    residual = [float(nearest_distances(pz.to(torch.float32), _carried(pz, mass, phi_x[:, :k], T, phi_x_all[:, :k]),
                                         chunk).mean()) / k ** 0.5 for T in maps]
     return maps, residual
 
 
-def _carried_subset(pz: torch.Tensor, mass: torch.Tensor, px: torch.Tensor, px_all: torch.Tensor,
-                    labels: torch.Tensor) -> torch.Tensor:
-    """:func:`_carried` on subsets: ``pz (S_Z, k)``, ``mass (S_Z,)`` of the data subset, ``px
-    (S_X, k)`` of the model subset, ``px_all (N_X, k)`` indexed by ``labels (S_Z,)`` (model ids)."""
-    return (px @ (pz.T @ (mass[:, None] * px_all[labels])).T).to(torch.float32)
-
-
-def _carried(pz: torch.Tensor, mass_z: torch.Tensor, px: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+def _carried(pz: torch.Tensor, mass_z: torch.Tensor, px: torch.Tensor, labels: torch.Tensor,
+             px_labelled: torch.Tensor | None = None) -> torch.Tensor:
     """``(N_X, k) float32``: each model vertex's delta carried to Z by the functional map of
     ``labels`` in the first ``k`` eigenfunctions (``pz (N_Z, k)``, ``px (N_X, k)``):
-    ``Phi_X C^T`` with ``C = Phi_Z^T M_Z Phi_X[T]`` (functions on X -> functions on Z)."""
-    return (px @ (pz.T @ (mass_z[:, None] * px[labels])).T).to(torch.float32)
+    ``Phi_X C^T`` with ``C = Phi_Z^T M_Z Phi_X[T]`` (functions on X -> functions on Z).
+    ``px_labelled``: the rows ``labels`` index where they are not ``px``'s (on subsets: ``px`` the
+    model subset's, ``px_labelled`` every model vertex's)."""
+    rows = px if px_labelled is None else px_labelled
+    return (px @ (pz.T @ (mass_z[:, None] * rows[labels])).T).to(torch.float32)
 
 
 def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256) -> torch.Tensor:

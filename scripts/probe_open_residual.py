@@ -106,7 +106,7 @@ def main() -> None:
         data, model = prep.spectrum, ctx.template.spectrum()
         k = schedule[0] + (schedule[1] - schedule[0]) // schedule[2] * schedule[2]
         far = boundary_distance(prep.prepared.vertices, prep.prepared.faces, int(prep.markers[0]))
-        truth = state["truth_working"][state["kept_ids"][prep.prepared.index[prep.markers]]]
+        truth = state["truth_working"][prep.prepared.index[prep.markers]]  # the cut mesh keeps every vertex id
         geo = ctx.template.geodesics
         cands = []
         for j, c in enumerate(full):
@@ -132,8 +132,7 @@ def main() -> None:
             working = X.vertices[matcher.model_index.numpy()]
             state.update(target=tgt, truth_working=cKDTree(working).query(X.vertices)[1])
         Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
-        Z, kept = cut_holes(Z, holes, seed=position[(src, tgt)] * len(HOLES) + HOLES.index(holes))
-        state["kept_ids"] = np.arange(len(kept))  # the cut mesh keeps every vertex id
+        Z, _ = cut_holes(Z, holes, seed=position[(src, tgt)] * len(HOLES) + HOLES.index(holes))
         calls.clear()
         res = matcher(Z)
         info = res.info
