@@ -4,6 +4,7 @@ import trimesh
 
 from pgse_torch import Mesh, MeshError, load_mesh, prepare_mesh, simplify_mesh
 from pgse_torch.mesh import check_manifold, face_areas, mesh_topology, nearly_closed
+from pgse_torch.mesh.topology import used_vertices
 from pgse_torch.synthetic import hand
 
 
@@ -32,6 +33,29 @@ def test_duplicate_vertices_are_merged_with_map():
     assert p.num_vertices == m.num_vertices
     # every original vertex maps to a working vertex at the same place
     assert np.allclose(p.vertices[p.to_working], v)
+
+
+def test_duplicates_keep_the_first_vertex_of_each_group():
+    """Each group of coincident vertices is represented by its lowest id, wherever the copies lie
+    (the working vertex's original id), and the unused ids are left out."""
+    m = sphere(1)
+    n = m.num_vertices
+    v = np.concatenate([m.vertices[[7, 3]], m.vertices, m.vertices[[3]]])  # copies before and after
+    f = m.faces + 2
+    f[f == 9] = 0   # vertex 7 used through its copy at id 0 only
+    f[f == 5] = n + 2  # vertex 3 used through its copy after the others only
+    p = prepare_mesh(Mesh(v, f, "dups"))
+    assert p.num_vertices == n
+    # groups {0, 9} and {1, 5, n + 2}: represented by 0 and 1
+    assert {0, 1} <= set(p.index.tolist()) and not {5, 9, n + 2} & set(p.index.tolist())
+    assert np.allclose(p.vertices[p.to_working], v)
+
+
+def test_used_vertices_is_unique_of_the_faces():
+    rng = np.random.default_rng(0)
+    for n in (1, 7, 500):
+        f = rng.integers(0, n, size=(rng.integers(1, 300), 3))
+        assert np.array_equal(used_vertices(f, n), np.unique(f))
 
 
 def test_degenerate_and_duplicate_faces_dropped():

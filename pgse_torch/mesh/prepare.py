@@ -22,7 +22,7 @@ from scipy.sparse import csgraph
 from ..errors import MeshError
 from .io import Mesh
 from .simplify import simplify_mesh
-from .topology import _bowtie_fans, face_areas, orient_faces, unique_edges, vertex_fans
+from .topology import _bowtie_fans, face_areas, orient_faces, unique_edges, used_vertices, vertex_fans
 
 logger = logging.getLogger(__name__)
 
@@ -95,7 +95,7 @@ def prepare_mesh(
     f, index, vw = _split_bowties(v, f, n0, report, name)
     f = _largest_component(vw, f, report, name, keep_components, min_component_fraction)
     # compact
-    used = np.unique(f)
+    used = used_vertices(f, len(vw))
     if len(used) < min_vertices:
         raise MeshError(name, f"only {len(used)} usable vertices, at least {min_vertices} needed")
     remap = -np.ones(len(vw), np.int64)
@@ -130,7 +130,7 @@ def _normalized(mesh: Mesh):
         raise MeshError(name, "mesh has no faces")
     if f0.min() < 0 or f0.max() >= n0:
         raise MeshError(name, f"face indices must lie in [0, {n0 - 1}], got [{f0.min()}, {f0.max()}]")
-    used0 = np.unique(f0)
+    used0 = used_vertices(f0, n0)
     bad = ~np.all(np.isfinite(v0[used0]), axis=1)
     if bad.any():
         raise MeshError(name, f"{int(bad.sum())} vertex/vertices with NaN or infinite coordinates (e.g. vertex {used0[bad][0]})")
@@ -147,9 +147,15 @@ def _merge_duplicates(v, f0, used0, report, name):
     """Vertices identical after rounding to 1e-9 of the diagonal become one: ``(representative
     original id per vertex, faces on the representatives)``."""
     q = np.round(v / 1e-9).astype(np.int64)
-    _, first, merge = np.unique(q, axis=0, return_index=True, return_inverse=True)
-    merge = merge.reshape(-1)
-    rep = first[merge]
+    # each vertex's representative is the first vertex with the same rounded coordinates
+    # (``first[inverse]`` of np.unique(q, axis=0), without sorting rows as records): a stable
+    # sort by the three columns puts the first of each group first
+    order = np.lexsort((q[:, 2], q[:, 1], q[:, 0]))
+    sq = q[order]
+    starts = np.ones(len(q), bool)
+    starts[1:] = np.any(sq[1:] != sq[:-1], axis=1)
+    rep = np.empty(len(q), np.int64)
+    rep[order] = order[starts][np.cumsum(starts) - 1]
     ndup = int(np.sum(rep[used0] != used0))
     if ndup:
         _repair(report, name, f"merged {ndup} duplicate vertex/vertices")

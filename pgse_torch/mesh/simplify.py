@@ -127,7 +127,7 @@ def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, target_vertices: int,
     n = len(v)
     parent = np.arange(n)
     alive = np.zeros(n, bool)
-    alive[np.unique(f)] = True
+    alive[f.reshape(-1)] = True
     q = _quadrics(v, f)
     n_alive = int(alive.sum())
     for _pass in range(max_passes):

@@ -14,9 +14,17 @@ from scipy.sparse import csgraph
 from ..errors import MeshError
 from . import _native
 
-__all__ = ["Topology", "unique_edges", "mesh_topology", "check_manifold", "face_areas", "vertex_areas",
+__all__ = ["Topology", "used_vertices", "unique_edges", "mesh_topology", "check_manifold", "face_areas", "vertex_areas",
            "nearly_closed", "orient_faces", "NEARLY_CLOSED"]
 
+
+
+def used_vertices(faces: np.ndarray, n: int) -> np.ndarray:
+    """``np.unique(faces)`` for face indices in ``[0, n)``: the sorted ids of the vertices the faces
+    use, through a mask (the same array, without sorting every corner)."""
+    mask = np.zeros(n, bool)
+    mask[np.asarray(faces).reshape(-1)] = True
+    return np.flatnonzero(mask)
 
 def unique_edges(faces: np.ndarray, n: int):
     """Unique undirected edges of ``faces``.
@@ -120,7 +128,7 @@ def mesh_topology(vertices: np.ndarray, faces: np.ndarray) -> Topology:
         _, bowties = _bowtie_fans(faces, n)
     else:
         bowties = np.zeros(0, np.int64)
-    used = np.unique(faces)
+    used = used_vertices(faces, n)
     graph = sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
     ncomp, labels = csgraph.connected_components(graph, directed=False)
     ncomp = len(np.unique(labels[used]))
