@@ -132,6 +132,47 @@ def test_load_mesh_errors(tmp_path):
         load_mesh(tmp_path / "junk.off")
 
 
+def _off_text(v, f, header="OFF\n", face_prefix="3 "):
+    return header + f"{len(v)} {len(f)} 0\n" + "".join(" ".join(repr(float(x)) for x in p) + "\n" for p in v) + \
+        "".join(face_prefix + " ".join(str(int(i)) for i in t) + "\n" for t in f)
+
+
+def test_triangle_off_read_as_trimesh_reads_it(tmp_path):
+    """The fast OFF reader gives trimesh's arrays, bit for bit; files it does not take (comments,
+    quads, counts that do not match, another header) still load through trimesh or fail with a
+    MeshError naming the file."""
+    from pgse_torch.mesh.io import _read_triangle_off
+
+    m = sphere(2)
+    rng = np.random.default_rng(0)
+    v = m.vertices + rng.normal(scale=1e-3, size=m.vertices.shape)
+    path = tmp_path / "plain.off"
+    path.write_text(_off_text(v, m.faces))
+    assert _read_triangle_off(str(path)) is not None
+    fast = load_mesh(path)
+    slow = trimesh.load(path, process=False, force="mesh")
+    assert fast.vertices.tobytes() == np.asarray(slow.vertices, np.float64).tobytes()
+    assert np.array_equal(fast.faces, slow.faces) and fast.faces.dtype == np.int64
+    # a comment: trimesh reads it
+    path = tmp_path / "comment.off"
+    path.write_text("OFF\n# made by hand\n" + _off_text(v, m.faces, header=""))
+    assert _read_triangle_off(str(path)) is None
+    assert np.array_equal(load_mesh(path).faces, m.faces)
+    # quads: trimesh splits them into triangles
+    path = tmp_path / "quad.off"
+    path.write_text("OFF\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n")
+    assert _read_triangle_off(str(path)) is None
+    assert load_mesh(path).faces.shape == (2, 3)
+    # fewer faces than declared: not taken here; whatever trimesh makes of it, a Mesh or a MeshError
+    path = tmp_path / "short.off"
+    path.write_text(_off_text(v, m.faces)[: -40])
+    assert _read_triangle_off(str(path)) is None
+    try:
+        load_mesh(path)
+    except MeshError as exc:
+        assert "short.off" in str(exc)
+
+
 def test_load_keeps_vertex_order(tmp_path):
     m = sphere(1)
     path = tmp_path / "s.ply"
