@@ -211,8 +211,8 @@ def nearly_closed(vertices: np.ndarray, faces: np.ndarray) -> bool:
 def _consistent(faces: np.ndarray, n: int) -> bool:
     """True if every edge between two faces runs in opposite directions in them."""
     sides = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    key = sides[:, 0] * n + sides[:, 1]
-    return len(np.unique(key)) == len(key)
+    key = np.sort(sides[:, 0] * n + sides[:, 1])  # no directed side twice (a sort, not a hash unique: faster)
+    return not bool(np.any(key[1:] == key[:-1]))
 
 
 def orient_faces(vertices: np.ndarray, faces: np.ndarray):
@@ -287,7 +287,7 @@ def _make_outward(vertices, out, flip, comp, ncomp, boundary) -> None:
         sel = comp == c
         fv = vertices[out[sel]]
         area = 0.5 * np.linalg.norm(np.cross(fv[:, 1] - fv[:, 0], fv[:, 2] - fv[:, 0]), axis=1).sum()
-        cverts = np.unique(out[sel])
+        cverts = used_vertices(out[sel], len(vertices))
         cb = boundary[np.isin(boundary[:, 0], cverts)]
         if not _closed_enough(vertices, cb, area):
             continue
