@@ -203,8 +203,8 @@ def test_simplify_keeps_topology(make):
 @pytest.mark.parametrize("make", [lambda: sphere(4), lambda: hand(0.05)[0]])
 def test_native_mesh_loops_are_bit_identical_to_numpy(make, monkeypatch):
     """The mesh code's native loops (mesh/_native.c) give numpy's bits: unique edges, the stable
-    corner order, the collapse costs, the adjacency counts, and so the whole simplified mesh (a
-    sphere; a hand, with a boundary)."""
+    corner order, the collapse costs, the faces' geometry and the collapse checks, the adjacency
+    counts, and so the whole simplified mesh (a sphere; a hand, with a boundary)."""
     import pgse_torch.mesh._native as N
     import pgse_torch.mesh.simplify as S
     from pgse_torch.mesh.topology import unique_edges
@@ -220,6 +220,13 @@ def test_native_mesh_loops_are_bit_identical_to_numpy(make, monkeypatch):
     q += rng.normal(size=q.shape)  # any quadrics: the same operations in the same order
     u, w, _ = S._collapse_directions(f, n)
     assert np.array_equal(S._collapse_costs(v, q, u, w), S._collapse_costs(v, q, u, w, native=False))
+    geometry = S._geometry(v, f)
+    for a, b in zip(geometry, S._geometry(v, f, native=False)):
+        assert a.tobytes() == b.tobytes()
+    corners = S._corner_index(f, n)
+    uu, ww = np.r_[u, rng.integers(0, n, 50)], np.r_[w, rng.integers(0, n, 50)]  # also non-edges
+    assert np.array_equal(S._collapse_ok(v, f, corners, geometry, uu, ww),
+                          S._collapse_ok(v, f, corners, geometry, uu, ww, native=False))
     edges = unique_edges(f, n)[0]
     (ip, ix), common = S._edge_links(edges, n)
     (ip0, ix0), common0 = S._edge_links(edges, n, native=False)
@@ -238,6 +245,36 @@ def test_native_mesh_loops_are_bit_identical_to_numpy(make, monkeypatch):
         assert np.array_equal(a, b)
     for a, b in zip(native, simplify_mesh(v, f, 300)):
         assert np.array_equal(a, b)
+
+
+def test_quadrics_add_every_term_in_turn():
+    """The quadrics (one np.bincount per entry) are the sums np.add.at makes, bit for bit: each
+    face's term at its three corners, then each boundary side's at its two ends."""
+    import pgse_torch.mesh.simplify as S
+    from pgse_torch.mesh.topology import unique_edges
+
+    m, _ = hand(0.05)
+    v, f = m.vertices, m.faces
+    a, b = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+    nrm = np.cross(a, b)
+    area2 = np.linalg.norm(nrm, axis=1)
+    nrm = nrm / np.maximum(area2, 1e-300)[:, None]
+    p = np.concatenate([nrm, -np.einsum("ij,ij->i", nrm, v[f[:, 0]])[:, None]], 1)
+    q = np.zeros((len(v), 4, 4))
+    for j in range(3):
+        np.add.at(q, f[:, j], 0.5 * area2[:, None, None] * p[:, :, None] * p[:, None, :])
+    sides = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    _, face_edge, counts = unique_edges(f, len(v))
+    bnd = counts[face_edge.reshape(-1)] == 1
+    assert bnd.any()  # the hand has a boundary
+    s = sides[bnd]
+    e = v[s[:, 1]] - v[s[:, 0]]
+    bn = np.cross(e, nrm[np.nonzero(bnd)[0] // 3])
+    bn = bn / np.maximum(np.linalg.norm(bn, axis=1), 1e-300)[:, None]
+    bp = np.concatenate([bn, -np.einsum("ij,ij->i", bn, v[s[:, 0]])[:, None]], 1)
+    for j in range(2):
+        np.add.at(q, s[:, j], 10.0 * (np.linalg.norm(e, axis=1) ** 2)[:, None, None] * bp[:, :, None] * bp[:, None, :])
+    assert S._quadrics(v, f).tobytes() == q.tobytes()
 
 
 def test_prepare_with_target_maps_every_vertex():

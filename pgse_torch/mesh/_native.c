@@ -18,6 +18,12 @@
  * pgse_stable_buckets: a stable argsort of small non-negative integers (a counting sort), with
  * each value's first position: the same order as np.argsort(kind="stable").
  *
+ * pgse_face_geometry and pgse_collapse_ok: simplify._geometry (each triangle's normal times twice
+ * its area, twice its area and its quality) and simplify._collapse_ok (no face around u flips,
+ * degenerates or becomes a sliver when u moves to w), the same operations in the same order as
+ * numpy's (np.cross's products and differences, einsum's dot of 3 in its order, NaN
+ * through np.maximum / np.minimum as numpy propagates it), without the per-corner temporaries.
+ *
  * The module itself is empty; the functions are called through ctypes (_native.py; the numpy code
  * runs where the extension was not built).
  */
@@ -27,6 +33,69 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include <math.h>
+
+/* np.maximum / np.minimum: a NaN on either side gives NaN */
+static double np_max(double a, double b) { return (isnan(a) || isnan(b)) ? (isnan(a) ? a : b) : (a > b ? a : b); }
+static double np_min(double a, double b) { return (isnan(a) || isnan(b)) ? (isnan(a) ? a : b) : (a < b ? a : b); }
+
+/* einsum("ij,ij->i") of one row of three, as numpy 2's einsum adds it (its vectorized inner loop
+ * pairs the first and third products, then adds the second: checked bit for bit by the tests) */
+static double dot3(const double *a, const double *b) {
+    double acc = a[0] * b[0] + a[2] * b[2];
+    return acc + a[1] * b[1];
+}
+
+static void tri_geometry(const double *v, int64_t ia, int64_t ib, int64_t ic, double *nrm, double *area2,
+                         double *quality) {
+    const double *p0 = v + 3 * ia, *p1 = v + 3 * ib, *p2 = v + 3 * ic;
+    double e0[3], e1[3], e2[3], m[3];
+    for (int k = 0; k < 3; k++) {
+        e0[k] = p1[k] - p0[k];
+        e1[k] = p2[k] - p1[k];
+        e2[k] = p0[k] - p2[k];
+        m[k] = -e2[k];
+    }
+    nrm[0] = e0[1] * m[2] - e0[2] * m[1];
+    nrm[1] = e0[2] * m[0] - e0[0] * m[2];
+    nrm[2] = e0[0] * m[1] - e0[1] * m[0];
+    double a = sqrt(dot3(nrm, nrm));
+    double perim2 = dot3(e0, e0) + dot3(e1, e1);
+    perim2 = perim2 + dot3(e2, e2);
+    *area2 = a;
+    *quality = (1.7320508075688772 * a) / np_max(perim2, 1e-300);
+}
+
+void pgse_face_geometry(const double *v, const int64_t *f, int64_t F, double *nrm, double *area2, double *quality) {
+    for (int64_t t = 0; t < F; t++)
+        tri_geometry(v, f[3 * t], f[3 * t + 1], f[3 * t + 2], nrm + 3 * t, area2 + t, quality + t);
+}
+
+/* ok[c] = 1 where collapse u[c] -> w[c] is allowed: every face around u (corners order[ptr[u]:
+ * ptr[u + 1]], face = corner / 3) that does not hold w keeps its normal within min_cos of the old
+ * one, a positive area and a quality of at least min(min_quality, its old quality). */
+void pgse_collapse_ok(const double *v, const int64_t *f, const int64_t *order, const int64_t *ptr, const double *nrm,
+                      const double *area2, const double *quality, const int64_t *u, const int64_t *w, int64_t n,
+                      double min_cos, double min_quality, uint8_t *ok) {
+    for (int64_t c = 0; c < n; c++) {
+        int64_t uu = u[c], ww = w[c];
+        int good = 1;
+        for (int64_t k = ptr[uu]; k < ptr[uu + 1] && good; k++) {
+            int64_t face = order[k] / 3;
+            const int64_t *fo = f + 3 * face;
+            if (fo[0] == ww || fo[1] == ww || fo[2] == ww) continue; /* it disappears */
+            int64_t a = fo[0] == uu ? ww : fo[0], b = fo[1] == uu ? ww : fo[1], d = fo[2] == uu ? ww : fo[2];
+            double n_new[3], a_new, q_new;
+            tri_geometry(v, a, b, d, n_new, &a_new, &q_new);
+            double a_old = area2[face], q_old = quality[face];
+            double cosang = dot3(nrm + 3 * face, n_new) / np_max(a_old * a_new, 1e-300);
+            if (cosang < min_cos || a_new <= 1e-12 * np_max(a_old, 1e-300) || q_new < np_min(min_quality, q_old))
+                good = 0;
+        }
+        ok[c] = (uint8_t)good;
+    }
+}
 
 void pgse_collapse_costs(const double *v, const double *q, const int64_t *u, const int64_t *w, int64_t n,
                          double *out) {

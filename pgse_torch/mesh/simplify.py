@@ -35,9 +35,10 @@ def _quadrics(v, f, boundary_weight=10.0):
     d = -np.einsum("ij,ij->i", nrm, v[f[:, 0]])
     p = np.concatenate([nrm, d[:, None]], 1)
     kf = 0.5 * area2[:, None, None] * p[:, :, None] * p[:, None, :]
-    q = np.zeros((n, 4, 4))
-    for j in range(3):
-        np.add.at(q, f[:, j], kf)
+    # every term added to its vertex's quadric in turn: each face's at its corners 0, 1, 2, then
+    # each boundary side's at its two ends, as np.add.at would add them one call after another,
+    # through one np.bincount per entry (the same additions in the same order from 0)
+    index, terms = [f[:, 0], f[:, 1], f[:, 2]], [kf, kf, kf]
     # boundary edges: a plane through the edge perpendicular to its face, heavily weighted
     sides = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     edges, face_edge, counts = unique_edges(f, n)
@@ -52,8 +53,13 @@ def _quadrics(v, f, boundary_weight=10.0):
         bd = -np.einsum("ij,ij->i", bn, v[s[:, 0]])
         bp = np.concatenate([bn, bd[:, None]], 1)
         kb = boundary_weight * (elen**2)[:, None, None] * bp[:, :, None] * bp[:, None, :]
-        for j in range(2):
-            np.add.at(q, s[:, j], kb)
+        index += [s[:, 0], s[:, 1]]
+        terms += [kb, kb]
+    index = np.concatenate(index)
+    q = np.empty((n, 4, 4))
+    for a in range(4):
+        for b in range(4):
+            q[:, a, b] = np.bincount(index, np.concatenate([t[:, a, b] for t in terms]), minlength=n)
     return q
 
 
@@ -68,9 +74,16 @@ def _corner_index(f, n):
     return order, np.searchsorted(corner_v[order], np.arange(n + 1))
 
 
-def _geometry(v, tri):
+def _geometry(v, tri, native: bool = True):
     """Per triangle of ``tri (T, 3)``: ``(normal * 2 area, 2 area, quality)``; quality is 1 for an
-    equilateral triangle and falls toward 0 for slivers."""
+    equilateral triangle and falls toward 0 for slivers. ``native``: the same bits from
+    ``_native.c`` where it is built (``v (n, 3)`` C-contiguous float64)."""
+    if native and _NATIVE is not None:
+        t = np.ascontiguousarray(tri, np.int64)
+        nrm, area2, quality = np.empty((len(t), 3)), np.empty(len(t)), np.empty(len(t))
+        _NATIVE.pgse_face_geometry(v.ctypes.data, t.ctypes.data, len(t), nrm.ctypes.data, area2.ctypes.data,
+                                   quality.ctypes.data)
+        return nrm, area2, quality
     p0, p1, p2 = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
     e0, e1, e2 = p1 - p0, p2 - p1, p0 - p2
     nrm = np.cross(e0, -e2)
@@ -79,14 +92,24 @@ def _geometry(v, tri):
     return nrm, area2, np.sqrt(3) * area2 / np.maximum(perim2, 1e-300)
 
 
-def _collapse_ok(v, f, corners, faces_now, u_all, w_all, min_cos=0.2, min_quality=0.05):
+def _collapse_ok(v, f, corners, faces_now, u_all, w_all, min_cos=0.2, min_quality=0.05, native: bool = True):
     """For each half-edge collapse ``u -> w``: no moved face flips, degenerates or becomes a sliver
     (``corners``: :func:`_corner_index` of ``f``; ``faces_now``: :func:`_geometry` of ``f``).
 
     A face that moves may get worse only down to ``min_quality`` (1 for an
-    equilateral triangle), or not at all if it was already below.
+    equilateral triangle), or not at all if it was already below. ``native``: the same answers
+    from ``_native.c`` where it is built (the same float operations per face, in numpy's order).
     """
     order, ptr = corners
+    if native and _NATIVE is not None:
+        o, p = np.ascontiguousarray(order, np.int64), np.ascontiguousarray(ptr, np.int64)
+        fc, (nrm, area2, quality) = np.ascontiguousarray(f, np.int64), faces_now
+        u, w = np.ascontiguousarray(u_all, np.int64), np.ascontiguousarray(w_all, np.int64)
+        ok = np.empty(len(u), np.uint8)
+        _NATIVE.pgse_collapse_ok(v.ctypes.data, fc.ctypes.data, o.ctypes.data, p.ctypes.data, nrm.ctypes.data,
+                                 area2.ctypes.data, quality.ctypes.data, u.ctypes.data, w.ctypes.data, len(u),
+                                 float(min_cos), float(min_quality), ok.ctypes.data)
+        return ok.astype(bool)
     deg = ptr[u_all + 1] - ptr[u_all]
     cand = np.repeat(np.arange(len(u_all)), deg)
     starts = np.repeat(ptr[u_all], deg)
