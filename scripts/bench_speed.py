@@ -27,16 +27,17 @@ Run by hand on a quiet machine (never a test): it records wall times.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from benchmarks import DATA, machine
+from benchmarks.baseline import baseline_checkout
 
 ROOT = Path(__file__).resolve().parents[1]
 # the options timed beside the default: (key in the JSON, settings, what it is)
@@ -165,15 +166,9 @@ def main(argv=None) -> int:
         print("../shared/data absent: only the sweep and the demo are timed")
     rec = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S"), "pairs": [p[2] for p in pairs]}
     versions = [("current", ROOT)]
-    tmp = None
-    if args.baseline:
-        tmp = Path(tempfile.mkdtemp(prefix="pgse-baseline-"))
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tmp / "wt"), args.baseline],
-                       check=True, capture_output=True)
-        if (tmp / "wt" / "setup.py").exists():  # the native LBP sweep, as pip would build it there
-            subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace"], cwd=tmp / "wt", capture_output=True)
-        versions.append((f"baseline {args.baseline}", tmp / "wt"))
-    try:
+    with contextlib.ExitStack() as stack:
+        if args.baseline:
+            versions.append((f"baseline {args.baseline}", stack.enter_context(baseline_checkout(ROOT, args.baseline))))
         if pairs:
             # build (or find) the templates once, outside the timed runs
             from pgse_torch import PGSEMatcher, load_mesh
@@ -216,9 +211,6 @@ def main(argv=None) -> int:
             if rec["pyfm"]:
                 rec["median_match_s"] = statistics.median(r["match_s"] for r in rec["current"]["default"])
                 rec["median_pyfm_s"] = statistics.median(r["pyfm_s"] for r in rec["pyfm"])
-    finally:
-        if tmp is not None:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "wt")], capture_output=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(rec, indent=1))
     print(f"wrote {args.out}")
