@@ -78,8 +78,6 @@ def load_mesh(path, name: str | None = None) -> Mesh:
     Raises:
         MeshError: the file is missing, empty, not a mesh, or has no triangles.
     """
-    import trimesh
-
     path = os.fspath(path)
     name = name or path
     if not os.path.exists(path):
@@ -89,6 +87,8 @@ def load_mesh(path, name: str | None = None) -> Mesh:
     fast = _read_triangle_off(path)
     if fast is not None:
         return Mesh(fast[0], fast[1], name)
+    import trimesh  # here: importing it takes about half a second
+
     try:
         loaded = trimesh.load(path, process=False, force="mesh")
     except Exception as exc:  # trimesh raises many types on broken files
