@@ -381,6 +381,31 @@ def labelling_table(labelling: Path | None) -> list[str]:
     return out + [""]
 
 
+def prepare_table(prepare: Path | None) -> list[str]:
+    """The table of ``scripts/bench_prepare.py``: reading and preparing data meshes, this checkout
+    against a baseline (empty where the file is absent)."""
+    if prepare is None or not prepare.exists():
+        return []
+    b = json.loads(prepare.read_text())
+    mm = b["machine"]
+    base = next((k for k in b if k.startswith("baseline ")), None)
+    runs = len(b["current"]["runs"])
+    out = [f"Reading and preparing a data mesh (`python scripts/bench_prepare.py{' --baseline ' + base.split()[1] if base else ''}`, "
+           f"`{_rel(prepare)}`, commit {mm['commit']}, {mm['cores']} cores, {b['when']}): `load_mesh` and `prepare_mesh` to "
+           f"{b['target_vertices']:,} vertices, each version in a fresh process, {runs} runs interleaved, the median"
+           + (f"; the same prepared meshes as the baseline: {sum(b['same_prepared'])} of {len(b['same_prepared'])}" if base else "")
+           + ":", "", "| mesh | vertices | load | prepare |" + (f" {base}: load | {base}: prepare |" if base else ""),
+           "| --- | --- | --- | --- |" + (" --- | --- |" if base else "")]
+    for i, r in enumerate(b["current"]["median"]):
+        row = f"| {r['mesh']} | {r['vertices']:,} | {r['load_s']:.2f} s | {r['prepare_s']:.2f} s |"
+        if base:
+            o = b[base]["median"][i]
+            row += f" {o['load_s']:.2f} s | {o['prepare_s']:.2f} s |"
+        out.append(row)
+    return out + ["", "The first file a process reads also pays for importing its reader (trimesh, about 0.5 s, where "
+                  "the fast OFF reader does not take the file).", ""]
+
+
 def cost_section(bench: Path, labelling: Path | None) -> list[str]:
     d = json.loads(bench.read_text())
     m = d["machine"]
@@ -490,7 +515,7 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
                 + (f"; the ceiling, every message of a sweep as one fused max-plus expression under torch.compile (no schedule), "
                    f"{sw['ceiling_sweep_s']:.4f} s: native / ceiling {sw['native_over_ceiling']:.2f}." if "ceiling_sweep_s" in sw else ".")]
     out.append("")
-    return out + labelling_table(labelling)
+    return out + labelling_table(labelling) + prepare_table(bench.parent / "bench_prepare.json")
 
 
 def summary_table(runs: list[tuple[dict, str, str]]) -> list[str]:

@@ -82,3 +82,21 @@ def test_flag_table_counts_mirrored_and_correct_answers():
     assert "E6 s1->t 0.250" in res[2] and "refined map" in res[0]
     own = report.flag_table([({"experiment": "E6", "pairs": pairs}, "x", "x")], thresholds=(0.5,), which="markers")
     assert "E6 s1->t 0.750" in own[2] and "orientation_markers" in own[0]
+
+
+def test_prepare_table_from_bench_prepare(tmp_path):
+    """The reading and preparation table has one row per mesh, both versions' medians, and says
+    whether the prepared meshes were the same."""
+    med = [{"mesh": "a", "vertices": 1000, "load_s": 0.1, "prepare_s": 0.5},
+           {"mesh": "b", "vertices": 210160, "load_s": 0.3, "prepare_s": 5.0}]
+    d = {"machine": {"commit": "abc1234", "cores": 2}, "when": "now", "target_vertices": 3000,
+         "current": {"runs": [[], [], []], "median": med},
+         "baseline 253c4ad": {"runs": [[], [], []], "median": [dict(m, load_s=1.0, prepare_s=2.0) for m in med]},
+         "same_prepared": [True, False]}
+    path = tmp_path / "bench_prepare.json"
+    path.write_text(json.dumps(d))
+    lines = report.prepare_table(path)
+    assert any("1 of 2" in x for x in lines)
+    rows = [x for x in lines if x.startswith("| b ")]
+    assert rows == ["| b | 210,160 | 0.30 s | 5.00 s | 1.00 s | 2.00 s |"]
+    assert report.prepare_table(tmp_path / "absent.json") == []
