@@ -248,8 +248,8 @@ def test_native_mesh_loops_are_bit_identical_to_numpy(make, monkeypatch):
 
 
 def test_quadrics_add_every_term_in_turn():
-    """The quadrics (one np.bincount per entry) are the sums np.add.at makes, bit for bit: each
-    face's term at its three corners, then each boundary side's at its two ends."""
+    """The quadrics (natively, or one np.bincount per entry) are the sums np.add.at makes, bit for
+    bit: each face's term at its three corners, then each boundary side's at its two ends."""
     import pgse_torch.mesh.simplify as S
     from pgse_torch.mesh.topology import unique_edges
 
@@ -275,6 +275,7 @@ def test_quadrics_add_every_term_in_turn():
     for j in range(2):
         np.add.at(q, s[:, j], 10.0 * (np.linalg.norm(e, axis=1) ** 2)[:, None, None] * bp[:, :, None] * bp[:, None, :])
     assert S._quadrics(v, f).tobytes() == q.tobytes()
+    assert S._quadrics(v, f, native=False).tobytes() == q.tobytes()
 
 
 def test_prepare_with_target_maps_every_vertex():

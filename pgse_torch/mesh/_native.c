@@ -97,6 +97,30 @@ void pgse_collapse_ok(const double *v, const int64_t *f, const int64_t *order, c
     }
 }
 
+/* The quadrics q (n, 4, 4), zeroed here: each face t's term ((0.5 * area2[t]) * p[t, a]) * p[t, b]
+ * added at its corners 0, 1, 2 (all faces for corner 0, then corner 1, then 2), then each boundary
+ * side's ((weight[s]) * bp[s, a]) * bp[s, b] at its two ends: the additions np.add.at makes, in its
+ * order (face planes p (F, 4), boundary planes bp (B, 4), weight = boundary_weight * length^2). */
+void pgse_quadrics(const int64_t *faces, const double *area2, const double *p, int64_t F, const int64_t *sides,
+                   const double *weight, const double *bp, int64_t B, int64_t n, double *q) {
+    memset(q, 0, (size_t)n * 16 * sizeof(double));
+    for (int j = 0; j < 3; j++)
+        for (int64_t t = 0; t < F; t++) {
+            double *qv = q + 16 * faces[3 * t + j];
+            const double *pt = p + 4 * t;
+            const double h = 0.5 * area2[t];
+            for (int a = 0; a < 4; a++)
+                for (int b = 0; b < 4; b++) qv[4 * a + b] += (h * pt[a]) * pt[b];
+        }
+    for (int j = 0; j < 2; j++)
+        for (int64_t t = 0; t < B; t++) {
+            double *qv = q + 16 * sides[2 * t + j];
+            const double *pt = bp + 4 * t;
+            for (int a = 0; a < 4; a++)
+                for (int b = 0; b < 4; b++) qv[4 * a + b] += (weight[t] * pt[a]) * pt[b];
+        }
+}
+
 void pgse_collapse_costs(const double *v, const double *q, const int64_t *u, const int64_t *w, int64_t n,
                          double *out) {
     for (int64_t c = 0; c < n; c++) {

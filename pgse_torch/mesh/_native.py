@@ -26,6 +26,7 @@ SIGNATURES = {
     "pgse_unique_edges": (_I, [_P, _I, _I, _P, _P, _P]),
     "pgse_stable_buckets": (ctypes.c_int, [_P, _I, _I, _P, _P]),
     "pgse_face_geometry": (None, [_P, _P, _I, _P, _P, _P]),
+    "pgse_quadrics": (None, [_P, _P, _P, _I, _P, _P, _P, _I, _I, _P]),
     "pgse_collapse_ok": (None, [_P, _P, _P, _P, _P, _P, _P, _P, _P, _I, ctypes.c_double, ctypes.c_double, _P]),
 }
 

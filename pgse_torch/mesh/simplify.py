@@ -24,8 +24,13 @@ __all__ = ["simplify_mesh"]
 _NATIVE = _native.LIB
 
 
-def _quadrics(v, f, boundary_weight=10.0):
-    """Per-vertex error quadrics ``(n, 4, 4)`` of the face planes (area weighted) and boundary planes."""
+def _quadrics(v, f, boundary_weight=10.0, native: bool = True):
+    """Per-vertex error quadrics ``(n, 4, 4)`` of the face planes (area weighted) and boundary planes.
+
+    Each term is added to its vertex's quadric in turn: each face's at its corners 0, 1, 2, then
+    each boundary side's at its two ends (the order of one np.add.at call after another), natively
+    where ``_native.c`` is built, else through one np.bincount per entry: the same additions in the
+    same order from 0, so the same bits."""
     n = len(v)
     a = v[f[:, 1]] - v[f[:, 0]]
     b = v[f[:, 2]] - v[f[:, 0]]
@@ -34,32 +39,33 @@ def _quadrics(v, f, boundary_weight=10.0):
     nrm = nrm / np.maximum(area2, 1e-300)[:, None]
     d = -np.einsum("ij,ij->i", nrm, v[f[:, 0]])
     p = np.concatenate([nrm, d[:, None]], 1)
-    kf = 0.5 * area2[:, None, None] * p[:, :, None] * p[:, None, :]
-    # every term added to its vertex's quadric in turn: each face's at its corners 0, 1, 2, then
-    # each boundary side's at its two ends, as np.add.at would add them one call after another,
-    # through one np.bincount per entry (the same additions in the same order from 0)
-    index, terms = [f[:, 0], f[:, 1], f[:, 2]], [kf, kf, kf]
     # boundary edges: a plane through the edge perpendicular to its face, heavily weighted
     sides = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     edges, face_edge, counts = unique_edges(f, n)
     bnd = counts[face_edge.reshape(-1)] == 1
-    if bnd.any():
-        s = sides[bnd]
-        fn = nrm[np.nonzero(bnd)[0] // 3]
-        e = v[s[:, 1]] - v[s[:, 0]]
-        elen = np.linalg.norm(e, axis=1)
-        bn = np.cross(e, fn)
-        bn = bn / np.maximum(np.linalg.norm(bn, axis=1), 1e-300)[:, None]
-        bd = -np.einsum("ij,ij->i", bn, v[s[:, 0]])
-        bp = np.concatenate([bn, bd[:, None]], 1)
-        kb = boundary_weight * (elen**2)[:, None, None] * bp[:, :, None] * bp[:, None, :]
-        index += [s[:, 0], s[:, 1]]
-        terms += [kb, kb]
-    index = np.concatenate(index)
+    s = sides[bnd]
+    fn = nrm[np.nonzero(bnd)[0] // 3]
+    e = v[s[:, 1]] - v[s[:, 0]]
+    elen = np.linalg.norm(e, axis=1)
+    bn = np.cross(e, fn)
+    bn = bn / np.maximum(np.linalg.norm(bn, axis=1), 1e-300)[:, None]
+    bd = -np.einsum("ij,ij->i", bn, v[s[:, 0]])
+    bp = np.concatenate([bn, bd[:, None]], 1)
+    weight = boundary_weight * (elen**2)
+    if native and _NATIVE is not None:
+        q = np.empty((n, 4, 4))
+        fc, sc = np.ascontiguousarray(f, np.int64), np.ascontiguousarray(s, np.int64)
+        area2, p, weight, bp = (np.ascontiguousarray(x, np.float64) for x in (area2, p, weight, bp))
+        _NATIVE.pgse_quadrics(fc.ctypes.data, area2.ctypes.data, p.ctypes.data, len(fc), sc.ctypes.data,
+                              weight.ctypes.data, bp.ctypes.data, len(sc), n, q.ctypes.data)
+        return q
+    kf = 0.5 * area2[:, None, None] * p[:, :, None] * p[:, None, :]
+    kb = weight[:, None, None] * bp[:, :, None] * bp[:, None, :]
+    index = np.concatenate([f[:, 0], f[:, 1], f[:, 2], s[:, 0], s[:, 1]])
     q = np.empty((n, 4, 4))
-    for a in range(4):
-        for b in range(4):
-            q[:, a, b] = np.bincount(index, np.concatenate([t[:, a, b] for t in terms]), minlength=n)
+    for i in range(4):
+        for j in range(4):
+            q[:, i, j] = np.bincount(index, np.concatenate([kf[:, i, j]] * 3 + [kb[:, i, j]] * 2), minlength=n)
     return q
 
 
