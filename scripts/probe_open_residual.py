@@ -15,9 +15,12 @@ judgment) and recorded with:
 * its refined map's orientation score;
 * its residual (:func:`~pgse_torch.refine.map_residual`, every data vertex), and the same mean over
   the data vertices farther than ``r`` from the holes' boundary (edge-graph distance normalized by
-  the graph's distance from the first marker to its farthest vertex; ``r`` in ``--radii``).
+  the graph's distance from the first marker to its farthest vertex; ``r`` in ``--radii``);
+* its curvature discrepancy (:func:`~pgse_torch.handedness.curvature.curvature_discrepancy` of the
+  data's and the template's signed mean curvature under the refined map, plain and forgiving an
+  offset of 0.05 of the template's size): the extrinsic measure that tells a chest from a back.
 
-The summary (``--summary FILE``) counts, per way of reading the residual, how often the
+The summary (``--summary FILE``) counts, per way of reading the residual or the curvature, how often the
 orientation-keeping candidate it prefers is the one with the smallest marker error.
 """
 
@@ -38,6 +41,8 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
 from pgse_torch.handedness import isometry as I  # noqa: E402
+from pgse_torch.handedness.curvature import curvature_discrepancy, curvature_range, mean_curvature  # noqa: E402
+from pgse_torch.mesh import vertex_areas  # noqa: E402
 from pgse_torch.refine import embedding_distances  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,7 +66,7 @@ def boundary_distance(vertices: np.ndarray, faces: np.ndarray, start: int) -> np
 
 def summary(path: str) -> None:
     rows = json.loads(Path(path).read_text())
-    ways = [k for k in rows[0]["calls"][0]["candidates"][0] if k.startswith("residual")] if rows else []
+    ways = [k for k in rows[0]["calls"][0]["candidates"][0] if k.startswith(("residual", "curvature"))] if rows else []
     for way in ways:
         right = total = 0
         for r in rows:
@@ -71,7 +76,7 @@ def summary(path: str) -> None:
                     continue
                 total += 1
                 right += min(ok, key=lambda x: x[way]) is min(ok, key=lambda x: x["marker_error"])
-        print(f"{way}: the smallest residual is the best candidate in {right} of {total} calls")
+        print(f"{way}: the smallest {way} is the best candidate in {right} of {total} calls")
 
 
 def main() -> None:
@@ -98,22 +103,33 @@ def main() -> None:
     cache = str(ROOT / "results" / "cache")
     calls: list = []
     state: dict = {}
-    orig = I.judge_on_subsets
+    orig = I.refined_candidates
 
-    def spy(ctx, prep, vs, schedule, subsets):
-        out = orig(ctx, prep, vs, schedule, subsets)
-        full = I.refined_candidates(ctx, prep, vs, schedule)
+    def spy(ctx, prep, vs, schedule, residual=True, stop_mirrored=False):
+        out = orig(ctx, prep, vs, schedule, residual, stop_mirrored)
+        if not stop_mirrored:  # not the decision's judgment of its twins (a pick, a finish)
+            return out
+        full = orig(ctx, prep, vs, schedule)  # every twin refined to the end
         data, model = prep.spectrum, ctx.template.spectrum()
         k = schedule[0] + (schedule[1] - schedule[0]) // schedule[2] * schedule[2]
         far = boundary_distance(prep.prepared.vertices, prep.prepared.faces, int(prep.markers[0]))
         truth = state["truth_working"][prep.prepared.index[prep.markers]]  # the cut mesh keeps every vertex id
         geo = ctx.template.geodesics
+        # the data's and the model's signed mean curvature (handedness/curvature.py), for the
+        # curvature discrepancy of each twin's refined map (plain, and forgiving a 0.05 offset)
+        cz = mean_curvature(prep.prepared.vertices, prep.prepared.faces)
+        cx = mean_curvature(ctx.template.vertices, ctx.template.faces)
+        if "range" not in state or state.get("range_of") != state["target"]:
+            state.update(range=curvature_range(cx, geo, 0.05), range_of=state["target"])
+        areas = vertex_areas(prep.prepared.vertices, prep.prepared.faces)
         cands = []
         for j, c in enumerate(full):
             d = embedding_distances(data, model, c.labels, k).numpy()
             row = {"orientation": c.orientation, "residual": c.residual,
                    "marker_error": float(geo[c.labels[torch.from_numpy(prep.markers)], torch.from_numpy(truth)].mean()),
-                   "subset_orientation": out[0][j], "subset_residual": out[1][j]}
+                   "decision_orientation": out[j].orientation, "decision_stopped": out[j].stopped,
+                   "curvature": curvature_discrepancy(cz, cx, c.labels.numpy(), areas),
+                   "curvature_range": curvature_discrepancy(cz, cx, c.labels.numpy(), areas, state["range"])}
             for r in radii:
                 mask = far > r
                 row[f"residual_far_{r}"] = float(d[mask].mean()) / k ** 0.5 if mask.any() else float("nan")
@@ -121,7 +137,7 @@ def main() -> None:
         calls.append({"candidates": cands, "interior_share": {str(r): float(np.mean(far > r)) for r in radii}})
         return out
 
-    I.judge_on_subsets = spy
+    I.refined_candidates = spy
     rows = []
     matcher = None
     for src, tgt, holes in jobs:
