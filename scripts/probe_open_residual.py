@@ -1,7 +1,7 @@
 """Does the isometry decision's residual choose the truth over the turn on meshes with holes when
 it is read away from the holes? (A probe for issue 21; nothing in the matcher uses it.)
 
-    python scripts/probe_open_residual.py results/probe_open_residual.json [--rows mirrored|all] [--limit N]
+    python scripts/probe_open_residual.py results/probe_open_residual.json [--rows mirrored|all] [--limit N] [--experiment e5|e6|e7]
 
 The pairs: E5 rows (SCAPE pairs with 1% / 3% / 5% holes, the protocol's cuts, 2,000 working
 vertices, default settings, templates cached in results/cache) of ``--run`` (default the a081cc0
@@ -20,6 +20,10 @@ judgment) and recorded with:
   data's and the template's signed mean curvature under the refined map, plain and forgiving an
   offset of 0.05 of the template's size): the extrinsic measure that tells a chest from a back.
 
+``--experiment e6`` / ``e7`` (with ``--run`` the protocol run's e6.json / e7.json) takes the same
+measures on E6 (SCAPE meshes onto TOSCA michael0) and on E7's 2,000-vertex and 3%-holes rows (TOSCA
+michael onto SCAPE mesh000), the error at the 36 feature points both sets share instead.
+
 The summary (``--summary FILE``) counts, per way of reading the residual or the curvature, how often the
 orientation-keeping candidate it prefers is the one with the smallest marker error.
 """
@@ -33,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, cut_holes, protocol_pairs
+from benchmarks import SHARED, corrs, cut_holes, protocol_pairs
 from scipy import sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
@@ -89,16 +93,21 @@ def main() -> None:
     ap.add_argument("--rows", choices=["mirrored", "all"], default="mirrored")
     ap.add_argument("--limit", type=int, default=40)
     ap.add_argument("--radii", default="0.03,0.06,0.1")
+    ap.add_argument("--experiment", choices=["e5", "e6", "e7"], default="e5",
+                    help="e6 / e7 (the run's e6.json / e7.json): the error is taken at the 36 shared feature "
+                         "points; e7: its 2,000-vertex and 3%%-holes rows")
     args = ap.parse_args()
     torch.set_num_threads(1)
     radii = [float(x) for x in args.radii.split(",")]
     done = json.loads(Path(args.run).read_text())["pairs"]
-    key = lambda r: (r["source"], r["target"], r["holes"])  # noqa: E731
+    if args.experiment == "e7":
+        done = [r for r in done if r.get("data_vertices") == 2000 or r.get("holes")]
+    key = lambda r: (r["source"], r["target"], r.get("holes") or 0.0)  # noqa: E731
     mirrored = [key(r) for r in done if r["flipped"]]
     others = [key(r) for r in done if not r["flipped"]]
     jobs = (mirrored + others[::max(1, len(others) // max(1, len(mirrored)))][:len(mirrored)]
             if args.rows == "mirrored" else [key(r) for r in done])[:args.limit]
-    pairs, src_set, tgt_set = protocol_pairs("e5")
+    pairs, src_set, tgt_set = protocol_pairs(args.experiment)
     position = {(p["source"], p["target"]): n for n, p in enumerate(pairs)}
     cache = str(ROOT / "results" / "cache")
     calls: list = []
@@ -113,7 +122,6 @@ def main() -> None:
         data, model = prep.spectrum, ctx.template.spectrum()
         k = schedule[0] + (schedule[1] - schedule[0]) // schedule[2] * schedule[2]
         far = boundary_distance(prep.prepared.vertices, prep.prepared.faces, int(prep.markers[0]))
-        truth = state["truth_working"][prep.prepared.index[prep.markers]]  # the cut mesh keeps every vertex id
         geo = ctx.template.geodesics
         # the data's and the model's signed mean curvature (handedness/curvature.py), for the
         # curvature discrepancy of each twin's refined map (plain, and forgiving a 0.05 offset)
@@ -126,7 +134,7 @@ def main() -> None:
         for j, c in enumerate(full):
             d = embedding_distances(data, model, c.labels, k).numpy()
             row = {"orientation": c.orientation, "residual": c.residual,
-                   "marker_error": float(geo[c.labels[torch.from_numpy(prep.markers)], torch.from_numpy(truth)].mean()),
+                   "marker_error": state["error"](prep, c.labels, geo),
                    "decision_orientation": out[j].orientation, "decision_stopped": out[j].stopped,
                    "curvature": curvature_discrepancy(cz, cx, c.labels.numpy(), areas),
                    "curvature_range": curvature_discrepancy(cz, cx, c.labels.numpy(), areas, state["range"])}
@@ -148,7 +156,24 @@ def main() -> None:
             working = X.vertices[matcher.model_index.numpy()]
             state.update(target=tgt, truth_working=cKDTree(working).query(X.vertices)[1])
         Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
-        Z, _ = cut_holes(Z, holes, seed=position[(src, tgt)] * len(HOLES) + HOLES.index(holes))
+        kept = np.ones(len(Z.vertices), bool)
+        if args.experiment == "e5":  # the protocol run's cuts (its variants: HOLES)
+            Z, kept = cut_holes(Z, holes, seed=position[(src, tgt)] * len(HOLES) + HOLES.index(holes))
+        elif holes:  # E7's holed variant: the 4th of run_protocol.sh's variants (1,000 / 2,000 / 4,000 vertices, holes)
+            Z, kept = cut_holes(Z, holes, seed=position[(src, tgt)] * 4 + 3)
+        if args.experiment == "e5":  # SCAPE meshes share vertex ids: each marker's own id on the model
+            def error(prep, labels, geo):
+                truth = state["truth_working"][prep.prepared.index[prep.markers]]  # the cut mesh keeps every id
+                return float(geo[labels[torch.from_numpy(prep.markers)], torch.from_numpy(truth)].mean())
+        else:  # the 36 feature points both sets share (those the holes left)
+            _, pid_s, _ = corrs(src_set, src)
+            _, pid_t, _ = corrs(tgt_set, tgt)
+            keep = kept[pid_s]
+
+            def error(prep, labels, geo, pid_s=pid_s[keep], pid_t=pid_t[keep]):
+                z = torch.from_numpy(prep.prepared.to_working[pid_s])
+                return float(geo[labels[z], torch.from_numpy(state["truth_working"][pid_t])].mean())
+        state["error"] = error
         calls.clear()
         res = matcher(Z)
         info = res.info
