@@ -153,22 +153,29 @@ label_dataset(sys.argv[1], sys.argv[2], sys.argv[3], progress=False)
 
 @pytest.mark.slow
 def test_sigkill_and_restart_loses_nothing(tmp_path, small_matcher):
-    src = make_folder(tmp_path / "in", 30, bad=False, spacing=0.08)
+    src = make_folder(tmp_path / "in", 12, bad=False, spacing=0.14)
     tpl = tmp_path / "template.pt"
     small_matcher.save(tpl)
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     cmd = [sys.executable, "-c", KILL_RUN, str(tpl), str(src)]
     ref = tmp_path / "ref"
     t0 = time.perf_counter()
-    subprocess.run(cmd + [str(ref)], env=env, check=True)
-    duration = time.perf_counter() - t0  # an uninterrupted run, start-up included
+    p = subprocess.Popen(cmd + [str(ref)], env=env)  # an uninterrupted run
+    start = None
+    while p.poll() is None:  # start-up and the first mesh: until its labels appear
+        if start is None and any(ref.rglob("m*.npz")):
+            start = time.perf_counter() - t0
+        time.sleep(0.02)
+    assert p.returncode == 0
+    duration = time.perf_counter() - t0
+    start = duration if start is None else start
     out = tmp_path / "out"
     rng = np.random.default_rng(0)
     kills = 0
     for attempt in range(40):
         p = subprocess.Popen(cmd + [str(out)], env=env)
-        try:
-            p.wait(timeout=float(rng.uniform(0.3, 0.6)) * duration)  # short enough that a resumed run is cut again
+        try:  # each run cut after its start-up and a fifth to a third of the work: at least two cuts
+            p.wait(timeout=start + float(rng.uniform(0.2, 0.35)) * (duration - start))
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGKILL)
             p.wait()
