@@ -1,9 +1,14 @@
 """Labelling throughput (issue 4): meshes per hour against a cached template, 1 and 2 workers.
 
     python scripts/bench_labelling.py --meshes 12 --out results/bench_labelling.json
+    python scripts/bench_labelling.py --dataset michael --input-vertices 0 --out results/bench_labelling_michael.json
+
+(a baseline: the same command with ``PYTHONPATH=<a worktree of it>``; the record names the
+checkout whose package ran).
 
 Input: SCAPE meshes from ../shared simplified to ~3,000 vertices and written to a temporary
-folder (never into the repository), or synthetic hands of ~2,900 vertices where ../shared is
+folder (never into the repository; ``--input-vertices 0``: copied as they are, so each job reads and
+simplifies the full scan; ``--dataset michael``: TOSCA michael1.. onto michael0, 53k-vertex scans), or synthetic hands of ~2,900 vertices where ../shared is
 absent. The template (SCAPE mesh000 or a hand, 3,000 vertices) is built and cached first, so
 the timed runs are what a labelling job costs once its template exists. Each worker count
 labels the same meshes into a fresh output folder with ``label_dataset`` (the code behind
@@ -14,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -48,18 +54,29 @@ def main(argv=None):
     ap.add_argument("--orientation", default="hybrid", help="the handedness design (MatcherSettings.orientation)")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_labelling.json"))
+    ap.add_argument("--dataset", choices=["scape", "michael"], default="scape",
+                    help="scape: SCAPE meshes onto mesh000; michael: TOSCA michael1.. onto michael0 (53k-vertex scans)")
+    ap.add_argument("--input-vertices", type=int, default=None,
+                    help="simplify the input files to this many vertices beforehand (default: --vertices; 0: the "
+                         "files as they are in ../shared, so each labelling job reads and simplifies full scans)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="pgse-bench-labelling-"))
     inputs = tmp / "in"
     inputs.mkdir()
-    scape = SHARED / "data" / "scape"
-    if scape.is_dir():
-        source = "SCAPE meshes simplified to ~%d vertices" % args.vertices
-        template = load_mesh(scape / "mesh000.off")
-        files = sorted(scape.glob("mesh*.off"))[1:args.meshes + 1]
-        for f in files:
-            p = prepare_mesh(load_mesh(f), args.vertices)
-            write_off(inputs / f.name, p.vertices, p.faces)
+    folder = SHARED / "data" / ("scape" if args.dataset == "scape" else "tosca")
+    pre = args.vertices if args.input_vertices is None else args.input_vertices
+    if folder.is_dir():
+        first, pattern = ("mesh000", "mesh*.off") if args.dataset == "scape" else ("michael0", "michael*.off")
+        name = "SCAPE meshes" if args.dataset == "scape" else "TOSCA michael meshes"
+        source = f"{name} simplified to ~{pre} vertices" if pre else f"{name} as they are (full resolution)"
+        template = load_mesh(folder / f"{first}.off")
+        files = sorted((f for f in folder.glob(pattern) if f.stem != first), key=lambda f: int(f.stem.lstrip("meshichael")))
+        for f in files[:args.meshes]:
+            if pre:
+                p = prepare_mesh(load_mesh(f), pre)
+                write_off(inputs / f.name, p.vertices, p.faces)
+            else:
+                (inputs / f.name).write_bytes(f.read_bytes())
     else:
         source = "synthetic bent hands (~2,900 vertices)"
         template = hand(0.045)[0]
@@ -72,7 +89,8 @@ def main(argv=None):
                                     target_vertices=args.data_vertices or args.vertices, geodesic_backend=args.geodesics,
                                     turn_search=args.turn_search, orientation=args.orientation)
     t_template = time.perf_counter() - t0
-    record = {"machine": machine(), "input": source, "meshes": args.meshes, "template_vertices": matcher.num_model_vertices,
+    package = Path(sys.modules["pgse_torch"].__file__).resolve().parents[1]  # the checkout under test (PYTHONPATH)
+    record = {"machine": machine(package), "input": source, "meshes": args.meshes, "template_vertices": matcher.num_model_vertices,
               "data_working_vertices": args.data_vertices or args.vertices, "geodesics": args.geodesics,
               "template_build_or_cache_s": t_template, "settings": matcher.settings(), "runs": []}
     for w in [int(x) for x in args.workers.split(",")]:
