@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import tempfile
 import time
@@ -70,7 +71,7 @@ def main(argv=None):
         name = "SCAPE meshes" if args.dataset == "scape" else "TOSCA michael meshes"
         source = f"{name} simplified to ~{pre} vertices" if pre else f"{name} as they are (full resolution)"
         template = load_mesh(folder / f"{first}.off")
-        files = sorted((f for f in folder.glob(pattern) if f.stem != first), key=lambda f: int(f.stem.lstrip("meshichael")))
+        files = sorted((f for f in folder.glob(pattern) if f.stem != first), key=lambda f: int(re.sub(r"\D", "", f.stem)))
         for f in files[:args.meshes]:
             if pre:
                 p = prepare_mesh(load_mesh(f), pre)

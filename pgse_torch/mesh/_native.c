@@ -23,6 +23,7 @@
  * degenerates or becomes a sliver when u moves to w), the same operations in the same order as
  * numpy's (np.cross's products and differences, einsum's dot of 3 in its order, NaN
  * through np.maximum / np.minimum as numpy propagates it), without the per-corner temporaries.
+ * pgse_quadrics: simplify._quadrics' sums, each term added in np.add.at's order.
  *
  * The module itself is empty; the functions are called through ctypes (_native.py; the numpy code
  * runs where the extension was not built).
@@ -30,11 +31,10 @@
 #define _GNU_SOURCE /* qsort_r */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-
-#include <math.h>
 
 /* np.maximum / np.minimum: a NaN on either side gives NaN */
 static double np_max(double a, double b) { return (isnan(a) || isnan(b)) ? (isnan(a) ? a : b) : (a > b ? a : b); }

@@ -18,13 +18,13 @@ __all__ = ["Topology", "used_vertices", "unique_edges", "mesh_topology", "check_
            "nearly_closed", "orient_faces", "NEARLY_CLOSED"]
 
 
-
 def used_vertices(faces: np.ndarray, n: int) -> np.ndarray:
     """``np.unique(faces)`` for face indices in ``[0, n)``: the sorted ids of the vertices the faces
     use, through a mask (the same array, without sorting every corner)."""
     mask = np.zeros(n, bool)
     mask[np.asarray(faces).reshape(-1)] = True
     return np.flatnonzero(mask)
+
 
 def unique_edges(faces: np.ndarray, n: int):
     """Unique undirected edges of ``faces``.
