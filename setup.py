@@ -1,9 +1,11 @@
 """Build the native LBP sweep (pgse_torch/_sweep.c: _sweep_impl.h for any CPU, and again for AVX2 in
-_sweep_avx2.c, chosen at run time), the nearest-neighbour pass (pgse_torch/_nearest.c) and the
-mesh code's loops (pgse_torch/mesh/_native.c); everything else is in pyproject.toml.
+_sweep_avx2.c, chosen at run time), the nearest-neighbour pass (pgse_torch/_nearest.c), the exact
+geodesic solver (pgse_torch/_geodesic.c) and the mesh code's loops (pgse_torch/mesh/_native.c);
+everything else is in pyproject.toml.
 
-The extensions are optional: without a C compiler the install still succeeds and the
-matcher runs the (bit-identical, slower) torch and numpy code.
+The extensions are optional: without a C compiler the install still succeeds and the matcher
+runs the (bit-identical, slower) torch and numpy code, and pygeodesic's exact geodesics (the
+same distances to rounding, about three times slower).
 """
 
 import sys
@@ -20,6 +22,8 @@ setup(ext_modules=[Extension("pgse_torch._sweep_native", ["pgse_torch/_sweep.c",
                              depends=["pgse_torch/_sweep_impl.h", "pgse_torch/_cpu.h"], extra_compile_args=args, extra_link_args=link,
                              optional=True),
                    Extension("pgse_torch._nearest_native", ["pgse_torch/_nearest.c"], depends=["pgse_torch/_cpu.h"], extra_compile_args=args,
+                             extra_link_args=link, optional=True),
+                   Extension("pgse_torch._geodesic_native", ["pgse_torch/_geodesic.c"], extra_compile_args=args,
                              extra_link_args=link, optional=True),
                    Extension("pgse_torch.mesh._mesh_native", ["pgse_torch/mesh/_native.c"],
                              extra_compile_args=args, extra_link_args=link, optional=True)])

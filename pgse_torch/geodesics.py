@@ -2,8 +2,12 @@
 
 Backends:
 
-* ``"exact"`` (default, the paper's choice of exact geodesics): the MMP exact
-  algorithm of pygeodesic, one source at a time.
+* ``"exact"`` (default, the paper's choice of exact geodesics), one source at a time: full fields
+  by the native triangle-oriented propagation of :mod:`pgse_torch.exact` where it is built (about
+  three times faster than pygeodesic, the same distances to ~1e-15 of the mesh's size), else by
+  pygeodesic's MMP; pygeodesic's MMP also computes what farthest point sampling reads (its
+  bounded runs, :meth:`GeodesicSolver.lower_nearest`, are bit for bit a prefix of its full
+  fields, so the samples do not depend on the path) and the templates' all-pairs distances.
 * ``"dijkstra"``: shortest paths along mesh edges (scipy). Much faster;
   overestimates distances because paths zig-zag along edges. Its error against
   exact, measured by ``scripts/bench_geodesics.py``, is in the README.
@@ -22,14 +26,14 @@ first marker is the vertex farthest from a seeded start vertex, the second the
 vertex farthest from the first), which finds the diameter on the shapes of this
 field; the value can only be an underestimate, bounded below by half the diameter.
 
-Sampling and fields in parallel (exact backend, ``workers > 1``, Linux): farthest point sampling
-needs each new sample's field only where it is nearer than the current nearest-sample distance,
-so :meth:`GeodesicSolver.lower_nearest` stops the propagation once those vertices are settled
-(about a tenth of the work per sample at 100 samples; bit-identical, see there). Each sample's
-full field is computed by a child process forked from this one as soon as the sample is
-chosen (pygeodesic holds the GIL, so threads would not run in parallel), and this process
-joins in from the last sample back once sampling is done
-(:meth:`GeodesicSolver.farthest_point_fields`). Same samples, same fields, bit for bit.
+Sampling and fields (:meth:`GeodesicSolver.farthest_point_fields`): farthest point sampling needs
+each new sample's field only where it is nearer than the current nearest-sample distance, so
+:meth:`GeodesicSolver.lower_nearest` stops the propagation once those vertices are settled (about
+a tenth of the work per sample at 100 samples; bit-identical, see there). With ``workers > 1``
+(exact backend, Linux) each sample's full field is computed by a child process forked from this
+one as soon as the sample is chosen (pygeodesic holds the GIL, so threads would not run in
+parallel), and this process joins in from the last sample back once sampling is done. Same
+samples, same fields, bit for bit, on one process or two.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from . import exact
 from .errors import MeshError, PGSEError
 from .mesh import check_manifold
 
@@ -65,9 +70,12 @@ class GeodesicSolver:
         faces: ``(F, 3) int64``, manifold (checked).
         backend: ``"exact"`` or ``"dijkstra"``.
         name: used in error messages.
+        native: exact backend: full fields by the native solver (:mod:`pgse_torch.exact`; None:
+            where it is built, else pygeodesic; False: pygeodesic; True: native or an error).
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, backend: str = "exact", name: str = "<mesh>"):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, backend: str = "exact", name: str = "<mesh>",
+                 native: bool | None = None):
         if backend not in BACKENDS:
             raise ValueError(f"geodesic backend must be one of {BACKENDS}, got {backend!r}")
         self.name = name
@@ -76,17 +84,30 @@ class GeodesicSolver:
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         self.n = len(self.vertices)
         check_manifold(self.vertices, self.faces, name)  # before any native call
+        self._mmp = None
+        self._native = None
         if backend == "exact":
-            import pygeodesic.geodesic as geodesic
-
             if self.n >= 2**31 - 1:
                 raise MeshError(name, "too many vertices for pygeodesic (int32 indices)")
-            self._alg = geodesic.PyGeodesicAlgorithmExact(self.vertices, self.faces.astype(np.int32))
+            if native is not False and exact.AVAILABLE:
+                self._native = exact.ExactGeodesics(self.vertices, self.faces)
+            elif native:
+                raise RuntimeError("the native geodesic extension is not built")
         else:
             e = self.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
             w = np.linalg.norm(self.vertices[e[:, 0]] - self.vertices[e[:, 1]], axis=1)
             g = sparse.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(self.n, self.n)).tocsr()
             self._graph = g.maximum(g.T).tocsr()
+
+    @property
+    def mmp(self):
+        """pygeodesic's exact algorithm on this mesh (made on first use): the full fields where the
+        native solver is not built, and the bounded runs of :meth:`lower_nearest` always."""
+        if self._mmp is None:
+            import pygeodesic.geodesic as geodesic
+
+            self._mmp = geodesic.PyGeodesicAlgorithmExact(self.vertices, self.faces.astype(np.int32))
+        return self._mmp
 
     @property
     def edge_graph(self):
@@ -98,8 +119,10 @@ class GeodesicSolver:
         source = int(source)
         if not 0 <= source < self.n:
             raise PGSEError(f"{self.name}: geodesic source {source} out of range [0, {self.n})")
-        if self.backend == "exact":
-            d, _ = self._alg.geodesicDistances(np.array([source], np.int32), None)
+        if self._native is not None:
+            d = self._native.distances(source)
+        elif self.backend == "exact":
+            d, _ = self.mmp.geodesicDistances(np.array([source], np.int32), None)
             if d is None:
                 raise PGSEError(f"{self.name}: pygeodesic failed for source vertex {source}")
             d = np.asarray(d, dtype=np.float64)
@@ -127,7 +150,7 @@ class GeodesicSolver:
             return
         bound = 1.001 * float(nearest[targets].max())
         if self.backend == "exact":
-            d, _ = self._alg.geodesicDistances(np.array([source], np.int32), targets, bound)
+            d, _ = self.mmp.geodesicDistances(np.array([source], np.int32), targets, bound)
             if d is None:
                 raise PGSEError(f"{self.name}: pygeodesic failed for source vertex {source}")
         else:
@@ -224,26 +247,59 @@ class GeodesicSolver:
             del out
             shared.close()
 
-    def farthest_point_fields(self, k: int, seed: int | None = 0):
-        """:func:`~pgse_torch.sampling.farthest_point_sampling` of ``k`` samples (the same samples
-        and fields, bit for bit) on this process and a forked child: this process samples with
-        partial fields (:meth:`lower_nearest`), the child computes each sample's full field as soon
-        as the sample is chosen, and this process helps from the last sample back once sampling
-        is done. Returns ``samples, fields, start_field`` as the serial function does."""
+    def sampling_distances(self, source: int) -> np.ndarray:
+        """The field farthest point sampling reads for ``source``: the one :meth:`lower_nearest`'s
+        bounded runs are an exact prefix of, bit for bit (pygeodesic's MMP for the exact backend,
+        whichever solver computes the full fields), so the samples are the same on every path."""
+        if self._native is None:
+            return self.distances(source)
+        source = int(source)
+        if not 0 <= source < self.n:
+            raise PGSEError(f"{self.name}: geodesic source {source} out of range [0, {self.n})")
+        d, _ = self.mmp.geodesicDistances(np.array([source], np.int32), None)
+        if d is None:
+            raise PGSEError(f"{self.name}: pygeodesic failed for source vertex {source}")
+        d = np.asarray(d, dtype=np.float64)
+        bad = ~np.isfinite(d)
+        if bad.any():
+            raise PGSEError(f"{self.name}: {int(bad.sum())} vertices unreachable from vertex {source} (disconnected surface?)")
+        return d
+
+    def farthest_point_fields(self, k: int, seed: int | None = 0, workers: int = 2):
+        """``k`` farthest point samples and their full fields: ``samples, fields, start_field`` as
+        :func:`~pgse_torch.sampling.farthest_point_sampling` returns them. The samples are those of
+        the sampling on :meth:`sampling_distances` (found with partial fields, :meth:`lower_nearest`);
+        the fields are :meth:`distances` of the samples. Where :meth:`parallel` (``workers`` > 1), a
+        forked child computes each sample's field as soon as the sample is chosen, and this process
+        helps from the last sample back once sampling is done: the same samples and fields, bit for
+        bit, as in one process."""
         from .sampling import farthest_point_samples, farthest_point_sampling
 
-        try:
-            work = _ForkedFields(self, k)
-        except OSError:  # no process (or pipe, or mapping) to be had: the serial sampling
+        if self._native is None and not self.parallel(workers):  # the sampling's fields are the fields
             return farthest_point_sampling(self.distances, self.n, k, seed=seed)
+        work = None
+        if self.parallel(workers):
+            try:
+                work = _ForkedFields(self, k)
+            except OSError:  # no process (or pipe, or mapping) to be had: in this process
+                work = None
+        if work is None:
+            samples, first, start = farthest_point_samples(self.sampling_distances, self.lower_nearest, self.n, k,
+                                                           seed=seed)
+            fields = self.from_sources(samples) if self._native is not None else np.concatenate(
+                [first[None], self.from_sources(samples[1:])])
+            return samples, fields, start
         with work:
+            native = self._native is not None
+
             def chosen(i: int, vertex: int) -> None:
-                if i > 0:  # the first sample's field is computed by the sampling itself
+                if i > 0 or native:  # without the native solver the sampling computes the first field
                     work.submit(i, vertex)
 
-            samples, first, start = farthest_point_samples(self.distances, self.lower_nearest, self.n, k, seed=seed,
-                                                           chosen=chosen)
-            work.fields[0] = first
+            samples, first, start = farthest_point_samples(self.sampling_distances, self.lower_nearest, self.n, k,
+                                                           seed=seed, chosen=chosen)
+            if not native:
+                work.fields[0] = first
             return samples, work.finish(), start
 
     def all_pairs(self, progress: bool = False, workers: int | None = None) -> np.ndarray:

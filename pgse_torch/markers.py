@@ -17,7 +17,6 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
 from .mesh import Mesh, PreparedMesh, prepare_mesh
-from .sampling import farthest_point_sampling
 
 __all__ = ["DataPrep", "prepare_data", "MAX_EXACT_DATA_VERTICES"]
 
@@ -67,10 +66,10 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
     """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics (and
     the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it).
 
-    ``workers`` > 1 (exact geodesics, Linux): the markers are sampled with partial fields (only
-    where they lower the nearest-marker distance) while a forked process computes their full
-    fields (:meth:`~pgse_torch.geodesics.GeodesicSolver.farthest_point_fields`); the same markers
-    and fields as with one."""
+    The markers are farthest point samples, found with partial fields (only where they lower the
+    nearest-marker distance); ``workers`` > 1 (exact geodesics, Linux): a forked process computes
+    their full fields meanwhile (:meth:`~pgse_torch.geodesics.GeodesicSolver.farthest_point_fields`);
+    the same markers and fields as with one."""
     t0 = time.perf_counter()
     prepared = prepare_mesh(mesh, target_vertices)
     n = prepared.num_vertices
@@ -83,10 +82,7 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
         raise MeshError(mesh.name, f"mesh has {n} usable vertices, fewer than the {num_markers} markers requested")
     t1 = time.perf_counter()
     solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
-    if solver.parallel(workers) and num_markers > 2:
-        markers, fields, start = solver.farthest_point_fields(num_markers, seed=seed)
-    else:
-        markers, fields, start = farthest_point_sampling(solver.distances, n, num_markers, seed=seed)
+    markers, fields, start = solver.farthest_point_fields(num_markers, seed=seed, workers=workers if num_markers > 2 else 1)
     norm = max(float(fields.max()), float(start.max()))
     if not norm > 0:
         raise MeshError(mesh.name, "all geodesic distances are zero")

@@ -59,7 +59,10 @@ def build_template(mesh: Mesh, num_model_samples: int = 150, model_target_vertic
         )
     if num_model_samples > n:
         raise MeshError(mesh.name, f"template has {n} vertices, fewer than num_model_samples={num_model_samples}")
-    solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
+    # pygeodesic's MMP for the template, as every cached template was made: the native solver gives
+    # the same distances to rounding, but the template's modes search can turn on rounding where a
+    # shape is exactly symmetric (the demo's synthetic hand lost its mode that way)
+    solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name, native=False)
     dist = solver.all_pairs(progress=progress, workers=workers)
     dist /= dist.max()
     samples, _, _ = farthest_point_sampling(lambda i: dist[i], n, num_model_samples, seed=seed)

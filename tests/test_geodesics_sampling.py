@@ -86,6 +86,13 @@ def test_fps_matches_naive_and_is_seeded():
         farthest_point_sampling(lambda i: dist[i], 60, 61)
 
 
+def _reference_fields(solver, k, seed):
+    """farthest_point_fields' answer the plain way: the sampling on the sampling fields, then each
+    sample's full field."""
+    samples, _, start = farthest_point_sampling(solver.sampling_distances, solver.n, k, seed=seed)
+    return samples, np.stack([solver.distances(i) for i in samples]), start
+
+
 def _bumpy_sphere():
     """A curved surface whose geodesics are not Euclidean, so partial fields are really partial."""
     s = trimesh.creation.icosphere(3)
@@ -97,8 +104,8 @@ def _bumpy_sphere():
 def test_partial_fields_give_the_same_samples(backend):
     v, f = _bumpy_sphere()
     solver = GeodesicSolver(v, f, backend)
-    samples, fields, start = farthest_point_sampling(solver.distances, len(v), 40, seed=5)
-    fast, first, start2 = farthest_point_samples(solver.distances, solver.lower_nearest, len(v), 40, seed=5)
+    samples, fields, start = farthest_point_sampling(solver.sampling_distances, len(v), 40, seed=5)
+    fast, first, start2 = farthest_point_samples(solver.sampling_distances, solver.lower_nearest, len(v), 40, seed=5)
     assert np.array_equal(samples, fast)
     assert np.array_equal(first, fields[0]) and np.array_equal(start, start2)
     nearest = fields[:20].min(axis=0)
@@ -114,8 +121,9 @@ def test_forked_fields_equal_serial_whatever_the_child_does(monkeypatch):
     sources = np.arange(0, len(v), 37)
     serial = solver.from_sources(sources)
     assert np.array_equal(solver.from_sources(sources, workers=2), serial)
-    samples, fields, start = farthest_point_sampling(solver.distances, len(v), 30, seed=2)
+    samples, fields, start = _reference_fields(solver, 30, seed=2)
     got = solver.farthest_point_fields(30, seed=2)
+    assert np.array_equal(got[0], solver.farthest_point_fields(30, seed=2, workers=1)[0])
     assert np.array_equal(got[0], samples) and np.array_equal(got[1], fields) and np.array_equal(got[2], start)
     with pytest.raises(PGSEError, match=f"bumpy: geodesic source {len(v) + 5} out of range"):
         solver.from_sources([0, 1, len(v) + 5], workers=2)  # the child fails: the parent raises the error
@@ -136,7 +144,7 @@ def test_no_process_to_fork_falls_back_to_this_one(monkeypatch):
     solver = GeodesicSolver(v, f)
     sources = np.arange(0, len(v), 37)
     serial = solver.from_sources(sources)
-    samples, fields, _ = farthest_point_sampling(solver.distances, len(v), 20, seed=1)
+    samples, fields, _ = _reference_fields(solver, 20, seed=1)
 
     def no_fork():
         raise OSError("fork: resource temporarily unavailable")
@@ -156,3 +164,14 @@ def test_prepare_data_with_workers_changes_nothing():
     two = prepare_data(Mesh(v, f, "bumpy"), 30, None, descriptor="none", workers=2)
     assert np.array_equal(one.markers, two.markers) and np.array_equal(one.fields, two.fields)
     assert np.array_equal(one.dz, two.dz) and np.array_equal(one.gz, two.gz)
+
+
+def test_the_native_solver_keeps_the_samples():
+    """Full fields by the native solver, the sampling on pygeodesic's: the markers are the ones
+    pygeodesic alone gives, and the fields agree to rounding."""
+    v, f = _bumpy_sphere()
+    native, mmp = GeodesicSolver(v, f), GeodesicSolver(v, f, native=False)
+    for workers in (1, 2):
+        a, b = native.farthest_point_fields(30, seed=4, workers=workers), mmp.farthest_point_fields(30, seed=4, workers=workers)
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[2], b[2])
+        assert np.allclose(a[1], b[1], rtol=0, atol=1e-12)
