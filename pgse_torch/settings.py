@@ -85,7 +85,8 @@ class MatcherSettings:
             SCAPE pair mirrored that the default gets right (BENCHMARKS.md).
 
     Data side:
-        geodesic_backend: "exact" (pygeodesic) or "dijkstra", for data meshes.
+        geodesic_backend: "exact" (the native solver of :mod:`pgse_torch.exact`, else pygeodesic)
+            or "dijkstra", for data meshes.
         seed: farthest-point start on data meshes.
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
