@@ -116,10 +116,15 @@ class GeodesicSolver:
 
     def distances(self, source: int) -> np.ndarray:
         """``(N,) float64`` geodesic distance from vertex ``source`` to every vertex."""
+        return self._field(source, native=self._native is not None)
+
+    def _field(self, source: int, native: bool) -> np.ndarray:
+        """The field of ``source``: the native solver's (``native``), else pygeodesic's (exact
+        backend) or Dijkstra's; a source out of range or an unreachable vertex is an error."""
         source = int(source)
         if not 0 <= source < self.n:
             raise PGSEError(f"{self.name}: geodesic source {source} out of range [0, {self.n})")
-        if self._native is not None:
+        if native:
             d = self._native.distances(source)
         elif self.backend == "exact":
             d, _ = self.mmp.geodesicDistances(np.array([source], np.int32), None)
@@ -251,19 +256,7 @@ class GeodesicSolver:
         """The field farthest point sampling reads for ``source``: the one :meth:`lower_nearest`'s
         bounded runs are an exact prefix of, bit for bit (pygeodesic's MMP for the exact backend,
         whichever solver computes the full fields), so the samples are the same on every path."""
-        if self._native is None:
-            return self.distances(source)
-        source = int(source)
-        if not 0 <= source < self.n:
-            raise PGSEError(f"{self.name}: geodesic source {source} out of range [0, {self.n})")
-        d, _ = self.mmp.geodesicDistances(np.array([source], np.int32), None)
-        if d is None:
-            raise PGSEError(f"{self.name}: pygeodesic failed for source vertex {source}")
-        d = np.asarray(d, dtype=np.float64)
-        bad = ~np.isfinite(d)
-        if bad.any():
-            raise PGSEError(f"{self.name}: {int(bad.sum())} vertices unreachable from vertex {source} (disconnected surface?)")
-        return d
+        return self._field(source, native=False)
 
     def farthest_point_fields(self, k: int, seed: int | None = 0, workers: int = 2):
         """``k`` farthest point samples and their full fields: ``samples, fields, start_field`` as
