@@ -5,7 +5,7 @@ everything else is in pyproject.toml.
 
 The extensions are optional: without a C compiler the install still succeeds and the matcher
 runs the (bit-identical, slower) torch and numpy code, and pygeodesic's exact geodesics (the
-same distances to rounding, about three times slower).
+same distances to rounding, about three times slower at 3,000 vertices).
 """
 
 import sys
