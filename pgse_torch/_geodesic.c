@@ -89,16 +89,22 @@ typedef struct {
     int failed;
 } Solver;
 
+/* Room for one more element in the growing array *items of *cap elements of `size` bytes, of
+ * which `used` are taken (doubled when full, `first` elements at first); 0 where memory ran out. */
+static int grow(void **items, int64_t *cap, int64_t used, size_t size, int64_t first) {
+    if (used < *cap) return 1;
+    int64_t n = *cap ? 2 * *cap : first;
+    void *p = realloc(*items, (size_t)n * size);
+    if (!p) return 0;
+    *items = p;
+    *cap = n;
+    return 1;
+}
+
 static void heap_push(Solver *s, double key, int64_t v) {
-    if (s->nheap == s->capheap) {
-        int64_t cap = s->capheap ? 2 * s->capheap : 1024;
-        Entry *h = (Entry *)realloc(s->heap, (size_t)cap * sizeof(Entry));
-        if (!h) {
-            s->failed = 1;
-            return;
-        }
-        s->heap = h;
-        s->capheap = cap;
+    if (!grow((void **)&s->heap, &s->capheap, s->nheap, sizeof(Entry), 1024)) {
+        s->failed = 1;
+        return;
     }
     Entry *h = s->heap;
     int64_t i = s->nheap++;
@@ -138,15 +144,9 @@ static void add_window(Solver *s, int64_t list, double b0, double b1, double sx,
     if (w >= 0) {
         s->freewin = s->win[w].next;
     } else {
-        if (s->nwin == s->capwin) {
-            int64_t cap = s->capwin ? 2 * s->capwin : 4096;
-            Window *p = (Window *)realloc(s->win, (size_t)cap * sizeof(Window));
-            if (!p) {
-                s->failed = 1;
-                return;
-            }
-            s->win = p;
-            s->capwin = cap;
+        if (!grow((void **)&s->win, &s->capwin, s->nwin, sizeof(Window), 4096)) {
+            s->failed = 1;
+            return;
         }
         w = s->nwin++;
     }

@@ -268,8 +268,6 @@ class GeodesicSolver:
         bit, as in one process."""
         from .sampling import farthest_point_samples, farthest_point_sampling
 
-        if self._native is None and not self.parallel(workers):  # the sampling's fields are the fields
-            return farthest_point_sampling(self.distances, self.n, k, seed=seed)
         work = None
         if self.parallel(workers):
             try:
@@ -277,11 +275,10 @@ class GeodesicSolver:
             except OSError:  # no process (or pipe, or mapping) to be had: in this process
                 work = None
         if work is None:
-            samples, first, start = farthest_point_samples(self.sampling_distances, self.lower_nearest, self.n, k,
-                                                           seed=seed)
-            fields = self.from_sources(samples) if self._native is not None else np.concatenate(
-                [first[None], self.from_sources(samples[1:])])
-            return samples, fields, start
+            if self._native is None:  # the sampling's fields are the fields
+                return farthest_point_sampling(self.distances, self.n, k, seed=seed)
+            samples, _, start = farthest_point_samples(self.sampling_distances, self.lower_nearest, self.n, k, seed=seed)
+            return samples, self.from_sources(samples), start
         with work:
             native = self._native is not None
 

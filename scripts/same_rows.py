@@ -25,7 +25,7 @@ def same(x, y, rtol: float) -> bool:
         return x.keys() == y.keys() and all(same(x[k], y[k], rtol) for k in x)
     if isinstance(x, (list, tuple)) and isinstance(y, (list, tuple)):
         return len(x) == len(y) and all(same(u, v, rtol) for u, v in zip(x, y))
-    if isinstance(x, float) and isinstance(y, float) and not isinstance(x, bool):
+    if isinstance(x, float) and isinstance(y, float):
         return x == y or abs(x - y) <= rtol * max(abs(x), abs(y))
     return x == y
 
