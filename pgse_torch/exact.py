@@ -12,7 +12,7 @@ to the side of the list's best path to the face's third vertex where it can stil
 (``_geodesic.c`` states the rules). No window is cut by another, so each step is a few products
 and roots. Against pygeodesic's MMP (Kirsanov's implementation of Mitchell, Mount and
 Papadimitriou) the distances agree to about 1e-15 of the mesh's size (``tests/test_exact.py``),
-and a field takes about a third of the time at 3,000 vertices, 0.4-0.7 of it on 12k-53k-vertex
+and a field takes about a third of the time at 3,000 vertices, 0.4-0.9 of it on 12k-53k-vertex
 meshes (``scripts/bench_geodesics.py``).
 
 The mesh must be manifold with consistently usable topology (checked by the caller,
