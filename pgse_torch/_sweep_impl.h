@@ -329,6 +329,43 @@ static int max_plus_pruned(const struct prune *p, const float *cav, const uint8_
     return 0;
 }
 
+/* Round 1 with few valid states on both sides (the mode images' guided masks: ~10 of 150): the
+ * message on the receiver's valid states ys only, from the sender's valid states xs only, and its
+ * update there. The same values in the same order as the plain path: for each valid y, the max
+ * over x in increasing order; the normalising max over the valid y in increasing order (the
+ * plain path's invalid states are NEG and never win it); and the update of the valid y only (an
+ * invalid state's message is 0 and stays 0, its belief unchanged, its change 0), so the same bits. */
+static void row_on_lists(const float *cav, float ak, float bk, const float *dist, int64_t L, const int64_t *xs,
+                         int64_t n, const int64_t *ys, int64_t m, float *outc, float *msg, float *bel, const job_t *j,
+                         float *worst) {
+    for (int64_t jy = 0; jy < m; jy++) {
+        const int64_t y = ys[jy];
+        float best = NEG;
+        for (int64_t i = 0; i < n; i++) {
+            const int64_t x = xs[i];
+            const float t = pair_term(dist[x * L + y], ak, bk, cav[x]);
+            best = t > best ? t : best;
+        }
+        outc[jy] = best;
+    }
+    float top = outc[0];
+    for (int64_t jy = 1; jy < m; jy++)
+        if (outc[jy] > top) top = outc[jy];
+    float w = *worst;
+    for (int64_t jy = 0; jy < m; jy++) {
+        const int64_t y = ys[jy];
+        const float v = outc[jy] - top;
+        const float old = msg[y];
+        const float upd = j->damped ? (j->keep * old) + (j->take * v) : v;
+        const float delta = upd - old;
+        msg[y] = upd;
+        bel[y] = bel[y] + delta;
+        const float ad = delta < 0 ? -delta : delta;
+        if (ad > w) w = ad;
+    }
+    *worst = w;
+}
+
 static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *outc, float *cp, float *op, v8f *ub) {
     const int64_t K = j->K, L = j->L;
     for (int64_t r = j->r0; r < j->r1; r++) {
@@ -346,6 +383,17 @@ static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *o
             for (int64_t i = 0; i < n; i++) cav[xs[i]] = bel_k[xs[i]] - msg_lk[xs[i]]; /* only valid x are read */
         } else {
             for (int64_t x = 0; x < L; x++) cav[x] = bel_k[x] - msg_lk[x];
+        }
+        if (xs && j->mask && !j->domains && !j->blocks) {
+            /* round 1, masked: few valid states on both sides (and both real lists, not the
+             * every-state stand-in of a marker without a valid state) take the lists' path */
+            const int64_t *ys = j->xs + (jj * K + l) * L, m = j->nxs[jj * K + l];
+            const uint8_t *vk = j->mask + (bi * K + k) * L, *vl = j->mask + (bi * K + l) * L;
+            if (n * m * 8 <= L * L && vk[xs[0]] && vl[ys[0]]) {
+                row_on_lists(cav, ak, bk, j->dist, L, xs, n, ys, m, outc, j->messages + ((bi * K + k) * K + l) * L,
+                             j->beliefs + (bi * K + l) * L, j, &j->row_res[r]);
+                continue;
+            }
         }
         if (j->prune && max_plus_pruned(j->prune, cav, j->mask ? j->mask + (bi * K + k) * L : NULL, ak, bk, L, out,
                                         cp, op, ub) == 0)

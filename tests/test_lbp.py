@@ -257,7 +257,7 @@ def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, bu
     assert int(ref.iterations.min()) > 1  # several sweeps really ran
 
 
-@pytest.mark.parametrize("masked", [False, True])
+@pytest.mark.parametrize("masked", ["none", "dense", "sparse"])
 def test_native_round1_pruning_is_bit_identical_on_crf_potentials(masked, native_build):
     """Round 1 as the matcher builds it (geodesic-like distances on a sphere, the CRF's sharp
     Gaussian pair terms from marker distances, some pairs without a term), where the native
@@ -284,11 +284,15 @@ def test_native_round1_pruning_is_bit_identical_on_crf_potentials(masked, native
     truth = torch.stack([geodesic(m, S) for m in markers])  # (B, K, L): near the marker is likely
     unary = (-(truth ** 2) / 0.02 + 0.5 * torch.randn(B, K, L, generator=g)).float()
     mask = None
-    if masked:
-        mask = torch.rand(B, K, L, generator=g) > 0.2
+    if masked != "none":  # dense: most states valid (pruned); sparse: ~10 of 150, as the mode images'
+        # guided masks (the valid states' lists), with a few markers dense among them (both paths meet)
+        mask = torch.rand(B, K, L, generator=g) > (0.2 if masked == "dense" else 0.93)
+        if masked == "sparse":
+            mask[:, :3] = torch.rand(B, 3, L, generator=g) > 0.2
         mask[..., 0] = True
         mask[0, 3] = False
         mask[0, 3, 5] = True  # a held marker
+        mask[1, 4] = False  # a marker without a valid state (every state stands in)
     for sweeps in (1, 2, 6):
         kw = dict(damping=0.5, max_iter=sweeps, tol=0.0, patience=100)
         ref = max_product_lbp(unary, a, b, D, None, mask, kernel="eager", **kw)
