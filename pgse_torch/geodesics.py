@@ -5,9 +5,7 @@ Backends:
 * ``"exact"`` (default, the paper's choice of exact geodesics), one source at a time: full fields
   by the native triangle-oriented propagation of :mod:`pgse_torch.exact` where it is built (about
   three times faster than pygeodesic, the same distances to ~1e-15 of the mesh's size), else by
-  pygeodesic's MMP; pygeodesic's MMP also computes what farthest point sampling reads (its
-  bounded runs, :meth:`GeodesicSolver.lower_nearest`, are bit for bit a prefix of its full
-  fields, so the samples do not depend on the path) and the templates' all-pairs distances.
+  pygeodesic's MMP; pygeodesic's MMP also computes the templates' all-pairs distances.
 * ``"dijkstra"``: shortest paths along mesh edges (scipy). Much faster;
   overestimates distances because paths zig-zag along edges. Its error against
   exact, measured by ``scripts/bench_geodesics.py``, is in the README.
@@ -26,14 +24,15 @@ first marker is the vertex farthest from a seeded start vertex, the second the
 vertex farthest from the first), which finds the diameter on the shapes of this
 field; the value can only be an underestimate, bounded below by half the diameter.
 
-Sampling and fields (:meth:`GeodesicSolver.farthest_point_fields`): farthest point sampling needs
-each new sample's field only where it is nearer than the current nearest-sample distance, so
-:meth:`GeodesicSolver.lower_nearest` stops the propagation once those vertices are settled (about
-a tenth of the work per sample at 100 samples; bit-identical, see there). With ``workers > 1``
-(exact backend, Linux) each sample's full field is computed by a child process forked from this
-one as soon as the sample is chosen (pygeodesic holds the GIL, so threads would not run in
-parallel), and this process joins in from the last sample back once sampling is done. Same
-samples, same fields, bit for bit, on one process or two.
+Sampling and fields (:meth:`GeodesicSolver.farthest_point_fields`): with the native solver, the
+sampling reads each sample's full field, which the markers need anyway. Without it, farthest point
+sampling needs each new sample's field only where it is nearer than the current nearest-sample
+distance, so :meth:`GeodesicSolver.lower_nearest` stops pygeodesic's propagation once those
+vertices are settled (about a tenth of the work per sample at 100 samples; bit-identical, see
+there), and with ``workers > 1`` (Linux) each sample's full field is computed by a child process
+forked from this one as soon as the sample is chosen (pygeodesic holds the GIL, so threads would
+not run in parallel), this process joining in from the last sample back once sampling is done.
+Same samples, same fields, bit for bit, on one process or two.
 """
 
 from __future__ import annotations
@@ -101,8 +100,8 @@ class GeodesicSolver:
 
     @property
     def mmp(self):
-        """pygeodesic's exact algorithm on this mesh (made on first use): the full fields where the
-        native solver is not built, and the bounded runs of :meth:`lower_nearest` always."""
+        """pygeodesic's exact algorithm on this mesh (made on first use): the full fields and the
+        bounded runs of :meth:`lower_nearest` where the native solver is not built."""
         if self._mmp is None:
             import pygeodesic.geodesic as geodesic
 
@@ -139,8 +138,9 @@ class GeodesicSolver:
         return d
 
     def lower_nearest(self, source: int, nearest: np.ndarray) -> None:
-        """``nearest = minimum(nearest, distances(source))`` in place, bit-identical, at a fraction
-        of a full field's cost: only vertices nearer to ``source`` than ``nearest`` change, and
+        """``nearest = minimum(nearest, d)`` in place for pygeodesic's field ``d`` of ``source``
+        (the exact backend's fields where the native solver is not built; Dijkstra's for the graph
+        backend), bit-identical, at a fraction of a full field's cost: only vertices nearer to ``source`` than ``nearest`` change, and
         those lie within Euclidean distance ``nearest`` of it (a geodesic is never shorter), so
         the exact propagation runs only until those vertices are settled and past the largest
         ``nearest`` among them (farther windows cannot lower a value below that; the exact
@@ -164,7 +164,7 @@ class GeodesicSolver:
 
     def parallel(self, workers: int) -> bool:
         """Whether :meth:`from_sources` with ``workers`` runs in that many processes here (this one
-        and forked children), and :meth:`farthest_point_fields` in two."""
+        and forked children), and :meth:`farthest_point_fields` in two (without the native solver)."""
         return self.backend == "exact" and workers > 1 and _CAN_FORK
 
     def from_sources(self, sources, progress: bool = False, desc: str = "geodesics", workers: int = 1) -> np.ndarray:
@@ -252,44 +252,40 @@ class GeodesicSolver:
             del out
             shared.close()
 
-    def sampling_distances(self, source: int) -> np.ndarray:
-        """The field farthest point sampling reads for ``source``: the one :meth:`lower_nearest`'s
-        bounded runs are an exact prefix of, bit for bit (pygeodesic's MMP for the exact backend,
-        whichever solver computes the full fields), so the samples are the same on every path."""
-        return self._field(source, native=False)
-
-    def farthest_point_fields(self, k: int, seed: int | None = 0, workers: int = 2):
+    def farthest_point_fields(self, k: int, seed: int | None = 0, workers: int = 2, tie: float = 0.0):
         """``k`` farthest point samples and their full fields: ``samples, fields, start_field`` as
-        :func:`~pgse_torch.sampling.farthest_point_sampling` returns them. The samples are those of
-        the sampling on :meth:`sampling_distances` (found with partial fields, :meth:`lower_nearest`);
-        the fields are :meth:`distances` of the samples. Where :meth:`parallel` (``workers`` > 1), a
-        forked child computes each sample's field as soon as the sample is chosen, and this process
-        helps from the last sample back once sampling is done: the same samples and fields, bit for
-        bit, as in one process."""
-        from .sampling import farthest_point_samples, farthest_point_sampling
+        :func:`~pgse_torch.sampling.farthest_point_sampling` returns them.
 
+        With the native solver, the sampling reads the samples' full fields, which are needed
+        anyway (about 10 ms each at 3,000 vertices); ``workers`` > 1: on two threads, each field
+        started on a guess at its sample (:func:`~pgse_torch.sampling.farthest_point_sampling_threads`).
+        The graph backend samples on its full fields in this thread. pygeodesic's MMP (no native solver) where :meth:`parallel`
+        (``workers`` > 1): the sampling reads its partial fields (:meth:`lower_nearest`, a tenth
+        of a full field each) while a forked child computes each sample's full field as soon as
+        the sample is chosen, and this process helps from the last sample back once sampling is
+        done: the same samples and fields, bit for bit, as in one process. ``tie``: see
+        :func:`~pgse_torch.sampling.farthest` (the data's markers: ``DATA_TIE``)."""
+        from .sampling import farthest_point_samples, farthest_point_sampling, farthest_point_sampling_threads
+
+        if self._native is not None and workers > 1:  # the native solver releases the GIL: threads
+            return farthest_point_sampling_threads(self.distances, self.vertices, k, seed=seed, tie=tie, threads=2)
         work = None
-        if self.parallel(workers):
+        if self._native is None and self.parallel(workers):
             try:
                 work = _ForkedFields(self, k)
             except OSError:  # no process (or pipe, or mapping) to be had: in this process
                 work = None
         if work is None:
-            if self._native is None:  # the sampling's fields are the fields
-                return farthest_point_sampling(self.distances, self.n, k, seed=seed)
-            samples, _, start = farthest_point_samples(self.sampling_distances, self.lower_nearest, self.n, k, seed=seed)
-            return samples, self.from_sources(samples), start
+            return farthest_point_sampling(self.distances, self.n, k, seed=seed, tie=tie)
+
+        def chosen(i: int, vertex: int) -> None:
+            if i > 0:  # the sampling computes the first field itself
+                work.submit(i, vertex)
+
         with work:
-            native = self._native is not None
-
-            def chosen(i: int, vertex: int) -> None:
-                if i > 0 or native:  # without the native solver the sampling computes the first field
-                    work.submit(i, vertex)
-
-            samples, first, start = farthest_point_samples(self.sampling_distances, self.lower_nearest, self.n, k,
-                                                           seed=seed, chosen=chosen)
-            if not native:
-                work.fields[0] = first
+            samples, first, start = farthest_point_samples(self.distances, self.lower_nearest, self.n, k, seed=seed,
+                                                           chosen=chosen, tie=tie)
+            work.fields[0] = first
             return samples, work.finish(), start
 
     def all_pairs(self, progress: bool = False, workers: int | None = None) -> np.ndarray:

@@ -17,6 +17,7 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
 from .mesh import Mesh, PreparedMesh, prepare_mesh
+from .sampling import DATA_TIE
 
 __all__ = ["DataPrep", "prepare_data", "MAX_EXACT_DATA_VERTICES"]
 
@@ -66,10 +67,12 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
     """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics (and
     the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it).
 
-    The markers are farthest point samples, found with partial fields (only where they lower the
-    nearest-marker distance); ``workers`` > 1 (exact geodesics, Linux): a forked process computes
-    their full fields meanwhile (:meth:`~pgse_torch.geodesics.GeodesicSolver.farthest_point_fields`);
-    the same markers and fields as with one."""
+    The markers are farthest point samples on the data's exact fields (ties within
+    :data:`~pgse_torch.sampling.DATA_TIE` go to the lowest index, so the exact solver's rounding
+    decides none), with their full fields
+    (:meth:`~pgse_torch.geodesics.GeodesicSolver.farthest_point_fields`; ``workers`` > 1 without
+    the native solver: a forked process computes the fields meanwhile). The same markers and
+    fields with any ``workers``."""
     t0 = time.perf_counter()
     prepared = prepare_mesh(mesh, target_vertices)
     n = prepared.num_vertices
@@ -82,7 +85,8 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
         raise MeshError(mesh.name, f"mesh has {n} usable vertices, fewer than the {num_markers} markers requested")
     t1 = time.perf_counter()
     solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
-    markers, fields, start = solver.farthest_point_fields(num_markers, seed=seed, workers=workers if num_markers > 2 else 1)
+    markers, fields, start = solver.farthest_point_fields(num_markers, seed=seed, workers=workers if num_markers > 2 else 1,
+                                                          tie=DATA_TIE)
     norm = max(float(fields.max()), float(start.max()))
     if not norm > 0:
         raise MeshError(mesh.name, "all geodesic distances are zero")

@@ -87,9 +87,9 @@ def test_fps_matches_naive_and_is_seeded():
 
 
 def _reference_fields(solver, k, seed):
-    """farthest_point_fields' answer the plain way: the sampling on the sampling fields, then each
+    """farthest_point_fields' answer the plain way: the sampling on the full fields, then each
     sample's full field."""
-    samples, _, start = farthest_point_sampling(solver.sampling_distances, solver.n, k, seed=seed)
+    samples, _, start = farthest_point_sampling(solver.distances, solver.n, k, seed=seed)
     return samples, np.stack([solver.distances(i) for i in samples]), start
 
 
@@ -103,9 +103,9 @@ def _bumpy_sphere():
 @pytest.mark.parametrize("backend", ["exact", "dijkstra"])
 def test_partial_fields_give_the_same_samples(backend):
     v, f = _bumpy_sphere()
-    solver = GeodesicSolver(v, f, backend)
-    samples, fields, start = farthest_point_sampling(solver.sampling_distances, len(v), 40, seed=5)
-    fast, first, start2 = farthest_point_samples(solver.sampling_distances, solver.lower_nearest, len(v), 40, seed=5)
+    solver = GeodesicSolver(v, f, backend, native=False)  # pygeodesic's fields, of which the bounded runs are prefixes
+    samples, fields, start = farthest_point_sampling(solver.distances, len(v), 40, seed=5)
+    fast, first, start2 = farthest_point_samples(solver.distances, solver.lower_nearest, len(v), 40, seed=5)
     assert np.array_equal(samples, fast)
     assert np.array_equal(first, fields[0]) and np.array_equal(start, start2)
     nearest = fields[:20].min(axis=0)
@@ -117,7 +117,7 @@ def test_partial_fields_give_the_same_samples(backend):
 @pytest.mark.skipif(not GeodesicSolver(*grid(3)).parallel(2), reason="forked geodesic workers need Linux")
 def test_forked_fields_equal_serial_whatever_the_child_does(monkeypatch):
     v, f = _bumpy_sphere()
-    solver = GeodesicSolver(v, f, name="bumpy")
+    solver = GeodesicSolver(v, f, name="bumpy", native=False)  # pygeodesic's fields: the forked path
     sources = np.arange(0, len(v), 37)
     serial = solver.from_sources(sources)
     assert np.array_equal(solver.from_sources(sources, workers=2), serial)
@@ -141,7 +141,7 @@ def test_forked_fields_equal_serial_whatever_the_child_does(monkeypatch):
 
 def test_no_process_to_fork_falls_back_to_this_one(monkeypatch):
     v, f = _bumpy_sphere()
-    solver = GeodesicSolver(v, f)
+    solver = GeodesicSolver(v, f, native=False)  # pygeodesic's fields: the forked path
     sources = np.arange(0, len(v), 37)
     serial = solver.from_sources(sources)
     samples, fields, _ = _reference_fields(solver, 20, seed=1)
@@ -166,12 +166,67 @@ def test_prepare_data_with_workers_changes_nothing():
     assert np.array_equal(one.dz, two.dz) and np.array_equal(one.gz, two.gz)
 
 
-def test_the_native_solver_keeps_the_samples():
-    """Full fields by the native solver, the sampling on pygeodesic's: the markers are the ones
-    pygeodesic alone gives, and the fields agree to rounding."""
+def test_the_native_solver_samples_on_its_own_fields():
+    """With the native solver the sampling reads its full fields (in this process, whatever the
+    workers); they agree with pygeodesic's to rounding, and so do the samples on this surface."""
     v, f = _bumpy_sphere()
     native, mmp = GeodesicSolver(v, f), GeodesicSolver(v, f, native=False)
+    if native._native is None:
+        pytest.skip("the native geodesic solver was not built")
+    ref = _reference_fields(native, 30, seed=4)
     for workers in (1, 2):
-        a, b = native.farthest_point_fields(30, seed=4, workers=workers), mmp.farthest_point_fields(30, seed=4, workers=workers)
-        assert np.array_equal(a[0], b[0]) and np.array_equal(a[2], b[2])
-        assert np.allclose(a[1], b[1], rtol=0, atol=1e-12)
+        a = native.farthest_point_fields(30, seed=4, workers=workers)
+        assert all(np.array_equal(x, y) for x, y in zip(a, ref))
+    b = mmp.farthest_point_fields(30, seed=4, workers=2)
+    assert np.array_equal(ref[0], b[0])
+    assert np.allclose(ref[1], b[1], rtol=0, atol=1e-12) and np.allclose(ref[2], b[2], rtol=0, atol=1e-12)
+
+
+def test_ties_go_to_the_lowest_index():
+    from pgse_torch.sampling import farthest
+
+    d = np.array([1.0, 3.0 - 1e-13, 3.0, 2.0])
+    assert farthest(d) == 2  # the plain argmax: the largest value
+    assert farthest(d, 1e-9) == 1  # within 1e-9 of it: a tie, to the lowest index
+    assert farthest(np.array([1.0, 3.0 - 1e-6, 3.0]), 1e-9) == 2  # a real difference is no tie
+
+
+def test_the_markers_do_not_depend_on_the_exact_solver_on_a_symmetric_mesh():
+    """A mirror-symmetric surface (x -> -x): mirror vertices are equally far from the start, and
+    the two exact solvers' rounding differs; with DATA_TIE the markers are the same."""
+    from pgse_torch.sampling import DATA_TIE
+
+    s = trimesh.creation.icosphere(3)
+    v = np.asarray(s.vertices)
+    v = v * (1.0 + 0.3 * np.cos(3 * v[:, :1]))  # even in x: the bumps are symmetric too
+    native, mmp = GeodesicSolver(v, np.asarray(s.faces)), GeodesicSolver(v, np.asarray(s.faces), native=False)
+    if native._native is None:
+        pytest.skip("the native geodesic solver was not built")
+    a = native.farthest_point_fields(40, seed=3, workers=1, tie=DATA_TIE)
+    b = mmp.farthest_point_fields(40, seed=3, workers=2, tie=DATA_TIE)
+    assert np.array_equal(a[0], b[0])
+    assert np.allclose(a[1], b[1], rtol=0, atol=1e-12)
+
+
+def test_sampling_on_threads_is_the_serial_sampling():
+    """Fields started on guesses at the next sample: the same samples and fields, bit for bit,
+    whether the guesses are good (the real positions) or all wrong (every vertex at one point)."""
+    from pgse_torch.sampling import DATA_TIE, farthest_point_sampling_threads
+
+    v, f = _bumpy_sphere()
+    solver = GeodesicSolver(v, f)
+    calls = []
+
+    def counted(i):
+        calls.append(int(i))
+        return solver.distances(i)
+
+    serial = farthest_point_sampling(solver.distances, len(v), 40, seed=2, tie=DATA_TIE)
+    for positions in (v, np.zeros_like(v)):
+        calls.clear()
+        got = farthest_point_sampling_threads(counted, positions, 40, seed=2, tie=DATA_TIE)
+        assert all(np.array_equal(x, y) for x, y in zip(got, serial))
+        assert len(calls) > 41  # guesses were computed besides the 40 fields and the start
+    assert solver.farthest_point_fields(40, seed=2, workers=2, tie=DATA_TIE)[0].tolist() == serial[0].tolist()
+    with pytest.raises(ValueError, match="cannot sample"):
+        farthest_point_sampling_threads(solver.distances, v, len(v) + 1)
