@@ -42,11 +42,17 @@ def dense_labels(fields: torch.Tensor, model_rows: torch.Tensor, tau: float = 0.
     n = F.shape[1]
     labels = torch.empty(n, dtype=torch.int64)
     conf = torch.empty(n, dtype=torch.float32)
+    # the (C, N_X) products in two buffers reused by every chunk (the same values as the plain
+    # expression w @ G2 - 2 * (w * f) @ G + s, operation for operation, without a fresh tensor each)
+    quad, lin = (torch.empty(min(chunk, n), G.shape[1], dtype=torch.float64) for _ in range(2))
     for s in range(0, n, chunk):
         f = F[:, s:s + chunk].T  # (C, K)
+        c = f.shape[0]
         w = torch.exp(-(f * f) / (2 * tau * tau))
         w = w / w.sum(1, keepdim=True)
-        cost = w @ G2 - 2 * (w * f) @ G + (w * f * f).sum(1, keepdim=True)  # (C, N_X)
+        cost = torch.matmul(w, G2, out=quad[:c])
+        cost -= torch.matmul(2 * (w * f), G, out=lin[:c])
+        cost += (w * f * f).sum(1, keepdim=True)  # (C, N_X)
         best = cost.min(dim=1)
         labels[s:s + chunk] = best.indices
         r2 = best.values.clamp(min=0)

@@ -167,3 +167,24 @@ def test_zoomout_on_whole_subsets_is_zoomout(hand_pair, hand_matcher):
     sx = np.arange(1, nx, 2)
     maps, res = zoomout_on_subsets(spec_z, spec_x, [dense[sz]], sz, sx, 20, 40, 4)
     assert maps[0].shape == (len(sz),) and np.isin(maps[0].numpy(), sx).all() and res[0] > 0
+
+
+def test_dense_labels_are_the_plain_expression_bit_for_bit():
+    """dense_labels computes its costs in reused buffers: the same labels and confidences as the
+    plain expression, chunk by chunk (a last chunk shorter than the others included)."""
+    from pgse_torch.dense import dense_labels
+
+    g = torch.Generator().manual_seed(3)
+    F, G = torch.rand(40, 700, generator=g), torch.rand(40, 500, generator=g)
+    tau, scale, chunk = 0.15, 0.02, 256
+    Fd, Gd = F.double(), G.double()
+    labels, conf = [], []
+    for s in range(0, F.shape[1], chunk):
+        f = Fd[:, s:s + chunk].T
+        w = torch.exp(-(f * f) / (2 * tau * tau))
+        w = w / w.sum(1, keepdim=True)
+        best = (w @ (Gd * Gd) - 2 * (w * f) @ Gd + (w * f * f).sum(1, keepdim=True)).min(dim=1)
+        labels.append(best.indices)
+        conf.append(torch.exp(-best.values.clamp(min=0) / (2 * scale**2)).float())
+    got = dense_labels(F, G, tau=tau, confidence_scale=scale, chunk=chunk)
+    assert torch.equal(got[0], torch.cat(labels)) and torch.equal(got[1], torch.cat(conf))
