@@ -3,7 +3,12 @@ fused-kernel ceiling, the demo in a fresh process, and the pyFM peer on the same
 
     python scripts/bench_speed.py --baseline 7a526a7 --out results/bench_speed.json
 
-Run by hand on a quiet machine (never a test): it records wall times.
+    python scripts/bench_speed.py --baseline 7a526a7 --threads 1 --default-only --repeats 3 --out results/bench_speed_1thread.json
+
+Run by hand on a quiet machine (never a test): it records wall times, and each match's CPU time
+(``time.process_time``: all the process's threads, not forked children). ``--threads 1`` times
+the matches as a labelling worker runs them (one thread, nothing forked), where the CPU time is
+the cost and drifts less than the wall time on a shared machine.
 
 * Per pair (template cached, data simplified to 3,000 vertices, default settings; ``--repeats``
   runs of each version, interleaved, median per pair): each code
@@ -54,15 +59,19 @@ import json, sys, time
 args = json.loads(sys.argv[1])
 sys.path.insert(0, args["root"])
 import torch
+if args["threads"]:
+    torch.set_num_threads(args["threads"])
 from pgse_torch import PGSEMatcher, load_mesh
 out = []
 for model_path, data_path in args["pairs"]:
     t0 = time.perf_counter()
     matcher = PGSEMatcher.from_mesh(load_mesh(model_path), cache_dir=args["cache_dir"], **args["settings"])
     t1 = time.perf_counter()
+    c1 = time.process_time()
     r = matcher(load_mesh(data_path))
     t2 = time.perf_counter()
     out.append({"model": model_path, "data": data_path, "template_load_s": t1 - t0, "match_s": t2 - t1,
+                "cpu_s": time.process_time() - c1,
                 "timings": {k: float(v) for k, v in r.timings.items()}, "orientation": float(r.orientation),
                 "model_vertices": r.model_vertices.tolist()})
 print("RESULT " + json.dumps(out))
@@ -75,8 +84,9 @@ def pair_files():
     return []
 
 
-def run_worker(root: Path, pairs, cache_dir: str, settings: dict, env=None) -> list:
-    arg = json.dumps({"root": str(root), "pairs": [(m, d) for m, d, _ in pairs], "cache_dir": cache_dir, "settings": settings})
+def run_worker(root: Path, pairs, cache_dir: str, settings: dict, env=None, threads: int = 0) -> list:
+    arg = json.dumps({"root": str(root), "pairs": [(m, d) for m, d, _ in pairs], "cache_dir": cache_dir, "settings": settings,
+                      "threads": threads})
     p = subprocess.run([sys.executable, "-c", WORKER, arg], capture_output=True, text=True, cwd=str(root), env=env)
     if p.returncode != 0:
         raise RuntimeError(f"worker in {root} failed:\n{p.stderr[-3000:]}")
@@ -160,6 +170,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_speed.json"))
     ap.add_argument("--no-pyfm", action="store_true")
     ap.add_argument("--repeats", type=int, default=2, help="interleaved runs of each version's default (median)")
+    ap.add_argument("--threads", type=int, default=0,
+                    help="torch threads in the timed processes (default: torch's, the cores); 1: as a labelling worker")
+    ap.add_argument("--default-only", action="store_true",
+                    help="only the versions' defaults (no options, demo, sweep or pyFM): a CPU-time comparison")
     args = ap.parse_args(argv)
     pairs = pair_files()
     if not pairs:
@@ -180,21 +194,26 @@ def main(argv=None) -> int:
         runs: dict = {label: [] for label, _ in versions}
         for rep in range(args.repeats if pairs else 0):
             for label, root in versions:
-                got = run_worker(root, pairs, args.cache_dir, {}, dict(os.environ, PYTHONPATH=str(root)))
+                got = run_worker(root, pairs, args.cache_dir, {}, dict(os.environ, PYTHONPATH=str(root)), args.threads)
                 runs[label].append(got)
                 for r in got:
                     print(f"{label} (run {rep + 1}): {Path(r['data']).stem} -> {Path(r['model']).stem}: match "
-                          f"{r['match_s']:.1f} s (template load {r['template_load_s']:.1f} s)", flush=True)
+                          f"{r['match_s']:.1f} s, CPU {r['cpu_s']:.1f} s (template load {r['template_load_s']:.1f} s)",
+                          flush=True)
         for label, root in versions:
             env = dict(os.environ, PYTHONPATH=str(root))
             entry = {"root": str(root)}
             if pairs:
                 entry["default_runs"] = runs[label]
-                entry["default"] = [dict(r, match_s=statistics.median(x[j]["match_s"] for x in runs[label]))
+                entry["default"] = [dict(r, match_s=statistics.median(x[j]["match_s"] for x in runs[label]),
+                                         cpu_s=statistics.median(x[j]["cpu_s"] for x in runs[label]))
                                     for j, r in enumerate(runs[label][0])]
+                if args.default_only:
+                    rec[label] = entry
+                    continue
                 if label == "current":
                     for key, settings, what in OPTIONS:
-                        entry[key] = run_worker(root, pairs, args.cache_dir, settings, env)
+                        entry[key] = run_worker(root, pairs, args.cache_dir, settings, env, args.threads)
                         for r in entry[key]:
                             print(f"{label} {what}: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
             entry["demo_wall_s"] = demo_wall(root, env)
@@ -204,6 +223,12 @@ def main(argv=None) -> int:
             cur, base = rec["current"]["default"], rec[versions[1][0]]["default"]
             rec["same_labels_as_baseline"] = [c["model_vertices"] == b["model_vertices"] for c, b in zip(cur, base)]
             rec["speedup_median"] = statistics.median(b["match_s"] / c["match_s"] for c, b in zip(cur, base))
+            rec["cpu_ratio_median"] = statistics.median(b["cpu_s"] / c["cpu_s"] for c, b in zip(cur, base))
+        rec["threads"] = args.threads or None
+        if args.default_only:
+            Path(args.out).write_text(json.dumps(rec, indent=1))
+            print(f"wrote {args.out}")
+            return 0
         rec["sweep"] = sweep_times()
         print(f"sweep: {rec['sweep']}", flush=True)
         if pairs and not args.no_pyfm:
