@@ -329,6 +329,17 @@ static int max_plus_pruned(const struct prune *p, const float *cav, const uint8_
     return 0;
 }
 
+/* The damped update of the message to receiver state y with its new normalised value v, and of
+ * the receiver's belief there; returns the size of the change. */
+static inline float update_state(const job_t *j, float *msg, float *bel, int64_t y, float v) {
+    const float old = msg[y];
+    const float upd = j->damped ? (j->keep * old) + (j->take * v) : v;
+    const float delta = upd - old;
+    msg[y] = upd;
+    bel[y] = bel[y] + delta;
+    return delta < 0 ? -delta : delta;
+}
+
 /* Round 1 with few valid states on both sides (the mode images' guided masks: ~10 of 150): the
  * message on the receiver's valid states ys only, from the sender's valid states xs only, and its
  * update there. The same values in the same order as the plain path: for each valid y, the max
@@ -353,14 +364,7 @@ static void row_on_lists(const float *cav, float ak, float bk, const float *dist
         if (outc[jy] > top) top = outc[jy];
     float w = *worst;
     for (int64_t jy = 0; jy < m; jy++) {
-        const int64_t y = ys[jy];
-        const float v = outc[jy] - top;
-        const float old = msg[y];
-        const float upd = j->damped ? (j->keep * old) + (j->take * v) : v;
-        const float delta = upd - old;
-        msg[y] = upd;
-        bel[y] = bel[y] + delta;
-        const float ad = delta < 0 ? -delta : delta;
+        const float ad = update_state(j, msg, bel, ys[jy], outc[jy] - top);
         if (ad > w) w = ad;
     }
     *worst = w;
@@ -425,14 +429,7 @@ static void rows_of_sender(job_t *j, int64_t k, float *cav, float *out, float *o
         float *bel = j->beliefs + (bi * K + l) * L;
         float worst = j->row_res[r];
         for (int64_t y = y0; y < y1; y++) {
-            float v = out[y] - m;
-            if (valid && !valid[y]) v = 0.0f;
-            const float old = msg[y];
-            const float upd = j->damped ? (j->keep * old) + (j->take * v) : v;
-            const float delta = upd - old;
-            msg[y] = upd;
-            bel[y] = bel[y] + delta;
-            const float ad = delta < 0 ? -delta : delta;
+            const float ad = update_state(j, msg, bel, y, valid && !valid[y] ? 0.0f : out[y] - m);
             if (ad > worst) worst = ad;
         }
         j->row_res[r] = worst;

@@ -140,12 +140,13 @@ class GeodesicSolver:
     def lower_nearest(self, source: int, nearest: np.ndarray) -> None:
         """``nearest = minimum(nearest, d)`` in place for pygeodesic's field ``d`` of ``source``
         (the exact backend's fields where the native solver is not built; Dijkstra's for the graph
-        backend), bit-identical, at a fraction of a full field's cost: only vertices nearer to ``source`` than ``nearest`` change, and
-        those lie within Euclidean distance ``nearest`` of it (a geodesic is never shorter), so
-        the exact propagation runs only until those vertices are settled and past the largest
-        ``nearest`` among them (farther windows cannot lower a value below that; the exact
-        algorithm processes its windows in order of distance, so the values it has settled are
-        the full field's). The graph backend runs Dijkstra with that limit."""
+        backend), bit-identical, at a fraction of a full field's cost: only vertices nearer to
+        ``source`` than ``nearest`` change, and those lie within Euclidean distance ``nearest`` of
+        it (a geodesic is never shorter), so the exact propagation runs only until those vertices
+        are settled and past the largest ``nearest`` among them (farther windows cannot lower a
+        value below that; the exact algorithm processes its windows in order of distance, so the
+        values it has settled are the full field's). The graph backend runs Dijkstra with that
+        limit."""
         source = int(source)
         if not 0 <= source < self.n:
             raise PGSEError(f"{self.name}: geodesic source {source} out of range [0, {self.n})")
@@ -254,17 +255,19 @@ class GeodesicSolver:
 
     def farthest_point_fields(self, k: int, seed: int | None = 0, workers: int = 2, tie: float = 0.0):
         """``k`` farthest point samples and their full fields: ``samples, fields, start_field`` as
-        :func:`~pgse_torch.sampling.farthest_point_sampling` returns them.
+        :func:`~pgse_torch.sampling.farthest_point_sampling` returns them (``tie``: see
+        :func:`~pgse_torch.sampling.farthest`; the data's markers use ``DATA_TIE``).
 
-        With the native solver, the sampling reads the samples' full fields, which are needed
-        anyway (about 10 ms each at 3,000 vertices); ``workers`` > 1: on two threads, each field
-        started on a guess at its sample (:func:`~pgse_torch.sampling.farthest_point_sampling_threads`).
-        The graph backend samples on its full fields in this thread. pygeodesic's MMP (no native solver) where :meth:`parallel`
-        (``workers`` > 1): the sampling reads its partial fields (:meth:`lower_nearest`, a tenth
-        of a full field each) while a forked child computes each sample's full field as soon as
-        the sample is chosen, and this process helps from the last sample back once sampling is
-        done: the same samples and fields, bit for bit, as in one process. ``tie``: see
-        :func:`~pgse_torch.sampling.farthest` (the data's markers: ``DATA_TIE``)."""
+        * The native solver: the sampling reads the samples' full fields, which are needed anyway
+          (about 10 ms each at 3,000 vertices); ``workers`` > 1: on two threads, each field started
+          on a guess at its sample (:func:`~pgse_torch.sampling.farthest_point_sampling_threads`).
+        * The graph backend: the same on its fields, in this thread.
+        * pygeodesic's MMP (no native solver), where :meth:`parallel` (``workers`` > 1): the
+          sampling reads its partial fields (:meth:`lower_nearest`, a tenth of a full field each)
+          while a forked child computes each sample's full field as soon as the sample is chosen,
+          and this process helps from the last sample back once sampling is done.
+
+        The same samples and fields, bit for bit, whatever ``workers``."""
         from .sampling import farthest_point_samples, farthest_point_sampling, farthest_point_sampling_threads
 
         if self._native is not None and workers > 1:  # the native solver releases the GIL: threads

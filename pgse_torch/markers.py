@@ -67,9 +67,9 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
     """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics (and
     the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it).
 
-    The markers are farthest point samples on the data's exact fields (ties within
+    The markers are farthest point samples on the data's geodesic fields (ties within
     :data:`~pgse_torch.sampling.DATA_TIE` go to the lowest index, so the exact solver's rounding
-    decides none), with their full fields
+    decides none on an exactly symmetric mesh), with their full fields
     (:meth:`~pgse_torch.geodesics.GeodesicSolver.farthest_point_fields`; ``workers`` > 1 without
     the native solver: a forked process computes the fields meanwhile). The same markers and
     fields with any ``workers``."""
