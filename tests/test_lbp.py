@@ -257,7 +257,7 @@ def test_native_sweep_is_bit_identical_to_eager(B, K, L, nx, padded, damping, bu
     assert int(ref.iterations.min()) > 1  # several sweeps really ran
 
 
-@pytest.mark.parametrize("masked", ["none", "dense", "sparse"])
+@pytest.mark.parametrize("masked", ["none", "dense", "sparse", "held"])
 def test_native_round1_pruning_is_bit_identical_on_crf_potentials(masked, native_build):
     """Round 1 as the matcher builds it (geodesic-like distances on a sphere, the CRF's sharp
     Gaussian pair terms from marker distances, some pairs without a term), where the native
@@ -284,7 +284,12 @@ def test_native_round1_pruning_is_bit_identical_on_crf_potentials(masked, native
     truth = torch.stack([geodesic(m, S) for m in markers])  # (B, K, L): near the marker is likely
     unary = (-(truth ** 2) / 0.02 + 0.5 * torch.randn(B, K, L, generator=g)).float()
     mask = None
-    if masked != "none":  # dense: most states valid (pruned); sparse: ~10 of 150, as the mode images'
+    if masked == "held":  # one marker held, the others free (the orientation search's anchored starts),
+        mask = torch.ones(B, K, L, dtype=torch.bool)
+        mask[0, 3] = False
+        mask[0, 3, 5] = True
+        mask[1, :, 7] = False  # and a mesh whose markers all lack one state
+    elif masked != "none":  # dense: most states valid (pruned); sparse: ~10 of 150, as the mode images'
         # guided masks (the valid states' lists), with a few markers dense among them (both paths meet)
         mask = torch.rand(B, K, L, generator=g) > (0.2 if masked == "dense" else 0.93)
         if masked == "sparse":
