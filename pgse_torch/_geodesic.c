@@ -54,6 +54,7 @@ static double ray_param(double sx, double sy, double qx, double px, double py, d
 
 typedef struct {
     double b0, b1, sx, sy, sigma;
+    double xc;    /* propagate's scratch: where the line from the source image to C crosses the edge */
     int64_t next; /* the next window of its list (or of the free list) */
 } Window;
 
@@ -164,7 +165,9 @@ static void add_window(Solver *s, int64_t list, double b0, double b1, double sx,
 static void push_list(Solver *s, int64_t list) {
     if (s->queued[list] || s->head[list] < 0) return;
     s->queued[list] = 1;
-    s->fifo[(s->fhead + s->fcount) % (2 * s->ne)] = list;
+    int64_t at = s->fhead + s->fcount;
+    if (at >= 2 * s->ne) at -= 2 * s->ne;
+    s->fifo[at] = list;
     s->fcount++;
 }
 
@@ -269,6 +272,7 @@ static void propagate(Solver *s, int64_t list) {
             free_window(s, w);
         } else {
             double x = sx - sy * (cx - sx) / (cy - sy), dc; /* where the line S -> C crosses the edge */
+            W->xc = x;
             if (x > W->b0 && x < W->b1) {
                 dc = sg + dist2d(cx - sx, cy - sy);
             } else { /* bent at the window's nearer end */
@@ -301,8 +305,7 @@ static void propagate(Solver *s, int64_t list) {
     for (w = kept; w >= 0;) { /* rules 2 and 3: the children */
         Window *W = &s->win[w];
         int64_t next = W->next;
-        double b0 = W->b0, b1 = W->b1, sx = W->sx, sy = W->sy, sg = W->sigma;
-        double xc = sx - sy * (cx - sx) / (cy - sy);
+        double b0 = W->b0, b1 = W->b1, sx = W->sx, sy = W->sy, sg = W->sigma, xc = W->xc;
         if (b0 < sp && xc > b0) { /* light on the edge (v0, C) */
             double t0 = ray_param(sx, sy, b0, 0.0, 0.0, cx, cy);
             double t1 = xc <= b1 ? 1.0 : ray_param(sx, sy, b1, 0.0, 0.0, cx, cy);
@@ -380,7 +383,7 @@ PGSE_EXPORT int64_t pgse_geodesic_field(int64_t n, int64_t nedges, const int64_t
         }
         while (s.fcount > 0 && !s.failed) {
             int64_t list = s.fifo[s.fhead];
-            s.fhead = (s.fhead + 1) % (2 * nedges);
+            if (++s.fhead == 2 * nedges) s.fhead = 0;
             s.fcount--;
             s.queued[list] = 0;
             propagate(&s, list);
