@@ -6,6 +6,13 @@ the reference: the largest difference between the two over the mesh's size), and
 the edges (its overestimate against exact).
 
     python scripts/bench_geodesics.py --out results/bench_geodesics.json
+    python scripts/bench_geodesics.py --other /path/to/_geodesic_native.so   # this build against another
+
+``--other``: instead, this checkout's native solver against another build of it (a worktree's
+``pgse_torch/_geodesic_native*.so``) on the 3,000-vertex meshes: both run each source in turn
+(which goes first alternates), CPU time per field (``time.process_time``), and whether the
+distances are the same bits. Interleaving per source keeps this shared machine's drift out of
+the ratio. Records nothing unless ``--out`` is given.
 
 Falls back to a synthetic hand where ../shared is absent. Never a test.
 """
@@ -13,7 +20,9 @@ Falls back to a synthetic hand where ../shared is absent. Never a test.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -27,10 +36,45 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 
+def _field_fn(path: str):
+    from pgse_torch.exact import SIGNATURES
+
+    fn = ctypes.CDLL(path).pgse_geodesic_field
+    fn.restype, fn.argtypes = SIGNATURES["pgse_geodesic_field"]
+    return fn
+
+
+def against_other(meshes, other: str, sources: int) -> list:
+    """This build's native fields against ``other``'s, interleaved per source (see the docstring)."""
+    from pgse_torch import _geodesic_native
+    from pgse_torch.exact import ExactGeodesics
+
+    fns = [_field_fn(_geodesic_native.__file__), _field_fn(other)]
+    rows = []
+    for name, p in meshes:
+        g = ExactGeodesics(p.vertices, p.faces)
+        ptrs = [x.ctypes.data for x in g._arrays]
+        cpu, same = [0.0, 0.0], True
+        for i, src in enumerate(np.random.default_rng(0).choice(g.n, sources, replace=False)):
+            got = [None, None]
+            for side in ((0, 1) if i % 2 == 0 else (1, 0)):
+                out = np.empty(g.n)
+                t = time.process_time()
+                fns[side](g.n, len(g._arrays[0]), *ptrs, int(src), out.ctypes.data)
+                cpu[side] += time.process_time() - t
+                got[side] = out
+            same &= bool(np.array_equal(got[0], got[1]))
+        rows.append({"mesh": name, "vertices": g.n, "this_ms_per_field": 1e3 * cpu[0] / sources,
+                     "other_ms_per_field": 1e3 * cpu[1] / sources, "ratio": cpu[0] / cpu[1], "same_bits": same})
+        print(rows[-1], flush=True)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(ROOT / "results" / "bench_geodesics.json"))
+    ap.add_argument("--out", default=None, help="default results/bench_geodesics.json (with --other: none)")
     ap.add_argument("--sources", type=int, default=20)
+    ap.add_argument("--other", default="", help="another build of _geodesic_native to time this one against")
     args = ap.parse_args(argv)
     meshes = []
     if DATA.is_dir():
@@ -41,6 +85,11 @@ def main(argv=None):
         from pgse_torch.synthetic import hand
 
         meshes = [("hand", prepare_mesh(hand(0.03, jitter=0.3)[0]))]
+    if args.other:
+        rows = against_other([m for m in meshes if not m[0].endswith(" full")], args.other, max(args.sources, 60))
+        if args.out:
+            Path(args.out).write_text(json.dumps({"machine": machine(), "other": args.other, "rows": rows}, indent=1))
+        return 0 if all(r["same_bits"] for r in rows) else 1
     rows = []
     rng = np.random.default_rng(0)
     for name, p in meshes:
@@ -67,9 +116,11 @@ def main(argv=None):
                      "normalized_abs_err_mean": float(norm.mean()), "normalized_abs_err_max": float(norm.max())})
         print(rows[-1], flush=True)
     out = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S"), "rows": rows}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=1))
+    path = Path(args.out or ROOT / "results" / "bench_geodesics.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
