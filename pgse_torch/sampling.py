@@ -27,6 +27,13 @@ def farthest(d: np.ndarray, tie: float = 0.0) -> int:
     return int(np.flatnonzero(d >= d.max() * (1.0 - tie))[0])
 
 
+def _start_vertex(num_vertices: int, k: int, seed: int | None) -> int:
+    """The sampling's seeded start vertex (vertex 0 for ``seed=None``), once ``k`` is checked."""
+    if not 1 <= k <= num_vertices:
+        raise ShapeError(f"cannot sample {k} points from a mesh of {num_vertices} vertices")
+    return 0 if seed is None else int(np.random.default_rng(seed).integers(num_vertices))
+
+
 def farthest_point_sampling(distance_fn: Callable[[int], np.ndarray], num_vertices: int, k: int, seed: int | None = 0,
                             tie: float = 0.0):
     """Pick ``k`` vertices, each the farthest (geodesically) from those already picked.
@@ -47,9 +54,7 @@ def farthest_point_sampling(distance_fn: Callable[[int], np.ndarray], num_vertic
         ``samples (k,) int64``, ``fields (k, N) float64`` (row i: distances from
         samples[i]), ``start_field (N,) float64`` (distances from the start vertex).
     """
-    if not 1 <= k <= num_vertices:
-        raise ShapeError(f"cannot sample {k} points from a mesh of {num_vertices} vertices")
-    start = 0 if seed is None else int(np.random.default_rng(seed).integers(num_vertices))
+    start = _start_vertex(num_vertices, k, seed)
     start_field = distance_fn(start)
     samples = np.empty(k, np.int64)
     fields = np.empty((k, num_vertices))
@@ -77,9 +82,7 @@ def farthest_point_sampling_threads(distance_fn: Callable[[int], np.ndarray], po
     fields as in the serial sampling. ``positions``: ``(N, 3)`` the vertices (N the vertex count).
     """
     n = len(positions)
-    if not 1 <= k <= n:
-        raise ShapeError(f"cannot sample {k} points from a mesh of {n} vertices")
-    start = 0 if seed is None else int(np.random.default_rng(seed).integers(n))
+    start = _start_vertex(n, k, seed)
     samples = np.empty(k, np.int64)
     fields = np.empty((k, n))
     futures: dict = {}
@@ -120,9 +123,7 @@ def farthest_point_samples(distance_fn: Callable[[int], np.ndarray], lower_fn: C
     Returns ``samples (k,) int64``, ``first_field (N,)`` (distances from ``samples[0]``),
     ``start_field (N,)``.
     """
-    if not 1 <= k <= num_vertices:
-        raise ShapeError(f"cannot sample {k} points from a mesh of {num_vertices} vertices")
-    start = 0 if seed is None else int(np.random.default_rng(seed).integers(num_vertices))
+    start = _start_vertex(num_vertices, k, seed)
     start_field = distance_fn(start)
     samples = np.empty(k, np.int64)
     samples[0] = farthest(start_field, tie)
