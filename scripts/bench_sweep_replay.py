@@ -9,7 +9,7 @@ round-1 problem of each kind (its marker count, and masked or not, with the mean
 are kept in memory (derived from ../shared data: never written to disk). Each is then replayed
 for ``--sweeps`` sweeps on both sides, 3 times interleaved; the table gives the CPU time per
 problem-sweep (``time.process_time``: unlike wall time it holds while other work shares the
-machine) and whether the messages, beliefs and residuals are the same bits. Run by hand; it
+machine; with ``--threads N`` above 1, the sweeps run on N threads and the table gives wall time) and whether the messages, beliefs and residuals are the same bits. Run by hand; it
 records nothing unless ``--out`` is given.
 """
 
@@ -48,7 +48,7 @@ def capture(cache_dir: str) -> dict:
     def wrap(messages, beliefs, a, b, dist, domains, mask, damping, act, res, threads, blocks=None):
         if domains is None:
             kind = "all" if mask is None else f"valid {mask[act].sum(2).mean():.0f}"
-            key = (beliefs.shape[1], kind)
+            key = (beliefs.shape[1], kind if len(act) == 1 else f"{kind} x{len(act)}")
             count[key] = count.get(key, 0) + 1
             if count[key] in (1, 4):
                 caps[key + (count[key],)] = dict(messages=messages.copy(), beliefs=beliefs.copy(), a=a.copy(), b=b.copy(),
@@ -65,19 +65,20 @@ def capture(cache_dir: str) -> dict:
     return caps
 
 
-def replay(fn, c: dict, sweeps: int):
+def replay(fn, c: dict, sweeps: int, threads: int = 1):
     msg, bel = c["messages"].copy(), c["beliefs"].copy()
     B, K, L = bel.shape
     act = c["act"]
     res = np.zeros(len(act), np.float32)
     out = []
-    t = time.process_time()
+    clock = time.process_time if threads == 1 else time.perf_counter
+    t = clock()
     for _ in range(sweeps):
         if fn(_ptr(msg), _ptr(bel), _ptr(c["a"]), _ptr(c["b"]), _ptr(c["dist"]), None, None, None, None, 0,
-              _ptr(c["mask"]), float(c["damping"]), _ptr(act), len(act), K, L, _ptr(res), 1) != 0:
+              _ptr(c["mask"]), float(c["damping"]), _ptr(act), len(act), K, L, _ptr(res), threads) != 0:
             raise MemoryError("the native sweep failed")
         out.append(res.copy())
-    return time.process_time() - t, (msg, bel, np.array(out))
+    return clock() - t, (msg, bel, np.array(out))
 
 
 def main(argv=None) -> int:
@@ -85,6 +86,7 @@ def main(argv=None) -> int:
     ap.add_argument("--other", default="", help="another build of _sweep_native to compare with (default: this "
                                                 "build's generic code against its AVX2 code)")
     ap.add_argument("--sweeps", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1, help="threads per sweep (above 1 the table gives wall time)")
     ap.add_argument("--cache-dir", default=str(Path(__file__).resolve().parents[1] / "results" / "cache"))
     ap.add_argument("--out", default="")
     args = ap.parse_args(argv)
@@ -115,7 +117,7 @@ def main(argv=None) -> int:
             for s, (_, fn, build) in enumerate(sides):
                 if build:
                     _sweep.build(build)
-                t, got[s] = replay(fn, c, args.sweeps)
+                t, got[s] = replay(fn, c, args.sweeps, args.threads)
                 times[s].append(t)
         _sweep.build(before)
         same = all(np.array_equal(x, y) for x, y in zip(*got))
@@ -125,10 +127,11 @@ def main(argv=None) -> int:
                      "ms_per_problem_sweep": per, "same_bits": same})
         print(f"K={key[0]:3d} {key[1]:>9s} sweep {key[2]}: {sides[0][0]} {per[0]:.1f} ms, {sides[1][0]} {per[1]:.1f} ms "
               f"per problem-sweep, {'same bits' if same else 'DIFFERENT BITS'}", flush=True)
-    print(f"total CPU: {sides[0][0]} {total[0]:.2f} s, {sides[1][0]} {total[1]:.2f} s, ratio {total[0] / total[1]:.2f}")
+    print(f"total {'CPU' if args.threads == 1 else 'wall'}: {sides[0][0]} {total[0]:.2f} s, {sides[1][0]} {total[1]:.2f} s, ratio {total[0] / total[1]:.2f}")
     if args.out:
         Path(args.out).write_text(json.dumps({"machine": machine(), "sides": [s[0] for s in sides], "rows": rows,
-                                              "total_cpu_s": total}, indent=1))
+                                              "threads": args.threads,
+                                              ("total_cpu_s" if args.threads == 1 else "total_wall_s"): total}, indent=1))
     return 0 if all(r["same_bits"] for r in rows) else 1
 
 

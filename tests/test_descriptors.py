@@ -128,6 +128,30 @@ def test_pick_oriented(hand_matcher):
     assert pick([100.0, 99.9], [0.2, 0.1]) == 0
 
 
+def test_pick_oriented_without_the_first_score(hand_matcher):
+    """With the first solution's score not computed (None), the pick is either the one every score
+    of the first would give, or -1 (the choice depends on it), never another."""
+    from pgse_torch.handedness import HandednessSettings
+    from pgse_torch.handedness.search import pick_oriented
+
+    s = HandednessSettings.from_matcher(hand_matcher.config)
+    rng = np.random.default_rng(0)
+    decided = 0
+    for _ in range(400):
+        n = int(rng.integers(2, 6))
+        crf = list(100.0 + rng.choice([-3.0, -0.5, 0.0, 0.5, 2.0], n))
+        ori = [None] + list(rng.choice([0.1, 0.45, 0.5, 0.6, 0.7, 0.9], n - 1))
+        lazy = pick_oriented(crf, ori, s)
+        picks = {pick_oriented(crf, [o] + ori[1:], s) for o in np.linspace(0.0, 1.0, 41)}
+        if lazy >= 0:
+            decided += 1
+            assert picks == {lazy}, (crf, ori, lazy, picks)
+        else:
+            assert len(picks) >= 1
+    assert 50 < decided < 400  # both cases occur
+    assert pick_oriented([100.0, 100.0], [None, 0.9], s) == -1  # a tie in probability: the first could win
+
+
 def test_spectrum_does_not_depend_on_what_the_process_computed_before():
     """ARPACK's own start vector comes from a generator whose state lives in the process: the same
     mesh's eigenvectors then differ in their last bits and signs from one call to the next, and so

@@ -140,14 +140,18 @@ def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list
     the chosen candidate's refined map (stage 5 takes it instead of refining the answer again).
     The candidates are refined with ``ctx.refinement``, the matcher's ZoomOut schedule."""
     schedule = ctx.refinement
-    infos, chosen = _decide(ctx, sol, batch, preps, scores, range(len(preps)), schedule)
+    infos, chosen = _decide(ctx, sol, batch, preps, scores, range(len(preps)), schedule, finish=False)
     lost = [i for i, info in enumerate(infos) if info["handedness_choice"] < 0]
     searched = np.zeros(len(preps), bool)
     if lost:  # no candidate keeps the orientation: the orientation search's alternatives, then again
-        searched, _, _ = orientation_search(ctx, sol, batch, preps, scores, rows=lost)
+        # the first answer's refined score, where the search's choice needs it (its refinement
+        # may have stopped early: finishing it costs a ZoomOut, usually not needed)
+        first = {i: (lambda i=i: finish_candidate(ctx, preps[i], chosen[i], schedule).orientation) for i in lost}
+        searched, _, _ = orientation_search(ctx, sol, batch, preps, scores, rows=lost, first=first)
         again, chosen_again = _decide(ctx, sol, batch, preps, scores, lost, schedule)
         for i, info, c in zip(lost, again, chosen_again):
-            infos[i] = {**info, "handedness_first_orientations": infos[i]["handedness_orientations"]}
+            infos[i] = {**info, "handedness_first_orientations": infos[i]["handedness_orientations"],
+                        "handedness_first_refined_to": infos[i].get("handedness_refined_to")}
             chosen[i] = c
     for i, info in enumerate(infos):
         info["orientation_searched"] = bool(searched[i])
@@ -155,7 +159,10 @@ def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list
 
 
 def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray, rows,
-            schedule: tuple) -> tuple[list[dict], list[RefinedCandidate]]:
+            schedule: tuple, finish: bool = True) -> tuple[list[dict], list[RefinedCandidate]]:
+    """Each mesh of ``rows``: its candidates refined and the pick (in place in ``sol`` and
+    ``scores``). ``finish=False``: where no candidate keeps the orientation, the first answer's map
+    is left as its refinement stopped (the caller searches again and finishes it if needed)."""
     s, modes = ctx.settings, ctx.modes
     rows = list(rows)
     n = len(modes)
@@ -188,7 +195,7 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
             ori = [c.orientation for c in refined]
             residual = [c.residual for c in refined]
             j = pick_isometric(ori, residual, s.mirrored)
-            if j < 0:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
+            if j < 0 and finish:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
                 refined[0] = finish_candidate(ctx, prep, refined[0], schedule)
                 ori[0], residual[0] = refined[0].orientation, refined[0].residual
             answer = refined[max(j, 0)]

@@ -10,6 +10,8 @@ symmetry. :func:`pick_oriented` chooses among them.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import torch
 
@@ -24,9 +26,11 @@ __all__ = ["orientation_search", "pick_oriented", "anchor_picks", "anchored_star
 
 
 def orientation_search(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: np.ndarray,
-                       rows: list[int] | None = None):
+                       rows: list[int] | None = None, first: dict[int, Callable[[], float]] | None = None):
     """Search alternatives for every mesh scoring under ``orientation_min`` (or for the meshes
     ``rows``, whatever their scores) and keep the chosen one (in place in ``sol`` and ``scores``).
+    ``first``: for some meshes, their solution's score computed on demand instead of read from
+    ``scores`` (it is asked only where the choice depends on it; see :func:`pick_oriented`).
     Returns ``(searched (B,) bool, flipped (B,) bool, anchored)``: ``anchored`` maps a searched mesh
     to its anchored starts ``(v1, v2, conf)``, each ``(1, starts, K)``, which the turn search
     reuses (the same problems)."""
@@ -52,7 +56,7 @@ def orientation_search(ctx: Context, sol: Solution, batch: CRFBatch, preps: list
         for j, i in enumerate(redo):
             anchored[i] = (x1[j:j + 1], x2[j:j + 1], xc[j:j + 1])
     for j, i in enumerate(redo):
-        flipped[i] = _choose(ctx, sol, i, j, preps[i], batch, scores, alternatives)
+        flipped[i] = _choose(ctx, sol, i, j, preps[i], batch, scores, alternatives, (first or {}).get(i))
     return searched, flipped, anchored
 
 
@@ -67,15 +71,20 @@ def _exclusion_search(ctx: Context, sol: Solution, sub: CRFBatch, ri: torch.Tens
     return w.v1[:, None], w.v2[:, None], w.conf[:, None], False
 
 
-def _choose(ctx: Context, sol: Solution, i: int, j: int, prep, batch: CRFBatch, scores, alternatives) -> bool:
+def _choose(ctx: Context, sol: Solution, i: int, j: int, prep, batch: CRFBatch, scores, alternatives,
+            first: Callable[[], float] | None = None) -> bool:
     """Keep mesh ``i``'s chosen candidate (its row ``j`` in ``alternatives``); polish it if it is
-    new. Returns whether it is a symmetric image."""
+    new. Returns whether it is a symmetric image. ``first``: the solution's own score on demand
+    (else ``scores[i]``)."""
     v1, v2, conf = sol.v1, sol.v2, sol.conf
     cands = [(v1[i], v2[i], conf[i], False)]
     cands += [(x1[j, t], x2[j, t], xc[j, t], f) for x1, x2, xc, f in alternatives for t in range(x1.shape[1])]
     crf = [batch.score(c[1], i) for c in cands]
-    ori = [scores[i]] + [solution_orientation(prep, ctx.template, c[1]) for c in cands[1:]]
+    ori = [None if first is not None else scores[i]] + [solution_orientation(prep, ctx.template, c[1]) for c in cands[1:]]
     pick = pick_oriented(crf, ori, ctx.settings)
+    if pick < 0:  # the choice depends on the solution's own score: now it is computed
+        ori[0] = first()
+        pick = pick_oriented(crf, ori, ctx.settings)
     v1[i], v2[i], conf[i], flip = cands[pick]
     scores[i] = ori[pick]
     if pick > 0 and polish_mesh(ctx, sol, i, prep, batch):
@@ -91,8 +100,16 @@ def pick_oriented(crf: list, ori: list, s: HandednessSettings) -> int:
     most probable one scoring at least ``orientation_min`` wins; if there is none, the most
     probable one at least as probable as the first and better oriented (not mirrored); else the
     first stays.
+
+    ``ori[0]`` may be None (not computed yet): then the pick is returned where it does not depend
+    on it (a candidate scoring at least ``orientation_min`` and strictly more probable than the
+    first wins whatever the first's score), else -1 (compute ``ori[0]`` and ask again).
     """
     floor = crf[0] - s.orientation_margin * abs(crf[0])
+    if ori[0] is None:
+        good = [j for j in range(1, len(crf)) if crf[j] >= floor and ori[j] >= s.orientation_min]
+        best = max(good, key=lambda j: crf[j]) if good else None
+        return best if best is not None and crf[best] > crf[0] else -1
     good = [j for j in range(len(crf)) if crf[j] >= floor and ori[j] >= s.orientation_min]
     if not good:  # nothing clearly oriented: no probability is traded for a little orientation
         good = [j for j in range(1, len(crf)) if crf[j] >= crf[0] and ori[j] >= s.mirrored and ori[j] > ori[0]]
