@@ -6,11 +6,12 @@ from .markers import DataPrep
 from .matcher import PGSEMatcher, match
 from .mesh import Mesh, PreparedMesh, load_mesh, prepare_mesh, simplify_mesh
 from .result import MatchResult
-from .settings import MatcherSettings
+from .settings import FAST, MatcherSettings
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "FAST",
     "DataPrep",
     "MatchResult",
     "MatcherSettings",

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser"]
 
 
 def _peak_rss_mb() -> float:
@@ -45,6 +45,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--judge-vertices", type=int, default=0,
                    help="faster, an option: the isometry decision judges its candidates on this many vertices of each "
                         "mesh and refines only the one it takes (0: every candidate on the whole meshes, the default)")
+    p.add_argument("--fast", action="store_true",
+                   help="the fast mode: --geodesics dijkstra for the data (the template stays exact) and "
+                        "--judge-vertices 1000; about half the time per pair, more mirrored answers (README, Cost)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
@@ -57,14 +60,19 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
 
 
 def _matcher_kwargs(args) -> dict:
+    from .settings import FAST
+
     target = args.target_vertices or None
-    return dict(
+    kw = dict(
         num_model_samples=args.samples, model_target_vertices=target, template_backend=args.geodesics,
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
         judge_vertices=args.judge_vertices, **({} if args.refine else {"zoomout": ()}),
     )
+    if args.fast:  # the data side only: the template keeps --geodesics (exact by default)
+        kw.update(FAST)
+    return kw
 
 
 def _cache_dir(args):
@@ -207,8 +215,8 @@ def _cmd_render(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    """Entry point of ``pgse``; returns the exit code."""
+def build_parser() -> argparse.ArgumentParser:
+    """The ``pgse`` argument parser (its sub-commands and their options)."""
     parser = argparse.ArgumentParser(prog="pgse", description="PGSE correspondences between non-rigid meshes")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("match", help="match DATA (Z) to MODEL (X) and write an npz")
@@ -243,7 +251,12 @@ def main(argv=None) -> int:
     rp.add_argument("--ply", default=None, help="also write the coloured meshes as PLY into this folder")
     rp.add_argument("--size", type=int, default=320, help="pixels per view (default %(default)s)")
     rp.add_argument("-v", "--verbose", action="store_true")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of ``pgse``; returns the exit code."""
+    args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
     from .errors import MeshError, PGSEError, ResourceError

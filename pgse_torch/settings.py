@@ -15,7 +15,7 @@ from .descriptors import SPECTRUM_SIZE
 from .geodesics import BACKENDS
 from .lbp import KERNELS, parse_memory
 
-__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES"]
+__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES", "FAST"]
 
 DESCRIPTORS = ("wks", "none")
 ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "report")
@@ -181,3 +181,10 @@ class MatcherSettings:
 
 
 SETTING_NAMES = tuple(f.name for f in dataclasses.fields(MatcherSettings))
+
+#: The fast mode (``pgse match --fast``; ``PGSEMatcher.from_mesh(mesh, **FAST)``): the data's
+#: geodesics along the mesh's edges (Dijkstra) instead of exact, and the isometry decision's
+#: candidates judged on 1,000 vertices of each mesh with only the one taken refined on the whole
+#: meshes. The template keeps its exact geodesics. Roughly half the default's time per pair, at the
+#: accuracy cost measured on the protocol (README, Cost: more mirrored answers).
+FAST = {"geodesic_backend": "dijkstra", "judge_vertices": 1000}

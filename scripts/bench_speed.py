@@ -21,7 +21,8 @@ the cost and drifts less than the wall time on a shared machine.
   orientation and turn searches with the fallback), ``"modes"`` (the template's modes judged by
   curvature), ``"isometry"`` (the modes' images judged on refined maps, no search),
   ``judge_vertices=1000`` (the default's twins judged on ZoomOuts of vertex subsets).
-* The fast mode: the same pairs with ``geodesic_backend="dijkstra"`` (data geodesics along edges).
+* The fast mode: the same pairs with ``pgse_torch.FAST`` (data geodesics along edges, the twins
+  judged on 1,000-vertex subsets).
 * One round-1 sweep (K = 100, L = 150) of the native sequential sweep and of the eager kernel,
   against the ceiling: every message of a sweep as one fused max-plus expression under
   ``torch.compile`` (the arithmetic alone, no schedule), measured here after its compilation.
@@ -50,7 +51,7 @@ OPTIONS = [("search", {"orientation": "search"}, "orientation=search (the orient
            ("modes", {"orientation": "modes"}, "orientation=modes"),
            ("isometry", {"orientation": "isometry"}, "orientation=isometry"),
            ("subsets", {"judge_vertices": 1000}, "judge_vertices=1000 (the twins judged on subsets)"),
-           ("fast", {"geodesic_backend": "dijkstra"}, "fast mode")]
+           ("fast", {"geodesic_backend": "dijkstra", "judge_vertices": 1000}, "fast mode (pgse_torch.FAST)")]
 PAIRS = [("tosca", "cat1", "cat0"), ("tosca", "michael2", "michael0"), ("scape", "mesh010", "mesh000")]
 
 # run in a fresh process with the code under test first on sys.path
@@ -212,6 +213,7 @@ def main(argv=None) -> int:
                     rec[label] = entry
                     continue
                 if label == "current":
+                    entry["option_settings"] = {key: settings for key, settings, _ in OPTIONS}
                     for key, settings, what in OPTIONS:
                         entry[key] = run_worker(root, pairs, args.cache_dir, settings, env, args.threads)
                         for r in entry[key]:

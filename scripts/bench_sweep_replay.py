@@ -5,12 +5,13 @@
 
 A match of TOSCA cat1 -> cat0 (template cached, 3,000 vertices, one thread) runs once with
 ``_sweep.sequential_sweep`` wrapped: the inputs of the first and the fourth sweep of the first
-round-1 problem of each kind (its marker count, and masked or not, with the mean valid states)
-are kept in memory (derived from ../shared data: never written to disk). Each is then replayed
-for ``--sweeps`` sweeps on both sides, 3 times interleaved; the table gives the CPU time per
-problem-sweep (``time.process_time``: unlike wall time it holds while other work shares the
-machine; with ``--threads N`` above 1, the sweeps run on N threads and the table gives wall time) and whether the messages, beliefs and residuals are the same bits. Run by hand; it
-records nothing unless ``--out`` is given.
+round-1 problem of each kind (its marker count, masked or not, with the mean valid states, and
+how many problems the call solves together) are kept in memory (derived from ../shared data:
+never written to disk). Each is then replayed for ``--sweeps`` sweeps on both sides, 3 times
+interleaved; the table gives the CPU time per problem-sweep (``time.process_time``: unlike wall
+time it holds while other work shares the machine; with ``--threads N`` above 1 the sweeps run on
+N threads and the table gives wall time) and whether the messages, beliefs and residuals are the
+same bits. Run by hand; it records nothing unless ``--out`` is given.
 """
 
 from __future__ import annotations

@@ -78,7 +78,7 @@ def main(argv=None):
     ap.add_argument("--isometry-fallback", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's isometry_fallback (decide again where the refined map scores mirrored; default on, as in the matcher)")
     ap.add_argument("--geodesics", choices=["exact", "dijkstra"], default="exact",
-                    help="the data meshes' geodesic backend (the matcher's geodesic_backend; dijkstra: the fast mode; templates stay exact)")
+                    help="the data meshes' geodesic backend (the matcher's geodesic_backend; templates stay exact)")
     ap.add_argument("--judge-vertices", type=int, default=0,
                     help="the matcher's judge_vertices (the isometry decision's candidates judged on this many vertices; 0: whole meshes)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
@@ -91,7 +91,13 @@ def main(argv=None):
     ap.add_argument("--voronoi", action="store_true", help="also compute T_e (default for e1)")
     ap.add_argument("--no-features", action="store_true",
                     help="skip the feature-point errors (exact geodesics on the full-resolution target; E1 needs only T_e)")
+    ap.add_argument("--fast", action="store_true",
+                    help="the fast mode (pgse_torch.FAST: --geodesics dijkstra --judge-vertices 1000)")
     args = ap.parse_args(argv)
+    if args.fast:
+        from pgse_torch import FAST
+
+        args.geodesics, args.judge_vertices = FAST["geodesic_backend"], FAST["judge_vertices"]
     if not (SHARED / "data").is_dir():
         sys.exit(f"../shared/data not found at {SHARED / 'data'}: nothing to benchmark")
     if args.dataset == "e1":

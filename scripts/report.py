@@ -504,7 +504,10 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
                     + ", ".join(f"{r['match_s']:.1f} s (handedness {r['timings']['orientation']:.2f} s)" for r in rows) + "."]
     fast = d["current"].get("fast", [])
     if fast:
-        out += ["", "Fast mode (`geodesic_backend=\"dijkstra\"`), the same pairs: "
+        fs = d["current"].get("option_settings", {}).get("fast", {"geodesic_backend": "dijkstra"})
+        what = ("Fast mode (`pgse_torch.FAST`, `--fast`: Dijkstra data geodesics, the twins judged on 1,000-vertex subsets)"
+                if fs.get("judge_vertices") else "Fast mode (`geodesic_backend=\"dijkstra\"`)")
+        out += ["", f"{what}, the same pairs: "
                 + ", ".join(f"{r['match_s']:.1f} s" for r in fast) + "."]
     out += ["", f"`pgse demo` in a fresh process, template built: {d['current']['demo_wall_s']:.1f} s"
             + (f" ({base}: {d[base]['demo_wall_s']:.1f} s)." if base else ".")]

@@ -66,6 +66,20 @@ def test_match_caches_the_template_by_default(tmp_path, monkeypatch, caplog):
     assert not other.exists() and len(list(cache.glob("template-*.pt"))) == 1
     assert main(args + ["-o", str(tmp_path / "d.npz"), "--cache-dir", str(other)]) == 0
     assert len(list(other.glob("template-*.pt"))) == 1
+    # the fast mode changes the data side only: the same cached template serves it
+    assert main(args + ["-o", str(tmp_path / "e.npz"), "--fast"]) == 0
+    assert len(list(cache.glob("template-*.pt"))) == 1 and (tmp_path / "e.npz").exists()
+
+
+def test_fast_mode_options():
+    from pgse_torch import FAST
+    from pgse_torch.cli import _matcher_kwargs, build_parser
+
+    kw = _matcher_kwargs(build_parser().parse_args(["match", "m.ply", "d.ply", "-o", "r.npz", "--fast"]))
+    assert {k: kw[k] for k in FAST} == FAST == {"geodesic_backend": "dijkstra", "judge_vertices": 1000}
+    assert kw["template_backend"] == "exact"
+    plain = _matcher_kwargs(build_parser().parse_args(["match", "m.ply", "d.ply", "-o", "r.npz"]))
+    assert plain["geodesic_backend"] == "exact" and plain["judge_vertices"] == 0
 
 
 def test_bad_input_exit_2(tmp_path, capsys):
