@@ -65,11 +65,16 @@ if args["threads"]:
 from pgse_torch import PGSEMatcher, load_mesh
 out = []
 for model_path, data_path in args["pairs"]:
+    data = load_mesh(data_path)
+    if args.get("input_vertices"):  # a 3,000-vertex input: simplified beforehand, outside the timing
+        from pgse_torch import Mesh, prepare_mesh
+        p = prepare_mesh(data, args["input_vertices"])
+        data = Mesh(p.vertices, p.faces, name=data_path)
     t0 = time.perf_counter()
     matcher = PGSEMatcher.from_mesh(load_mesh(model_path), cache_dir=args["cache_dir"], **args["settings"])
     t1 = time.perf_counter()
     c1 = time.process_time()
-    r = matcher(load_mesh(data_path))
+    r = matcher(data)
     t2 = time.perf_counter()
     out.append({"model": model_path, "data": data_path, "template_load_s": t1 - t0, "match_s": t2 - t1,
                 "cpu_s": time.process_time() - c1,
@@ -85,9 +90,9 @@ def pair_files():
     return []
 
 
-def run_worker(root: Path, pairs, cache_dir: str, settings: dict, env=None, threads: int = 0) -> list:
+def run_worker(root: Path, pairs, cache_dir: str, settings: dict, env=None, threads: int = 0, input_vertices: int = 0) -> list:
     arg = json.dumps({"root": str(root), "pairs": [(m, d) for m, d, _ in pairs], "cache_dir": cache_dir, "settings": settings,
-                      "threads": threads})
+                      "threads": threads, "input_vertices": input_vertices})
     p = subprocess.run([sys.executable, "-c", WORKER, arg], capture_output=True, text=True, cwd=str(root), env=env)
     if p.returncode != 0:
         raise RuntimeError(f"worker in {root} failed:\n{p.stderr[-3000:]}")
@@ -173,13 +178,17 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=2, help="interleaved runs of each version's default (median)")
     ap.add_argument("--threads", type=int, default=0,
                     help="torch threads in the timed processes (default: torch's, the cores); 1: as a labelling worker")
+    ap.add_argument("--input-vertices", type=int, default=0,
+                    help="match data meshes simplified to this many vertices beforehand, outside the timing (as "
+                         "bench_labelling's inputs are; default 0: the files as they are, simplified in the match)")
     ap.add_argument("--default-only", action="store_true",
                     help="only the versions' defaults (no options, demo, sweep or pyFM): a CPU-time comparison")
     args = ap.parse_args(argv)
     pairs = pair_files()
     if not pairs:
         print("../shared/data absent: only the sweep and the demo are timed")
-    rec = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S"), "pairs": [p[2] for p in pairs]}
+    rec = {"machine": machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S"), "pairs": [p[2] for p in pairs],
+           "input_vertices": args.input_vertices or None}
     versions = [("current", ROOT)]
     with contextlib.ExitStack() as stack:
         if args.baseline:
@@ -195,7 +204,8 @@ def main(argv=None) -> int:
         runs: dict = {label: [] for label, _ in versions}
         for rep in range(args.repeats if pairs else 0):
             for label, root in versions:
-                got = run_worker(root, pairs, args.cache_dir, {}, dict(os.environ, PYTHONPATH=str(root)), args.threads)
+                got = run_worker(root, pairs, args.cache_dir, {}, dict(os.environ, PYTHONPATH=str(root)), args.threads,
+                                 args.input_vertices)
                 runs[label].append(got)
                 for r in got:
                     print(f"{label} (run {rep + 1}): {Path(r['data']).stem} -> {Path(r['model']).stem}: match "
@@ -215,7 +225,7 @@ def main(argv=None) -> int:
                 if label == "current":
                     entry["option_settings"] = {key: settings for key, settings, _ in OPTIONS}
                     for key, settings, what in OPTIONS:
-                        entry[key] = run_worker(root, pairs, args.cache_dir, settings, env, args.threads)
+                        entry[key] = run_worker(root, pairs, args.cache_dir, settings, env, args.threads, args.input_vertices)
                         for r in entry[key]:
                             print(f"{label} {what}: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
             entry["demo_wall_s"] = demo_wall(root, env)

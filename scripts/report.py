@@ -474,7 +474,9 @@ def speed_section(bench: Path, labelling: Path | None) -> list[str]:
     base = next((k for k in d if k.startswith("baseline ")), None)
     out = ["## Cost", "", f"From `{_rel(bench)}` (`python scripts/bench_speed.py{' --baseline ' + base.split()[1] if base else ''}`, "
            f"commit {m['commit']}, {m['cores']} cores, torch {m['torch']}, {d['when']}): each code version in a fresh process, "
-           "template cached, data simplified to 3,000 vertices, default settings, "
+           + ("template cached, data simplified to 3,000 vertices in the match, default settings, " if not d.get("input_vertices")
+              else f"template cached, data simplified to {d['input_vertices']:,} vertices beforehand (outside the timing: "
+                   "3,000-vertex inputs, as in labelling), default settings, ")
            + (f"each version's default run {len(d['current']['default_runs'])} times, interleaved with the other's "
               "(the match column: the median per pair; the stage columns: the first run)."
               if "default_runs" in d["current"] else "each pair matched once.")
