@@ -48,6 +48,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--fast", action="store_true",
                    help="the fast mode: --geodesics dijkstra for the data (the template stays exact) and "
                         "--judge-vertices 1000; about half the time per pair, more mirrored answers (README, Cost)")
+    p.add_argument("--fill-holes", action="store_true",
+                   help="compute the data's geodesics and spectrum with its holes closed (scans with holes against a "
+                        "closed template; an option, README)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
@@ -68,7 +71,7 @@ def _matcher_kwargs(args) -> dict:
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
-        judge_vertices=args.judge_vertices, **({} if args.refine else {"zoomout": ()}),
+        judge_vertices=args.judge_vertices, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)
         kw.update(FAST)

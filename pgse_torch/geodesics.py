@@ -253,10 +253,14 @@ class GeodesicSolver:
             del out
             shared.close()
 
-    def farthest_point_fields(self, k: int, seed: int | None = 0, workers: int = 2, tie: float = 0.0):
+    def farthest_point_fields(self, k: int, seed: int | None = 0, workers: int = 2, tie: float = 0.0,
+                              samples_below: int | None = None):
         """``k`` farthest point samples and their full fields: ``samples, fields, start_field`` as
         :func:`~pgse_torch.sampling.farthest_point_sampling` returns them (``tie``: see
         :func:`~pgse_torch.sampling.farthest`; the data's markers use ``DATA_TIE``).
+        ``samples_below``: only vertices below this index can be samples (the fill vertices of
+        :func:`~pgse_torch.mesh.fill_holes`): the others read as 0 to the sampling, and their
+        entries of the returned fields are 0.
 
         * The native solver: the sampling reads the samples' full fields, which are needed anyway
           (about 10 ms each at 3,000 vertices); ``workers`` > 1: on two threads, each field started
@@ -270,16 +274,22 @@ class GeodesicSolver:
         The same samples and fields, bit for bit, whatever ``workers``."""
         from .sampling import farthest_point_samples, farthest_point_sampling, farthest_point_sampling_threads
 
+        distances = self.distances
+        if samples_below is not None and samples_below < self.n:
+            def distances(v: int, n: int = samples_below) -> np.ndarray:
+                d = np.array(self.distances(v), dtype=np.float64, copy=True)
+                d[n:] = 0.0
+                return d
         if self._native is not None and workers > 1:  # the native solver releases the GIL: threads
-            return farthest_point_sampling_threads(self.distances, self.vertices, k, seed=seed, tie=tie, threads=2)
+            return farthest_point_sampling_threads(distances, self.vertices, k, seed=seed, tie=tie, threads=2)
         work = None
-        if self._native is None and self.parallel(workers):
+        if self._native is None and self.parallel(workers) and distances is self.distances:
             try:
                 work = _ForkedFields(self, k)
             except OSError:  # no process (or pipe, or mapping) to be had: in this process
                 work = None
-        if work is None:
-            return farthest_point_sampling(self.distances, self.n, k, seed=seed, tie=tie)
+        if work is None:  # (with samples_below and no native solver: here, the partial fields unmasked)
+            return farthest_point_sampling(distances, self.n, k, seed=seed, tie=tie)
 
         def chosen(i: int, vertex: int) -> None:
             if i > 0:  # the sampling computes the first field itself

@@ -17,6 +17,7 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
 from .mesh import Mesh, PreparedMesh, prepare_mesh
+from .mesh.holes import fill_holes as close_holes
 from .sampling import DATA_TIE
 
 __all__ = ["DataPrep", "prepare_data", "MAX_EXACT_DATA_VERTICES"]
@@ -63,9 +64,15 @@ class DataPrep:
 
 
 def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 3000, backend: str = "exact",
-                 seed: int = 0, descriptor: str = "wks", spectrum: bool = False, workers: int = 1) -> DataPrep:
+                 seed: int = 0, descriptor: str = "wks", spectrum: bool = False, workers: int = 1,
+                 fill_holes: bool = False) -> DataPrep:
     """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics (and
     the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it).
+
+    ``fill_holes``: the geodesics and the spectrum are computed on the working mesh with its holes
+    closed (:func:`~pgse_torch.mesh.fill_holes`) and read at its own vertices only: no marker on a
+    fill vertex, the fields and the refinement's basis over the working vertices (the WKS from the
+    filled mesh's spectrum). A mesh without holes gets exactly what it gets without the option.
 
     The markers are farthest point samples on the data's geodesic fields (ties within
     :data:`~pgse_torch.sampling.DATA_TIE` go to the lowest index, so the exact solver's rounding
@@ -83,10 +90,16 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
         )
     if n < num_markers:
         raise MeshError(mesh.name, f"mesh has {n} usable vertices, fewer than the {num_markers} markers requested")
+    vertices, faces, filled = prepared.vertices, prepared.faces, 0
+    if fill_holes:
+        vertices, faces, filled = close_holes(prepared.vertices, prepared.faces)
+        if filled:
+            prepared.repairs.append(f"geodesics and spectrum on the mesh with {filled} hole(s) filled")
     t1 = time.perf_counter()
-    solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name)
+    solver = GeodesicSolver(vertices, faces, backend, mesh.name)
     markers, fields, start = solver.farthest_point_fields(num_markers, seed=seed, workers=workers if num_markers > 2 else 1,
-                                                          tie=DATA_TIE)
+                                                          tie=DATA_TIE, samples_below=n if filled else None)
+    fields, start = fields[:, :n], start[:n]
     norm = max(float(fields.max()), float(start.max()))
     if not norm > 0:
         raise MeshError(mesh.name, "all geodesic distances are zero")
@@ -98,9 +111,11 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
     t2 = time.perf_counter()
     wz = spec = None
     if descriptor == "wks" or spectrum:
-        spec = unit_area_spectrum(prepared.vertices, prepared.faces, name=mesh.name)
+        spec = unit_area_spectrum(vertices, faces, name=mesh.name)
     if descriptor == "wks":
-        wz = wave_kernel_signature(prepared.vertices, prepared.faces, name=mesh.name, spectrum=spec)[markers]
+        wz = wave_kernel_signature(vertices, faces, name=mesh.name, spectrum=spec)[markers]
+    if filled and spec is not None:  # the refinement's basis at the working vertices
+        spec = Spectrum(spec.values, np.ascontiguousarray(spec.vectors[:n]), np.ascontiguousarray(spec.mass[:n]))
     t3 = time.perf_counter()
     return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz, wz=wz,
                     spectrum=spec,

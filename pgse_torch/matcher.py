@@ -361,7 +361,7 @@ class PGSEMatcher(nn.Module):
         c = self.config
         return prepare_data(as_mesh(data, name), c.num_markers, c.target_vertices, c.geodesic_backend, c.seed,
                             c.descriptor, spectrum=bool(c.dense and c.zoomout) or c.orientation in ("isometry", "hybrid"),
-                            workers=min(torch.get_num_threads(), os.cpu_count() or 1))
+                            workers=min(torch.get_num_threads(), os.cpu_count() or 1), fill_holes=c.fill_holes)
 
     # ------------------------------------------------------------------ inference
 

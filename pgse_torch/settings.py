@@ -88,6 +88,10 @@ class MatcherSettings:
         geodesic_backend: "exact" (the native solver of :mod:`pgse_torch.exact`, else pygeodesic)
             or "dijkstra", for data meshes.
         seed: farthest-point start on data meshes.
+        fill_holes: compute the data's geodesics and spectrum with its holes closed (boundary
+            loops shorter than sqrt(area), :mod:`pgse_torch.mesh.holes`), for scans with holes
+            against a closed template. An option (default off): measured on E5 and E7 (SCAPE
+            template, closed), not yet on templates that have holes themselves (BENCHMARKS.md).
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
         zoomout: spectral refinement of the dense labels (:mod:`pgse_torch.refine`):
@@ -127,13 +131,14 @@ class MatcherSettings:
     turn_margin: float = 0.05
     isometry_fallback: bool = True
     judge_vertices: int = 0
+    fill_holes: bool = False
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
                 "tol": float, "max_iter": int, "patience": int, "refine": bool, "max_domain": int,
                 "radius_factor": float, "dense": bool, "dense_tau": float, "orientation_margin": float,
                 "orientation_min": float, "orientation_starts": int, "sigma_d": float, "turn_search": bool,
-                "turn_margin": float, "isometry_fallback": bool, "judge_vertices": int}
+                "turn_margin": float, "isometry_fallback": bool, "judge_vertices": int, "fill_holes": bool}
         for name, kind in conv.items():
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))

@@ -1,0 +1,85 @@
+"""Holes closed for the data's geodesics and spectrum (``fill_holes``), never for its labels."""
+
+import numpy as np
+import trimesh
+
+from pgse_torch import Mesh, PGSEMatcher
+from pgse_torch.markers import prepare_data
+from pgse_torch.mesh import boundary_loops, fill_holes, prepare_mesh
+from pgse_torch.template_cache import label_key
+
+
+def sphere_with_holes(centres=(0, 100), sub=3):
+    """An icosphere with the faces around each vertex of ``centres`` removed (its centre vertex
+    left unused): one hole of 5 or 6 boundary vertices per centre."""
+    s = trimesh.creation.icosphere(sub)
+    f = np.asarray(s.faces)
+    keep = ~np.isin(f, centres).any(axis=1)
+    return Mesh(np.asarray(s.vertices), f[keep], "holed sphere")
+
+
+def directed_edges(faces):
+    return np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+
+
+def test_boundary_loops_and_fill():
+    closed = trimesh.creation.icosphere(2)
+    assert boundary_loops(np.asarray(closed.faces)) == []
+    m = sphere_with_holes()
+    loops = boundary_loops(m.faces)
+    assert len(loops) == 2 and all(len(x) in (5, 6) for x in loops)
+    v, f, filled = fill_holes(m.vertices, m.faces)
+    assert filled == 2 and len(v) == len(m.vertices) + 2
+    assert np.array_equal(v[:len(m.vertices)], m.vertices) and np.array_equal(f[:len(m.faces)], m.faces)
+    assert boundary_loops(f) == []
+    # closed and consistently oriented: every directed edge once, with its reverse
+    e = directed_edges(f)
+    assert len(np.unique(e, axis=0)) == len(e)
+    assert {tuple(x) for x in e} == {tuple(x) for x in e[:, ::-1]}
+    # each fill vertex is its loop's centroid
+    for loop, c in zip(loops, v[len(m.vertices):]):
+        assert np.allclose(c, m.vertices[loop].mean(axis=0))
+
+
+def test_a_long_border_stays_open(hand_pair):
+    """The flat hand's outline is a border, not a hole: longer than sqrt(area)."""
+    model = hand_pair[0]
+    assert len(boundary_loops(model.faces)) == 1
+    v, f, filled = fill_holes(model.vertices, model.faces)
+    assert filled == 0 and len(v) == model.num_vertices and np.array_equal(f, model.faces)
+    v, f, filled = fill_holes(model.vertices, model.faces, max_perimeter=1e9)  # unless told otherwise
+    assert filled == 1 and boundary_loops(f) == []
+
+
+def test_prepare_data_with_filled_holes():
+    m = sphere_with_holes()
+    n = prepare_mesh(m).num_vertices
+    plain = prepare_data(m, 30, None, spectrum=True)
+    filled = prepare_data(m, 30, None, spectrum=True, fill_holes=True)
+    assert filled.fields.shape == plain.fields.shape == (30, n)
+    assert filled.markers.max() < n and filled.spectrum.vectors.shape == plain.spectrum.vectors.shape
+    assert filled.spectrum.mass.shape == (n,)
+    assert any("2 hole(s) filled" in r for r in filled.prepared.repairs)
+    assert not np.array_equal(filled.fields, plain.fields)  # geodesics now cross the holes
+    # a closed mesh: exactly what it gets without the option
+    s = trimesh.creation.icosphere(3)
+    closed = Mesh(np.asarray(s.vertices), np.asarray(s.faces), "sphere")
+    a = prepare_data(closed, 30, None, spectrum=True)
+    b = prepare_data(closed, 30, None, spectrum=True, fill_holes=True)
+    assert np.array_equal(a.markers, b.markers) and np.array_equal(a.fields, b.fields)
+    assert np.array_equal(a.wz, b.wz) and np.array_equal(a.spectrum.vectors, b.spectrum.vectors)
+
+
+def test_match_with_filled_holes(hand_pair, hand_matcher):
+    """A data hand with a hole in its palm: matched with the option, labels on its own vertices,
+    and the label cache tells the two settings apart (the default keeps its old key)."""
+    _, data, _ = hand_pair
+    centre = int(np.argmin(np.linalg.norm(data.vertices - data.vertices.mean(axis=0), axis=1)))
+    f = data.faces[~np.isin(data.faces, [centre]).any(axis=1)]
+    holed = Mesh(data.vertices, f, "holed hand")
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), fill_holes=True)
+    assert m.settings()["fill_holes"] is True and hand_matcher.settings()["fill_holes"] is False
+    r = m(holed)
+    assert r.dense.shape == (data.num_vertices,) and r.markers.max() < data.num_vertices
+    assert any("hole(s) filled" in x for x in r.info["repairs"])
+    assert label_key(m) != label_key(hand_matcher)
