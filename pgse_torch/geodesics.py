@@ -275,7 +275,8 @@ class GeodesicSolver:
         from .sampling import farthest_point_samples, farthest_point_sampling, farthest_point_sampling_threads
 
         distances = self.distances
-        if samples_below is not None and samples_below < self.n:
+        masked = samples_below is not None and samples_below < self.n
+        if masked:
             def distances(v: int, n: int = samples_below) -> np.ndarray:
                 d = np.array(self.distances(v), dtype=np.float64, copy=True)
                 d[n:] = 0.0
@@ -283,12 +284,12 @@ class GeodesicSolver:
         if self._native is not None and workers > 1:  # the native solver releases the GIL: threads
             return farthest_point_sampling_threads(distances, self.vertices, k, seed=seed, tie=tie, threads=2)
         work = None
-        if self._native is None and self.parallel(workers) and distances is self.distances:
+        if self._native is None and self.parallel(workers) and not masked:  # its partial fields are unmasked
             try:
                 work = _ForkedFields(self, k)
             except OSError:  # no process (or pipe, or mapping) to be had: in this process
                 work = None
-        if work is None:  # (with samples_below and no native solver: here, the partial fields unmasked)
+        if work is None:
             return farthest_point_sampling(distances, self.n, k, seed=seed, tie=tie)
 
         def chosen(i: int, vertex: int) -> None:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .topology import face_areas
+
 __all__ = ["HOLE_PERIMETER", "boundary_loops", "fill_holes"]
 
 #: a boundary loop up to this times sqrt(surface area) long is a hole; longer ones are a border
@@ -53,9 +55,7 @@ def fill_holes(vertices: np.ndarray, faces: np.ndarray,
     and faces come first, unchanged; ``filled`` new vertices (one per hole) and their faces follow."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
-    tri = vertices[faces]
-    area = 0.5 * float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
-    limit = max_perimeter * np.sqrt(area)
+    limit = max_perimeter * np.sqrt(float(face_areas(vertices, faces).sum()))
     new_v, new_f = [vertices], [faces]
     n = len(vertices)
     for loop in boundary_loops(faces):
