@@ -69,14 +69,17 @@ class PGSEMatcher(nn.Module):
         model_vertices: ``(N_X, 3)`` working model vertex positions.
         model_faces: ``(F_X, 3) int64``.
         model_num_original: ``() int64`` vertex count of the template as given.
+        model_holes_filled: ``() int64`` the number of the working template's holes closed for its
+            geodesics and spectrum (:meth:`from_mesh` with ``fill_holes``; 0: none closed).
         modes: ``(n, N_X) int64`` the template's near-isometric self-maps (its mirror, its turn;
             n = 0 if it has none). Found by :meth:`ensure_modes` when a setting needs them
             (``orientation="modes"`` or ``"symmetry"``, or :attr:`symmetry` is read), once.
         modes_version: ``() int64`` the version of the modes' search
             (:data:`~pgse_torch.handedness.modes.MODES_VERSION`), -1 while they are not searched;
             other versions' modes are searched again when needed.
-        spectrum_values, spectrum_vectors, spectrum_mass: ``(k,)``, ``(N_X, k)``, ``(N_X,)`` float64,
-            the working template's Laplace-Beltrami eigenpairs
+        spectrum_values, spectrum_vectors, spectrum_mass: ``(k,)``, ``(N_X + h, k)``, ``(N_X + h,)``
+            float64 (h: one fill vertex per closed hole, last), the working template's
+            Laplace-Beltrami eigenpairs
             (:func:`~pgse_torch.descriptors.unit_area_spectrum`: the WKS's and the refinement's
             basis); empty until first computed (:meth:`ensure_spectrum`), then kept with the
             template, so a process that loads it does not solve the eigenproblem again (the
@@ -93,6 +96,7 @@ class PGSEMatcher(nn.Module):
     model_vertices: torch.Tensor
     model_faces: torch.Tensor
     model_num_original: torch.Tensor
+    model_holes_filled: torch.Tensor
     modes: torch.Tensor
     spectrum_values: torch.Tensor
     spectrum_vectors: torch.Tensor
@@ -102,7 +106,7 @@ class PGSEMatcher(nn.Module):
 
     def __init__(self, geodesics: torch.Tensor, samples: torch.Tensor, model_index: torch.Tensor,
                  model_vertices: torch.Tensor, model_faces: torch.Tensor, model_num_original: int | None = None,
-                 modes: torch.Tensor | None = None, *, spectrum: Spectrum | None = None,
+                 modes: torch.Tensor | None = None, *, spectrum: Spectrum | None = None, holes_filled: int = 0,
                  config: MatcherSettings | None = None, **settings):
         super().__init__()
         geodesics = torch.as_tensor(geodesics)
@@ -121,6 +125,7 @@ class PGSEMatcher(nn.Module):
         if model_num_original is None:
             model_num_original = int(self.model_index.max()) + 1
         self.register_buffer("model_num_original", torch.tensor(int(model_num_original), dtype=torch.int64))
+        self.register_buffer("model_holes_filled", torch.tensor(int(holes_filled), dtype=torch.int64))
         self.register_buffer("spectrum_values", torch.empty(0, dtype=torch.float64))
         self.register_buffer("spectrum_vectors", torch.empty(n, 0, dtype=torch.float64))
         self.register_buffer("spectrum_mass", torch.empty(0, dtype=torch.float64))
@@ -139,7 +144,7 @@ class PGSEMatcher(nn.Module):
             self.ensure_modes()
 
     def _set_spectrum(self, spectrum: Spectrum) -> None:
-        n = self.geodesics.shape[0]
+        n = self.geodesics.shape[0] + int(self.model_holes_filled)
         values, vectors, mass = (torch.as_tensor(np.asarray(x), dtype=torch.float64)
                                  for x in (spectrum.values, spectrum.vectors, spectrum.mass))
         if values.dim() != 1 or vectors.shape != (n, len(values)) or mass.shape != (n,):
@@ -153,10 +158,11 @@ class PGSEMatcher(nn.Module):
         return Spectrum(self.spectrum_values.numpy(), self.spectrum_vectors.numpy(), self.spectrum_mass.numpy())
 
     def ensure_spectrum(self) -> Spectrum:
-        """The template's eigenpairs, computed now if they are not stored (about 0.3 s at 3,000
-        vertices, once), and stored in the buffers."""
+        """The template's eigenpairs at its own vertices, computed now if they are not stored (about
+        0.3 s at 3,000 vertices, once), and stored in the buffers (those of the filled mesh where
+        holes were closed)."""
         if self.spectrum_values.numel() == 0:
-            self._set_spectrum(self.template.spectrum())
+            self._set_spectrum(self.template.full_spectrum())
         return self.template.spectrum()
 
     @property
@@ -179,7 +185,8 @@ class PGSEMatcher(nn.Module):
         t = self._template
         if t is None or t.geodesics is not self.geodesics or t.samples is not self.samples:
             t = self._template = Template(self.geodesics, self.samples, self.signature, self.sample_geodesics,
-                                          self.model_vertices, self.model_faces, self._stored_spectrum())
+                                          self.model_vertices, self.model_faces, self._stored_spectrum(),
+                                          int(self.model_holes_filled))
         return t
 
     @property
@@ -222,7 +229,7 @@ class PGSEMatcher(nn.Module):
         if prefix + "symmetry" in unexpected_keys:  # the symmetry buffer of older versions: now a mode
             unexpected_keys.remove(prefix + "symmetry")
         version = prefix + "modes_version"
-        for k in (key, version, *spectrum):  # written before these buffers existed
+        for k in (key, version, *spectrum, prefix + "model_holes_filled"):  # written before these buffers existed
             if k in missing_keys:
                 missing_keys.remove(k)
         if any(k not in state_dict for k in spectrum):
@@ -245,7 +252,7 @@ class PGSEMatcher(nn.Module):
         return cls(
             state_dict["geodesics"], state_dict["samples"], state_dict["model_index"], state_dict["model_vertices"],
             state_dict["model_faces"], int(state_dict["model_num_original"]), current_modes(state_dict),
-            spectrum=stored_spectrum(state_dict), **settings,
+            spectrum=stored_spectrum(state_dict), holes_filled=int(state_dict.get("model_holes_filled", 0)), **settings,
         )
 
     def save(self, path) -> None:
@@ -285,13 +292,17 @@ class PGSEMatcher(nn.Module):
             progress: tqdm bar over the template's geodesic sources.
             workers: processes for the template's geodesics (default: CPU count).
             dtype: buffer dtype (geodesics are computed in float64).
-            **settings: matcher settings (:class:`~pgse_torch.settings.MatcherSettings`).
+            **settings: matcher settings (:class:`~pgse_torch.settings.MatcherSettings`). With
+                ``fill_holes`` the template's holes are closed for its geodesics and spectrum too
+                (:func:`~pgse_torch.template.build_template`), so both sides are alike.
         """
         mesh = as_mesh(model)
+        fill = (settings.get("config") or MatcherSettings()).replace(
+            **{k: v for k, v in settings.items() if k != "config"}).fill_holes
         key = None
         if cache_dir is not None:
             key = template_path(cache_dir, mesh.content_hash(), num_model_samples, model_target_vertices,
-                                template_backend, template_seed, dtype)
+                                template_backend, template_seed, dtype, fill_holes=fill)
             state = read_state(key)
             if state is not None:
                 matcher = cls.from_state_dict(state, **settings)
@@ -302,9 +313,9 @@ class PGSEMatcher(nn.Module):
                     matcher.save(key)  # written without what this matcher computed: add it
                 return matcher
         t = build_template(mesh, num_model_samples, model_target_vertices, template_backend, template_seed,
-                           progress=progress, workers=workers, dtype=dtype)
+                           progress=progress, workers=workers, dtype=dtype, fill_holes=fill)
         matcher = cls(t.geodesics, t.samples, t.model_index, t.model_vertices, t.model_faces, t.model_num_original,
-                      **settings)
+                      holes_filled=t.holes_filled, **settings)
         matcher.template_time = t.seconds
         matcher.ensure_spectrum()
         if key is not None:

@@ -89,9 +89,9 @@ class MatcherSettings:
             or "dijkstra", for data meshes.
         seed: farthest-point start on data meshes.
         fill_holes: compute the data's geodesics and spectrum with its holes closed (boundary
-            loops shorter than sqrt(area), :mod:`pgse_torch.mesh.holes`), for scans with holes
-            against a closed template. An option (default off): measured on E5 and E7 (SCAPE
-            template, closed), not yet on templates that have holes themselves (BENCHMARKS.md).
+            loops shorter than sqrt(area), :mod:`pgse_torch.mesh.holes`), for scans with holes;
+            a template built by ``PGSEMatcher.from_mesh`` with it has its holes closed the same
+            way, so both sides are alike. An option (default off; BENCHMARKS.md has its figures).
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
         zoomout: spectral refinement of the dense labels (:mod:`pgse_torch.refine`):

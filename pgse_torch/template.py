@@ -21,6 +21,7 @@ from .geodesics import GeodesicSolver
 from .handedness.curvature import curvature_range, mean_curvature
 from .handedness.score import vertex_normals
 from .mesh import Mesh, prepare_mesh
+from .mesh.holes import fill_holes as close_holes
 from .sampling import farthest_point_sampling
 
 logger = logging.getLogger(__name__)
@@ -42,13 +43,18 @@ class TemplateTensors:
     model_faces: torch.Tensor  # (F_X, 3) int64
     model_num_original: int
     seconds: float
+    holes_filled: int = 0  # holes closed for the geodesics (``fill_holes``): fill vertices not in the tensors
 
 
 def build_template(mesh: Mesh, num_model_samples: int = 150, model_target_vertices: int | None = 3000,
                    backend: str = "exact", seed: int = 0, progress: bool = False, workers: int | None = None,
-                   dtype: torch.dtype = torch.float32) -> TemplateTensors:
+                   dtype: torch.dtype = torch.float32, fill_holes: bool = False) -> TemplateTensors:
     """Clean and simplify the model mesh, compute its all-pairs geodesics (normalized by their
-    maximum, in float64, stored as ``dtype``) and its ``num_model_samples`` farthest-point samples."""
+    maximum, in float64, stored as ``dtype``) and its ``num_model_samples`` farthest-point samples.
+
+    ``fill_holes``: the geodesics are computed with the mesh's holes closed
+    (:func:`~pgse_torch.mesh.fill_holes`, as the data's are with the matcher's ``fill_holes``) and
+    kept between the mesh's own vertices only; a closed mesh gets exactly what it gets without."""
     t0 = time.perf_counter()
     prepared = prepare_mesh(mesh, model_target_vertices)
     n = prepared.num_vertices
@@ -62,8 +68,13 @@ def build_template(mesh: Mesh, num_model_samples: int = 150, model_target_vertic
     # pygeodesic's MMP for the template, as every cached template was made: the native solver gives
     # the same distances to rounding, but the template's modes search can turn on rounding where a
     # shape is exactly symmetric (the demo's synthetic hand lost its mode that way)
-    solver = GeodesicSolver(prepared.vertices, prepared.faces, backend, mesh.name, native=False)
+    vertices, faces, filled = prepared.vertices, prepared.faces, 0
+    if fill_holes:
+        vertices, faces, filled = close_holes(prepared.vertices, prepared.faces)
+    solver = GeodesicSolver(vertices, faces, backend, mesh.name, native=False)
     dist = solver.all_pairs(progress=progress, workers=workers)
+    if filled:
+        dist = np.ascontiguousarray(dist[:n, :n])
     dist /= dist.max()
     samples, _, _ = farthest_point_sampling(lambda i: dist[i], n, num_model_samples, seed=seed)
     seconds = time.perf_counter() - t0
@@ -71,7 +82,8 @@ def build_template(mesh: Mesh, num_model_samples: int = 150, model_target_vertic
     return TemplateTensors(
         geodesics=torch.from_numpy(dist).to(dtype), samples=torch.from_numpy(samples),
         model_index=torch.from_numpy(prepared.index), model_vertices=torch.from_numpy(prepared.vertices).to(dtype),
-        model_faces=torch.from_numpy(prepared.faces), model_num_original=prepared.num_original, seconds=seconds)
+        model_faces=torch.from_numpy(prepared.faces), model_num_original=prepared.num_original, seconds=seconds,
+        holes_filled=filled)
 
 
 class Template:
@@ -83,11 +95,13 @@ class Template:
         signature: ``(N_X,)`` geodesic signature g of every vertex (mean of its row).
         sample_geodesics: ``(L, L)`` geodesics between the samples.
         vertices: ``(N_X, 3) float64`` numpy positions; faces ``(F_X, 3) int64``.
+        holes_filled: the number of holes closed for the geodesics (:func:`build_template`'s
+            ``fill_holes``): the spectrum is then the filled mesh's too (:meth:`full_spectrum`).
     """
 
     def __init__(self, geodesics: torch.Tensor, samples: torch.Tensor, signature: torch.Tensor,
                  sample_geodesics: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor,
-                 spectrum: Spectrum | None = None):
+                 spectrum: Spectrum | None = None, holes_filled: int = 0):
         self.geodesics = geodesics
         self.samples = samples
         self.signature = signature
@@ -95,7 +109,9 @@ class Template:
         self.vertices = vertices.double().numpy()
         self.faces = faces.numpy()
         self._wks: torch.Tensor | None = None
-        self._spectrum: Spectrum | None = spectrum  # computed on first use where not given
+        self.holes_filled = int(holes_filled)
+        self._full: Spectrum | None = spectrum  # the filled mesh's where holes_filled; computed on first use where not given
+        self._spectrum: Spectrum | None = None
         self._normals: np.ndarray | None = None
         self._curvature: dict = {}
         self._curvature_range: dict = {}
@@ -108,17 +124,34 @@ class Template:
     def num_vertices(self) -> int:
         return int(self.geodesics.shape[0])
 
+    def full_spectrum(self) -> Spectrum:
+        """The Laplace-Beltrami eigenpairs (unit area; :func:`~pgse_torch.descriptors.unit_area_spectrum`)
+        of the mesh the geodesics were computed on: the working mesh, or where :attr:`holes_filled`
+        the working mesh with its holes closed (its fill vertices' rows last)."""
+        if self._full is None:
+            v, f = self.vertices, self.faces
+            if self.holes_filled:
+                v, f, filled = close_holes(v, f)
+                if filled != self.holes_filled:
+                    raise ValueError(f"template: {filled} holes to fill, but its geodesics were computed with "
+                                     f"{self.holes_filled}")
+            self._full = unit_area_spectrum(v, f, name="template")
+        return self._full
+
     def spectrum(self) -> Spectrum:
-        """The Laplace-Beltrami eigenpairs of the working mesh (unit area; :func:`~pgse_torch.descriptors.unit_area_spectrum`)."""
+        """:meth:`full_spectrum` at the working mesh's own vertices (the refinement's basis)."""
         if self._spectrum is None:
-            self._spectrum = unit_area_spectrum(self.vertices, self.faces, name="template")
+            s, n = self.full_spectrum(), len(self.vertices)
+            self._spectrum = s if len(s.mass) == n else Spectrum(
+                s.values, np.ascontiguousarray(s.vectors[:n]), np.ascontiguousarray(s.mass[:n]))
         return self._spectrum
 
     def wks(self) -> torch.Tensor:
-        """``(N_X, E)`` wave kernel signature of every vertex, in the geodesics' dtype."""
+        """``(N_X, E)`` wave kernel signature of every vertex (on :meth:`full_spectrum`, as the
+        data's is with ``fill_holes``), in the geodesics' dtype."""
         if self._wks is None:
-            w = wave_kernel_signature(self.vertices, self.faces, name="template", spectrum=self.spectrum())
-            self._wks = torch.from_numpy(w).to(self.geodesics.dtype)
+            w = wave_kernel_signature(self.vertices, self.faces, name="template", spectrum=self.full_spectrum())
+            self._wks = torch.from_numpy(w[: len(self.vertices)]).to(self.geodesics.dtype)
         return self._wks
 
     def normals(self) -> np.ndarray:

@@ -50,10 +50,12 @@ def default_cache_dir() -> Path:
 
 
 def template_path(cache_dir, content_hash: str, num_model_samples: int, model_target_vertices, template_backend: str,
-                  template_seed: int, dtype) -> Path:
-    """The cache file of a template with this mesh content and these build settings."""
+                  template_seed: int, dtype, fill_holes: bool = False) -> Path:
+    """The cache file of a template with this mesh content and these build settings
+    (``fill_holes``: its holes closed for the geodesics; off, the key of the templates before it)."""
     h = hashlib.sha1(content_hash.encode())
-    h.update(repr((CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype))).encode())
+    build = (CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype))
+    h.update(repr(build + (("fill_holes",) if fill_holes else ())).encode())
     return Path(os.fspath(cache_dir)) / f"template-{h.hexdigest()[:20]}.pt"
 
 

@@ -1,6 +1,7 @@
 """Holes closed for the data's geodesics and spectrum (``fill_holes``), never for its labels."""
 
 import numpy as np
+import torch
 import trimesh
 
 from pgse_torch import Mesh, PGSEMatcher
@@ -83,3 +84,43 @@ def test_match_with_filled_holes(hand_pair, hand_matcher):
     assert r.dense.shape == (data.num_vertices,) and r.markers.max() < data.num_vertices
     assert any("hole(s) filled" in x for x in r.info["repairs"])
     assert label_key(m) != label_key(hand_matcher)
+
+
+def test_template_with_filled_holes(tmp_path):
+    """``from_mesh(fill_holes=True)`` closes the template's holes for its geodesics and spectrum:
+    the tensors stay on its own vertices, the spectrum is the filled mesh's (WKS from it), the
+    count survives the cache, and a closed template is built exactly as without the option."""
+    m = sphere_with_holes()
+    n = prepare_mesh(m).num_vertices
+    kw = dict(num_model_samples=40, model_target_vertices=None, num_markers=20, workers=1)
+    plain = PGSEMatcher.from_mesh(m, **kw)
+    filled = PGSEMatcher.from_mesh(m, fill_holes=True, cache_dir=tmp_path, **kw)
+    assert filled.geodesics.shape == plain.geodesics.shape == (n, n)
+    assert int(filled.model_holes_filled) == 2 and int(plain.model_holes_filled) == 0
+    assert filled.spectrum_vectors.shape[0] == n + 2 and filled.template.spectrum().vectors.shape[0] == n
+    assert filled.template.wks().shape == plain.template.wks().shape
+    assert float(filled.geodesics.max()) == 1.0
+    assert not torch.equal(filled.geodesics, plain.geodesics)
+    # the cache keeps the count and the filled spectrum (another key than the open template's)
+    again = PGSEMatcher.from_mesh(m, fill_holes=True, cache_dir=tmp_path, **kw)
+    assert int(again.model_holes_filled) == 2 and torch.equal(again.geodesics, filled.geodesics)
+    assert torch.equal(again.spectrum_vectors, filled.spectrum_vectors)
+    assert len(list(tmp_path.glob("template-*.pt"))) == 1
+    opened = PGSEMatcher.from_mesh(m, cache_dir=tmp_path, **kw)
+    assert int(opened.model_holes_filled) == 0 and len(list(tmp_path.glob("template-*.pt"))) == 2
+    # the spectrum computed on first use (not stored) is the stored one
+    state = filled.state_dict()
+    for k in ("spectrum_values", "spectrum_vectors", "spectrum_mass"):
+        state.pop(k)
+    lazy = PGSEMatcher.from_state_dict(state)
+    assert np.array_equal(lazy.template.full_spectrum().vectors, filled.spectrum_vectors.numpy())
+    assert torch.equal(lazy.template.wks(), filled.template.wks())
+    r = filled(m)
+    assert r.dense.shape == (m.num_vertices,)
+    # a closed template: the same tensors with the option
+    s = trimesh.creation.icosphere(3)
+    closed = Mesh(np.asarray(s.vertices), np.asarray(s.faces), "sphere")
+    a = PGSEMatcher.from_mesh(closed, **kw)
+    b = PGSEMatcher.from_mesh(closed, fill_holes=True, **kw)
+    assert torch.equal(a.geodesics, b.geodesics) and torch.equal(a.samples, b.samples)
+    assert torch.equal(a.spectrum_vectors, b.spectrum_vectors) and int(b.model_holes_filled) == 0
