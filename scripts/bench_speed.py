@@ -45,13 +45,15 @@ from pathlib import Path
 from benchmarks import DATA, machine
 from benchmarks.baseline import baseline_checkout
 
+from pgse_torch import FAST
+
 ROOT = Path(__file__).resolve().parents[1]
 # the options timed beside the default: (key in the JSON, settings, what it is)
 OPTIONS = [("search", {"orientation": "search"}, "orientation=search (the orientation and turn searches, the fallback)"),
            ("modes", {"orientation": "modes"}, "orientation=modes"),
            ("isometry", {"orientation": "isometry"}, "orientation=isometry"),
            ("subsets", {"judge_vertices": 1000}, "judge_vertices=1000 (the twins judged on subsets)"),
-           ("fast", {"geodesic_backend": "dijkstra", "judge_vertices": 1000}, "fast mode (pgse_torch.FAST)")]
+           ("fast", dict(FAST), "fast mode (pgse_torch.FAST)")]
 PAIRS = [("tosca", "cat1", "cat0"), ("tosca", "michael2", "michael0"), ("scape", "mesh010", "mesh000")]
 
 # run in a fresh process with the code under test first on sys.path
@@ -181,9 +183,18 @@ def main(argv=None) -> int:
     ap.add_argument("--input-vertices", type=int, default=0,
                     help="match data meshes simplified to this many vertices beforehand, outside the timing (as "
                          "bench_labelling's inputs are; default 0: the files as they are, simplified in the match)")
+    ap.add_argument("--option", action="append", default=[], metavar="NAME=JSON",
+                    help='also time these settings, e.g. --option \'fast_polish2={"geodesic_backend": "dijkstra", '
+                         '"judge_vertices": 1000, "polish": [2]}\' (repeatable; after the built-in options)')
+    ap.add_argument("--option-repeats", type=int, default=1, help="interleaved runs of each option (median)")
+    ap.add_argument("--only-options", action="store_true", help="of the built-in options, time none (only --option's)")
     ap.add_argument("--default-only", action="store_true",
                     help="only the versions' defaults (no options, demo, sweep or pyFM): a CPU-time comparison")
     args = ap.parse_args(argv)
+    options = [] if args.only_options else list(OPTIONS)
+    for spec in args.option:
+        name, _, settings = spec.partition("=")
+        options.append((name, json.loads(settings), f"{name} {settings}"))
     pairs = pair_files()
     if not pairs:
         print("../shared/data absent: only the sweep and the demo are timed")
@@ -223,11 +234,21 @@ def main(argv=None) -> int:
                     rec[label] = entry
                     continue
                 if label == "current":
-                    entry["option_settings"] = {key: settings for key, settings, _ in OPTIONS}
-                    for key, settings, what in OPTIONS:
-                        entry[key] = run_worker(root, pairs, args.cache_dir, settings, env, args.threads, args.input_vertices)
-                        for r in entry[key]:
-                            print(f"{label} {what}: {Path(r['data']).stem}: match {r['match_s']:.1f} s", flush=True)
+                    entry["option_settings"] = {key: settings for key, settings, _ in options}
+                    option_runs: dict = {key: [] for key, _, _ in options}
+                    for rep in range(args.option_repeats):  # interleaved like the defaults
+                        for key, settings, what in options:
+                            got = run_worker(root, pairs, args.cache_dir, settings, env, args.threads, args.input_vertices)
+                            option_runs[key].append(got)
+                            for r in got:
+                                print(f"{label} {what} (run {rep + 1}): {Path(r['data']).stem}: match {r['match_s']:.1f} s",
+                                      flush=True)
+                    for key, got in option_runs.items():
+                        entry[key] = [dict(r, match_s=statistics.median(x[j]["match_s"] for x in got),
+                                           cpu_s=statistics.median(x[j]["cpu_s"] for x in got))
+                                      for j, r in enumerate(got[0])]
+                        if args.option_repeats > 1:
+                            entry[f"{key}_runs"] = got
             entry["demo_wall_s"] = demo_wall(root, env)
             print(f"{label}: pgse demo {entry['demo_wall_s']:.1f} s wall", flush=True)
             rec[label] = entry
