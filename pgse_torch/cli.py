@@ -46,11 +46,12 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                    help="faster, an option: the isometry decision judges its candidates on this many vertices of each "
                         "mesh and refines only the one it takes (0: every candidate on the whole meshes, the default)")
     p.add_argument("--fast", action="store_true",
-                   help="the fast mode: --geodesics dijkstra for the data (the template stays exact) and "
-                        "--judge-vertices 1000; about half the time per pair, more mirrored answers (README, Cost)")
-    p.add_argument("--fill-holes", action="store_true",
-                   help="compute the data's geodesics and spectrum with its holes closed (scans with holes against a "
-                        "closed template; an option, README)")
+                   help="the fast mode (pgse_torch.FAST): --geodesics dijkstra for the data (the template stays exact), "
+                        "--judge-vertices 1000, one polish pass, ZoomOut in steps of 8; under 2 s per 3,000-vertex pair, "
+                        "more mirrored answers (README, Cost)")
+    p.add_argument("--fill-holes", action=argparse.BooleanOptionalAction, default=True,
+                   help="compute the geodesics and spectrum of the data and of the template with their holes closed "
+                        "(labels stay on the mesh's own vertices; closed meshes are untouched; default on)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
@@ -74,7 +75,7 @@ def _matcher_kwargs(args) -> dict:
         judge_vertices=args.judge_vertices, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)
-        kw.update(FAST)
+        kw.update({k: v for k, v in FAST.items() if args.refine or k != "zoomout"})
     return kw
 
 

@@ -91,7 +91,8 @@ class MatcherSettings:
         fill_holes: compute the data's geodesics and spectrum with its holes closed (boundary
             loops shorter than sqrt(area), :mod:`pgse_torch.mesh.holes`), for scans with holes;
             a template built by ``PGSEMatcher.from_mesh`` with it has its holes closed the same
-            way, so both sides are alike. An option (default off; BENCHMARKS.md has its figures).
+            way, so both sides are alike. On by default (closed meshes are untouched); off, open
+            meshes are solved as they are (BENCHMARKS.md has both).
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
         zoomout: spectral refinement of the dense labels (:mod:`pgse_torch.refine`):
@@ -131,7 +132,7 @@ class MatcherSettings:
     turn_margin: float = 0.05
     isometry_fallback: bool = True
     judge_vertices: int = 0
-    fill_holes: bool = False
+    fill_holes: bool = True
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
@@ -188,8 +189,9 @@ class MatcherSettings:
 SETTING_NAMES = tuple(f.name for f in dataclasses.fields(MatcherSettings))
 
 #: The fast mode (``pgse match --fast``; ``PGSEMatcher.from_mesh(mesh, **FAST)``): the data's
-#: geodesics along the mesh's edges (Dijkstra) instead of exact, and the isometry decision's
+#: geodesics along the mesh's edges (Dijkstra) instead of exact; the isometry decision's
 #: candidates judged on 1,000 vertices of each mesh with only the one taken refined on the whole
-#: meshes. The template keeps its exact geodesics. Roughly half the default's time per pair, at the
+#: meshes; one polish pass (2 regions, not 2 then 3); ZoomOut in steps of 8 eigenfunctions, not 4.
+#: The template keeps its exact geodesics. Under 2 s per 3,000-vertex pair on 2 cores, at the
 #: accuracy cost measured on the protocol (README, Cost: more mirrored answers).
-FAST = {"geodesic_backend": "dijkstra", "judge_vertices": 1000}
+FAST = {"geodesic_backend": "dijkstra", "judge_vertices": 1000, "polish": (2,), "zoomout": (20, 100, 8)}

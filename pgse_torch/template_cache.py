@@ -31,10 +31,10 @@ __all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir
            "write_state", "label_key"]
 
 #: bump when anything that changes cached template tensors changes
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: templates cached by older builds gave other labels (docs/notes.md, session 28)
 #: raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings, so labels cached by an older version are not reused (:func:`label_key`)
-ALGORITHM_VERSION = 7
+ALGORITHM_VERSION = 8  # 8: fill_holes on by default
 #: environment variable that overrides :func:`default_cache_dir`
 CACHE_ENV = "PGSE_CACHE_DIR"
 

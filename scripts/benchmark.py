@@ -91,14 +91,17 @@ def main(argv=None):
     ap.add_argument("--voronoi", action="store_true", help="also compute T_e (default for e1)")
     ap.add_argument("--no-features", action="store_true",
                     help="skip the feature-point errors (exact geodesics on the full-resolution target; E1 needs only T_e)")
-    ap.add_argument("--fill-holes", action="store_true", help="the matcher's fill_holes (the data's holes closed for its geodesics and spectrum)")
+    ap.add_argument("--fill-holes", action=argparse.BooleanOptionalAction, default=True,
+                    help="the matcher's fill_holes (holes of data and template closed for their geodesics and spectrum; default on)")
     ap.add_argument("--fast", action="store_true",
-                    help="the fast mode (pgse_torch.FAST: --geodesics dijkstra --judge-vertices 1000)")
+                    help="the fast mode (pgse_torch.FAST: --geodesics dijkstra --judge-vertices 1000 --polish 2 --zoomout 20:100:8)")
     args = ap.parse_args(argv)
     if args.fast:
         from pgse_torch import FAST
 
         args.geodesics, args.judge_vertices = FAST["geodesic_backend"], FAST["judge_vertices"]
+        args.polish = ",".join(str(n) for n in FAST["polish"])
+        args.zoomout = ":".join(str(n) for n in FAST["zoomout"])
     if not (SHARED / "data").is_dir():
         sys.exit(f"../shared/data not found at {SHARED / 'data'}: nothing to benchmark")
     if args.dataset == "e1":
@@ -136,8 +139,7 @@ def main(argv=None):
                     zoomout=() if args.zoomout == "off" else tuple(int(x) for x in args.zoomout.split(":")))
     if args.sigma_ratio is not None:
         settings["sigma_ratio"] = args.sigma_ratio
-    if args.fill_holes:  # recorded only when on: the runs before the option keep their settings
-        settings["fill_holes"] = True
+    settings["fill_holes"] = args.fill_holes
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}

@@ -3,12 +3,13 @@
 # commit, default settings, data and templates at 2,000 working vertices, into
 # results/protocol_<commit>/ (each JSON written row by row). Needs ../shared. Two streams side by
 # side, one thread each (the labels do not depend on the thread count). Templates are cached in
-# $PGSE_BENCH_CACHE (default results/cache). With cached templates about 2 h 15 min on 2 cores.
+# $PGSE_BENCH_CACHE (default results/cache). With cached templates about an hour on 2 cores.
 # Every benchmark runs with --resume: started again at the same commit, it runs only the rows that
 # are missing (so a run cut short by a session's end is finished, not restarted).
 #
 #   nohup bash scripts/run_protocol.sh > results/protocol.log 2>&1 &        # E1-E7
-#   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only (~70 min)
+#   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only
+#   nohup bash scripts/run_protocol.sh fast > results/fast.log 2>&1 &       # the fast mode's subset
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
 #
 # PGSE_BENCH_ARGS adds benchmark.py options to every run (e.g. "--no-isometry-fallback"); the JSONs
@@ -26,6 +27,17 @@ mkdir -p "$OUT"
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 B="python scripts/benchmark.py --target-vertices 2000 --resume --cache-dir ${PGSE_BENCH_CACHE:-results/cache} ${PGSE_BENCH_ARGS:-}"
 export OMP_NUM_THREADS=1
+if [ "${1:-}" = fast ]; then  # --fast on E2 SCAPE (all), every 3rd E2 TOSCA pair and E4: into ${OUT}_fast
+  OUT=${PGSE_BENCH_OUT:-results/protocol_${C}_fast}
+  mkdir -p "$OUT"
+  ( $B --fast --dataset scape --every 2 --out "$OUT/e2_scape_a.json"
+    $B --fast --dataset tosca --every 3 --out "$OUT/e2_tosca_every3.json" ) > "$OUT/stream_a.log" 2>&1 &
+  ( $B --fast --dataset scape --every 2 --offset 1 --out "$OUT/e2_scape_b.json"
+    $B --fast --dataset e4 --dense-samples 0 --out "$OUT/e4.json" ) > "$OUT/stream_b.log" 2>&1 &
+  wait
+  echo "fast subset at $C done: $OUT"
+  exit 0
+fi
 if [ "${1:-}" = core ]; then
   $B --dataset tosca --out "$OUT/e2_tosca.json" > "$OUT/stream_a.log" 2>&1 &
   ( $B --dataset e4 --dense-samples 0 --out "$OUT/e4.json"

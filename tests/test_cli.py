@@ -76,8 +76,12 @@ def test_fast_mode_options():
     from pgse_torch.cli import _matcher_kwargs, build_parser
 
     kw = _matcher_kwargs(build_parser().parse_args(["match", "m.ply", "d.ply", "-o", "r.npz", "--fast"]))
-    assert {k: kw[k] for k in FAST} == FAST == {"geodesic_backend": "dijkstra", "judge_vertices": 1000}
-    assert kw["template_backend"] == "exact"
+    assert {k: kw[k] for k in FAST} == FAST == {"geodesic_backend": "dijkstra", "judge_vertices": 1000,
+                                                 "polish": (2,), "zoomout": (20, 100, 8)}
+    assert kw["template_backend"] == "exact" and kw["fill_holes"] is True
+    bare = _matcher_kwargs(build_parser().parse_args(["match", "m.ply", "d.ply", "-o", "r.npz", "--fast", "--no-refine",
+                                                      "--no-fill-holes"]))
+    assert bare["zoomout"] == () and bare["polish"] == (2,) and bare["fill_holes"] is False
     plain = _matcher_kwargs(build_parser().parse_args(["match", "m.ply", "d.ply", "-o", "r.npz"]))
     assert plain["geodesic_backend"] == "exact" and plain["judge_vertices"] == 0
 

@@ -1,4 +1,4 @@
-"""Holes closed for the data's geodesics and spectrum (``fill_holes``), never for its labels."""
+"""Holes closed for the geodesics and spectrum (``fill_holes``, on by default), never for the labels."""
 
 import numpy as np
 import torch
@@ -73,17 +73,19 @@ def test_prepare_data_with_filled_holes():
 
 def test_match_with_filled_holes(hand_pair, hand_matcher):
     """A data hand with a hole in its palm: matched with the option, labels on its own vertices,
-    and the label cache tells the two settings apart (the default keeps its old key)."""
+    and the label cache tells the two settings apart."""
     _, data, _ = hand_pair
     centre = int(np.argmin(np.linalg.norm(data.vertices - data.vertices.mean(axis=0), axis=1)))
     f = data.faces[~np.isin(data.faces, [centre]).any(axis=1)]
     holed = Mesh(data.vertices, f, "holed hand")
     m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), fill_holes=True)
-    assert m.settings()["fill_holes"] is True and hand_matcher.settings()["fill_holes"] is False
+    off = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), fill_holes=False)
+    assert hand_matcher.settings()["fill_holes"] is True and off.settings()["fill_holes"] is False
     r = m(holed)
     assert r.dense.shape == (data.num_vertices,) and r.markers.max() < data.num_vertices
     assert any("hole(s) filled" in x for x in r.info["repairs"])
-    assert label_key(m) != label_key(hand_matcher)
+    assert label_key(m) == label_key(hand_matcher) != label_key(off)
+    assert not any("hole(s) filled" in x for x in off(holed).info["repairs"])
 
 
 def test_template_with_filled_holes(tmp_path):
@@ -93,8 +95,9 @@ def test_template_with_filled_holes(tmp_path):
     m = sphere_with_holes()
     n = prepare_mesh(m).num_vertices
     kw = dict(num_model_samples=40, model_target_vertices=None, num_markers=20, workers=1)
-    plain = PGSEMatcher.from_mesh(m, **kw)
-    filled = PGSEMatcher.from_mesh(m, fill_holes=True, cache_dir=tmp_path, **kw)
+    plain = PGSEMatcher.from_mesh(m, fill_holes=False, **kw)
+    filled = PGSEMatcher.from_mesh(m, cache_dir=tmp_path, **kw)  # the default
+    assert filled.fill_holes and not plain.fill_holes
     assert filled.geodesics.shape == plain.geodesics.shape == (n, n)
     assert int(filled.model_holes_filled) == 2 and int(plain.model_holes_filled) == 0
     assert filled.spectrum_vectors.shape[0] == n + 2 and filled.template.spectrum().vectors.shape[0] == n
@@ -106,7 +109,7 @@ def test_template_with_filled_holes(tmp_path):
     assert int(again.model_holes_filled) == 2 and torch.equal(again.geodesics, filled.geodesics)
     assert torch.equal(again.spectrum_vectors, filled.spectrum_vectors)
     assert len(list(tmp_path.glob("template-*.pt"))) == 1
-    opened = PGSEMatcher.from_mesh(m, cache_dir=tmp_path, **kw)
+    opened = PGSEMatcher.from_mesh(m, fill_holes=False, cache_dir=tmp_path, **kw)
     assert int(opened.model_holes_filled) == 0 and len(list(tmp_path.glob("template-*.pt"))) == 2
     # the spectrum computed on first use (not stored) is the stored one
     state = filled.state_dict()
@@ -120,7 +123,7 @@ def test_template_with_filled_holes(tmp_path):
     # a closed template: the same tensors with the option
     s = trimesh.creation.icosphere(3)
     closed = Mesh(np.asarray(s.vertices), np.asarray(s.faces), "sphere")
-    a = PGSEMatcher.from_mesh(closed, **kw)
-    b = PGSEMatcher.from_mesh(closed, fill_holes=True, **kw)
+    a = PGSEMatcher.from_mesh(closed, fill_holes=False, **kw)
+    b = PGSEMatcher.from_mesh(closed, **kw)
     assert torch.equal(a.geodesics, b.geodesics) and torch.equal(a.samples, b.samples)
     assert torch.equal(a.spectrum_vectors, b.spectrum_vectors) and int(b.model_holes_filled) == 0
