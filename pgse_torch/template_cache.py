@@ -31,7 +31,7 @@ __all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir
            "write_state", "label_key"]
 
 #: bump when anything that changes cached template tensors changes
-CACHE_VERSION = 2  # 2: templates cached by older builds gave other labels (docs/notes.md, session 28)
+CACHE_VERSION = 2  # 2: templates cached before it were not always what this code builds (docs/notes.md)
 #: raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings, so labels cached by an older version are not reused (:func:`label_key`)
 ALGORITHM_VERSION = 8  # 8: fill_holes on by default
@@ -52,10 +52,11 @@ def default_cache_dir() -> Path:
 def template_path(cache_dir, content_hash: str, num_model_samples: int, model_target_vertices, template_backend: str,
                   template_seed: int, dtype, fill_holes: bool = False) -> Path:
     """The cache file of a template with this mesh content and these build settings
-    (``fill_holes``: its holes closed for the geodesics; off, the key of the templates before it)."""
+    (``fill_holes``: its holes closed for the geodesics and spectrum)."""
     h = hashlib.sha1(content_hash.encode())
-    build = (CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype))
-    h.update(repr(build + (("fill_holes",) if fill_holes else ())).encode())
+    build = (CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype),
+             bool(fill_holes))
+    h.update(repr(build).encode())
     return Path(os.fspath(cache_dir)) / f"template-{h.hexdigest()[:20]}.pt"
 
 
