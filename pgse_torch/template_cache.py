@@ -34,7 +34,7 @@ __all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir
 CACHE_VERSION = 2  # 2: templates cached before it were not always what this code builds (docs/notes.md)
 #: raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings, so labels cached by an older version are not reused (:func:`label_key`)
-ALGORITHM_VERSION = 8  # 8: fill_holes on by default
+ALGORITHM_VERSION = 9  # 9: the template modes' search settles its answers (MODES_VERSION 5)
 #: environment variable that overrides :func:`default_cache_dir`
 CACHE_ENV = "PGSE_CACHE_DIR"
 

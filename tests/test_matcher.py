@@ -189,6 +189,29 @@ def test_template_symmetry_found_on_a_symmetric_shape(symmetric_matcher, hand_ma
     err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), mi[m.symmetry.numpy()], truth[mi])
     assert err.mean() < 0.03 and np.quantile(err, 0.9) < 0.05, err
     assert hand_matcher.symmetry.numel() == 0  # the asymmetric hand has none
+    # nor any other mode: settled answers pass only as isometric as a symmetry (two spurious
+    # orientation-reversing answers settle at distortion 0.036-0.038 on it)
+    assert hand_matcher.ensure_modes().shape[0] == 0
+
+
+def test_a_mode_bent_by_its_search_is_settled_and_kept(symmetric_matcher):
+    from pgse_torch.handedness import modes
+
+    _, _, m = symmetric_matcher
+    ctx = m.handedness_context()
+    tpl, s = ctx.template, ctx.settings
+    G = tpl.geodesics
+    A, _, one = modes._self_crf(ctx, m.unary_terms(), m.config.sigma_ratio, m.config.sigma_floor,
+                                len(modes.mode_markers(tpl, s)))
+    d = G[m.symmetry[A]][:, tpl.samples]
+    bent = (d > 0.05) & (d < 0.15)  # every marker kept off its mirror image, near it (as a search's constraints do)
+    bent[(~bent).all(1)] = True
+    raw = ctx.rounds.solve(one, state_mask=bent[None]).v2[0]
+    reversing = lambda ori: ori < s.mirrored  # noqa: E731
+    assert modes._as_mode(ctx, A, raw, reversing) is None  # bent: not an involution
+    found = []
+    modes._collect(ctx, one, A, [bent], found, [reversing])
+    assert len(found) == 1 and float(G[found[0][0], m.symmetry].mean()) < s.same_basin  # settled: the mirror
 
 
 def _symmetric_hand_data(rx, mirrored: bool):

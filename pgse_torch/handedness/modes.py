@@ -18,7 +18,9 @@ distant look-alike (a mirror partner, or an extremity of another limb), and
 An answer is kept if it is nearly isometric (mean change of the geodesics under
 ``mode_max_distortion``) and, extended to every template vertex by geodesic trilateration, an
 involution (a mirror and a turn undo themselves; the mixtures LBP also returns mostly do not),
-and if it is distinct from those kept before. The mirror composed with the turn, the front/back
+and if it is distinct from those kept before. An answer that moves the template but fails those
+tests is first solved again in its own basin, every marker free (the search's constraints bend
+the mode it finds), and tested again, as strictly as a symmetry. The mirror composed with the turn, the front/back
 mirror, is added: a first answer can be front/back mirrored (it then lies only a body's
 thickness from the truth, and its mirror image is the turn). A pair then pays one LBP solve per
 mode, held near the mode's image of its answer (:func:`mode_images`), instead of the restarts
@@ -43,7 +45,7 @@ logger = logging.getLogger(__name__)
 
 #: raised when :func:`find_modes` changes: a template stored with modes of another version gets
 #: new ones (its geodesics are kept)
-MODES_VERSION = 4
+MODES_VERSION = 5  # 5: answers that fail the tests are settled in their own basin and tested again (strictly)
 
 __all__ = ["MODES_VERSION", "find_modes", "mode_images", "mode_markers", "mode_stats", "mode_orientations",
            "guided_masks", "involution_error", "symmetry_of", "no_modes"]
@@ -146,20 +148,45 @@ def find_modes(ctx: Context, unary_terms: UnaryTerms, sigma_ratio: float, sigma_
 def _collect(ctx: Context, one: CRFBatch, A: torch.Tensor, masks: list, found: list, accept: list) -> None:
     """Solve the template against itself under each of ``masks`` (one LBP batch) and add to ``found``
     the distinct answers whose orientation score passes their ``accept`` test that are nearly
-    isometric and involutions (a body's mirror and turn undo themselves), extended to every vertex."""
+    isometric and involutions (a body's mirror and turn undo themselves), extended to every vertex.
+
+    An answer that moves the template (beyond ``same_basin``) but fails those tests is solved again
+    in its own basin, every marker free within ``mode_basin`` of its round-1 image (one more LBP
+    batch), and tested again: the search's constraints (a marker held at its partner, every marker
+    made to move) bend the mode they find, most where a marker sits on the symmetry plane and cannot
+    stay there; settled, a cat's mirror passes (involution error 0.064 -> 0.036 at 3,000 vertices).
+    A settled answer must also be as isometric as a symmetry (``symmetry_max_distortion``): with
+    ``mode_max_distortion`` alone, the asymmetric synthetic hand gains two orientation-reversing
+    answers at distortion 0.036-0.038 (the cat's mirror settles at 0.021;
+    ``scripts/probe_settled_modes.py --hand``)."""
     s, tpl = ctx.settings, ctx.template
     G = tpl.geodesics
     sol = ctx.rounds.solve(one.expand(len(masks)), state_mask=torch.stack(masks))
-    for j in range(len(masks)):
-        v = sol.v2[j]
-        ori, dist = mode_stats(tpl, A, v)
-        if dist >= s.mode_max_distortion or float(G[v, A].mean()) < s.same_basin or not accept[j](ori):
-            continue
-        g, _ = solution_labels(G[A], G, v)
-        if involution_error(G, g) >= s.symmetry_max_involution:
-            continue
-        if all(float(G[g, h].mean()) > s.same_basin for h, _, _ in found):
-            found.append((g, ori, dist))
+    kept = [_as_mode(ctx, A, sol.v2[j], accept[j]) for j in range(len(masks))]
+    unsettled = [j for j in range(len(masks)) if kept[j] is None and float(G[sol.v2[j], A].mean()) >= s.same_basin]
+    if unsettled:
+        rows = torch.tensor(unsettled)
+        again = ctx.rounds.solve(one.expand(len(unsettled)), state_mask=guided_masks(tpl, sol.v1[rows], s.mode_basin))
+        for r, j in enumerate(unsettled):
+            kept[j] = _as_mode(ctx, A, again.v2[r], accept[j], s.symmetry_max_distortion)
+    for mode in kept:
+        if mode is not None and all(float(G[mode[0], h].mean()) > s.same_basin for h, _, _ in found):
+            found.append(mode)
+
+
+def _as_mode(ctx: Context, A: torch.Tensor, v: torch.Tensor, accept, max_distortion: float | None = None) -> tuple | None:
+    """``(map, orientation, distortion)`` of the self-map taking ``A`` to ``v`` if it moves the template,
+    passes ``accept``, is nearly isometric (distortion under ``max_distortion``, by default
+    ``mode_max_distortion``) and, extended to every vertex, an involution; else None."""
+    s, tpl = ctx.settings, ctx.template
+    G = tpl.geodesics
+    ori, dist = mode_stats(tpl, A, v)
+    if dist >= (s.mode_max_distortion if max_distortion is None else max_distortion) or float(G[v, A].mean()) < s.same_basin or not accept(ori):
+        return None
+    g, _ = solution_labels(G[A], G, v)
+    if involution_error(G, g) >= s.symmetry_max_involution:
+        return None
+    return g, ori, dist
 
 
 def _compose(tpl, A: torch.Tensor, found: list, s) -> None:

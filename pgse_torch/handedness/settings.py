@@ -101,7 +101,9 @@ class HandednessSettings:
     mode_basin: float = 0.1
     #: the template's left/right symmetry (orientation="symmetry") is the first mode scoring under
     #: this, with a distortion under ``symmetry_max_distortion``, that is an involution: s(s(x))
-    #: within ``symmetry_max_involution`` of x on average
+    #: within ``symmetry_max_involution`` of x on average; a mode that passes only once settled in its
+    #: own basin must also be under ``symmetry_max_distortion`` (:func:`.modes._collect`: the
+    #: asymmetric synthetic hand's spurious answers settle at 0.036-0.038, a cat's mirror at 0.021)
     symmetry_reversing: float = 0.3
     symmetry_max_distortion: float = 0.025
     symmetry_max_involution: float = 0.05
