@@ -45,6 +45,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--judge-vertices", type=int, default=0,
                    help="faster, an option: the isometry decision judges its candidates on this many vertices of each "
                         "mesh and refines only the one it takes (0: every candidate on the whole meshes, the default)")
+    p.add_argument("--twin-judge", choices=["residual", "curvature"], default="residual",
+                   help="what the isometry decision picks among the twins that keep the orientation by: the refined "
+                        "map's spectral residual (default) or how well it carries the surface curvature (an option under study)")
     p.add_argument("--fast", action="store_true",
                    help="the fast mode (pgse_torch.FAST): --geodesics dijkstra for the data (the template stays exact), "
                         "--judge-vertices 1000, one polish pass, ZoomOut in steps of 8; under 2 s per 3,000-vertex pair, "
@@ -72,7 +75,7 @@ def _matcher_kwargs(args) -> dict:
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
-        judge_vertices=args.judge_vertices, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
+        judge_vertices=args.judge_vertices, twin_judge=args.twin_judge, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)
         kw.update({k: v for k, v in FAST.items() if args.refine or k != "zoomout"})

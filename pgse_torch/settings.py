@@ -15,10 +15,12 @@ from .descriptors import SPECTRUM_SIZE
 from .geodesics import BACKENDS
 from .lbp import KERNELS, parse_memory
 
-__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES", "FAST"]
+__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES", "TWIN_JUDGES", "FAST"]
 
 DESCRIPTORS = ("wks", "none")
 ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "report")
+#: what the isometry decision picks its orientation-keeping twin by (``twin_judge``)
+TWIN_JUDGES = ("residual", "curvature")
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,12 @@ class MatcherSettings:
             restricted to n random data and model vertices and refines only the one it takes
             (the hybrid's margin line is then 0.5%). Not the default: at n = 1000 it left one E2
             SCAPE pair mirrored that the default gets right (BENCHMARKS.md).
+        twin_judge: what the isometry decision ("hybrid", "isometry") picks among the twins whose
+            refined maps keep the orientation by: "residual" (default), the refined map's
+            spectral residual (intrinsic); "curvature", how well the twin's dense map carries
+            the data's signed mean curvature onto the template's
+            (:class:`~pgse_torch.handedness.curvature.CurvatureJudge`: extrinsic, it tells the
+            truth from its turn, front from back). An option under study (docs/notes.md).
 
     Data side:
         geodesic_backend: "exact" (the native solver of :mod:`pgse_torch.exact`, else pygeodesic)
@@ -133,6 +141,7 @@ class MatcherSettings:
     isometry_fallback: bool = True
     judge_vertices: int = 0
     fill_holes: bool = True
+    twin_judge: str = "residual"
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
@@ -168,6 +177,8 @@ class MatcherSettings:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
         if self.descriptor_cap is not None and not self.descriptor_cap > 0:
             raise ValueError(f"descriptor_cap must be positive or None, got {self.descriptor_cap!r}")
+        if self.twin_judge not in TWIN_JUDGES:
+            raise ValueError(f"twin_judge must be one of {TWIN_JUDGES}, got {self.twin_judge!r}")
         if self.judge_vertices < 0:
             raise ValueError(f"judge_vertices must be 0 or more, got {self.judge_vertices!r}")
         if not 0 <= self.turn_margin < 1:

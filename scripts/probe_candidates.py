@@ -11,7 +11,8 @@ true error (feature points on the full-resolution target, no flip, the protocol'
 
 * ``orientation``: the orientation score (signed marker triples; data-carried, untuned);
 * ``crf``: the CRF log-score relative to the first answer's (the CRF's own preference);
-* ``curvature``: the turn search's curvature discrepancy (extrinsic; tuned on E2/E4);
+* ``curvature``: the turn search's curvature discrepancy (extrinsic; tuned on E2/E4); ``curv_ref``:
+  the same of the refined map (at k = 100);
 * ``lap``: the refined map's Laplacian-commutativity residual ``||L_Z C - C L_X|| / ||C||``
   (ZoomOut from the candidate's dense map, 20 -> 100 by 4, then C at k = 100, eigenvalues scaled
   to unit area): an isometry commutes with the Laplacian, the mirror nearly does on a symmetric
@@ -19,6 +20,10 @@ true error (feature points on the full-resolution target, no flip, the protocol'
 * ``spectral``: the refined map's mean spectral nearest-neighbour distance at k = 100 (ZoomOut's
   own residual);
 * ``distortion``: mean change of the markers' geodesics under the refined map.
+* ``turn_wks`` / ``turn_wks_hi``: the refined map's WKS disagreement (data vertex against its
+  template label) weighted by how much the template's turn mode changes the WKS at the label
+  (``w(x) = |WKS(x) - WKS(turn(x))|``: toes against heels, face against the back of the head), all
+  32 energies / the upper 16 (local); NaN where the template has no orientation-keeping mode.
 
 A study, not part of the product. Needs ../shared. The E5/E7 holes are cut with the seed that
 ``benchmark.py`` uses for that row in a full run of its experiment.
@@ -38,8 +43,9 @@ from benchmarks import SHARED, corrs, cut_holes, protocol_pairs
 
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.dense import solution_labels
+from pgse_torch.descriptors import wave_kernel_signature
 from pgse_torch.geodesics import GeodesicSolver
-from pgse_torch.handedness.curvature import CurvatureJudge
+from pgse_torch.handedness.curvature import CurvatureJudge, curvature_discrepancy
 from pgse_torch.handedness.modes import mode_images, mode_orientations
 from pgse_torch.handedness.polish import polish
 from pgse_torch.handedness.score import solution_orientation
@@ -132,6 +138,16 @@ def main(argv=None):
         judge = CurvatureJudge(prep, m.template, ctx.settings.curvature_time, ctx.settings.curvature_tolerance,
                                m.config.dense_tau)
         fields = torch.from_numpy(prep.fields)
+        wz = torch.from_numpy(wave_kernel_signature(None, None, spectrum=prep.spectrum)).double()
+        wx = torch.from_numpy(wave_kernel_signature(None, None, spectrum=m.template.spectrum())).double()
+        turns = [g for g, (o, _) in zip(modes, mode_orientations(m.template, modes, ctx.settings)) if o > 0.5]
+        wturn = [(wx - wx[turns[0]]).pow(2)[:, e].mean(1).sqrt() if turns else None for e in (slice(None), slice(16, None))]
+
+        def turn_wks(T, e, w):
+            if w is None:
+                return float("nan")
+            d = (wz[:, e] - wx[T][:, e]).pow(2).mean(1).sqrt()
+            return float((w[T] * d).sum() / w[T].sum())
         crf0 = batch.score(v2[0], 0)
         fc = truth_fields.setdefault(tgt, {})
         cands = []
@@ -143,8 +159,11 @@ def main(argv=None):
             T = sp.pop("T")
             dist = float((G[T[mk]][:, T[mk]] - torch.as_tensor(prep.dz, dtype=G.dtype)).abs().mean())
             row = {"kind": kinds[j], "orientation": solution_orientation(prep, m.template, v2[j]),
-                   "crf": (batch.score(v2[j], 0) - crf0) / abs(crf0), "curvature": judge(v2[j]), **sp,
-                   "distortion": dist}
+                   "crf": (batch.score(v2[j], 0) - crf0) / abs(crf0), "curvature": judge(v2[j]),
+                   "curv_ref": curvature_discrepancy(judge.data_curvature, judge.model_curvature, T.numpy(),
+                                                     judge.areas, model_range=judge.model_range), **sp,
+                   "distortion": dist, "turn_wks": turn_wks(T, slice(None), wturn[0]),
+                   "turn_wks_hi": turn_wks(T, slice(16, None), wturn[1]), "wks_all": turn_wks(T, slice(None), torch.ones(len(wx), dtype=wx.dtype))}
             for name_, lab in (("pgse", labels), ("refined", T)):
                 dense, _ = labels_on_original(prep, m.model_index.numpy(), lab, conf)
                 fe = feature_point_errors(solver, tw[dense[pid_s]], tw[pid_t], sym, area, fc)
@@ -157,6 +176,7 @@ def main(argv=None):
             print(f"  {'*' if j == best else ' '} {c['kind']:<26} ori {c['orientation']:.2f}/{c['oriref_60']:.2f}/{c['oriref_100']:.2f} crf {c['crf']:+.4f} "
                   f"curv {c['curvature']:.3f} lap {c['lap_40']:.3f}/{c['lap_100']:.3f} "
                   f"spec {c['spec_40']:.4f}/{c['spec_60']:.4f}/{c['spec_100']:.4f} dist {c['distortion']:.4f} "
+                  f"twks {c['turn_wks']:.4f}/{c['turn_wks_hi']:.4f}/{c['wks_all']:.4f} "
                   f"| err {c['err_pgse']:.3f} refined {c['err_refined']:.3f} (flip {c['err_refined_flip']:.3f})", flush=True)
         out.append({"source": src, "target": tgt, "variant": var, "right": best, "candidates": cands})
         if args.out:

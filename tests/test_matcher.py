@@ -241,6 +241,28 @@ def test_handedness_on_a_symmetric_shape(symmetric_matcher, mirrored, orientatio
     assert err.mean() < MEAN_BOUND and np.quantile(err, 0.9) < P90_BOUND, err
 
 
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_the_isometry_decision_can_pick_its_twin_by_curvature(symmetric_matcher, mirrored):
+    """``twin_judge="curvature"``: of the candidates whose refined maps keep the orientation, the
+    one whose dense map carries the data's curvature best is taken (the others get no curvature),
+    and on the symmetric hand and its mirror image that is the right twin."""
+    model, rx, m = symmetric_matcher
+    sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
+    cm = PGSEMatcher.from_state_dict(sd, orientation="isometry", twin_judge="curvature")
+    data, truth = _symmetric_hand_data(rx, mirrored)
+    res = cm(data)
+    info = res.info
+    ori, curv, j = info["handedness_orientations"], info["handedness_curvatures"], info["handedness_choice"]
+    assert len(curv) == info["handedness_candidates"] > 1 and j >= 0
+    eligible = [t for t, c in enumerate(curv) if not np.isnan(c)]
+    assert all(ori[t] >= 0.5 for t in eligible) and all(np.isnan(curv[t]) for t in range(len(ori)) if ori[t] < 0.5)
+    assert j == min(eligible, key=lambda t: (curv[t], t))
+    err = marker_errors(model, res, truth)
+    assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
+    with pytest.raises(ValueError, match="twin_judge"):
+        PGSEMatcher.from_state_dict(sd, twin_judge="crf")
+
+
 @pytest.mark.parametrize("orientation", ["isometry", "hybrid"])
 @pytest.mark.parametrize("mirrored", [False, True])
 def test_the_isometry_decision_judged_on_subsets(symmetric_matcher, mirrored, orientation):

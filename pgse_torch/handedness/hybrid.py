@@ -39,10 +39,12 @@ __all__ = ["decide_hybrid", "isometry_margin", "is_clear", "margin_line"]
 
 
 def isometry_margin(info: dict) -> float:
-    """How much (relative) larger the residual of the next orientation-keeping candidate is than
-    the chosen one's, from the isometry decision's info (inf where no other keeps the orientation,
+    """How much (relative) larger the residual (with ``twin_judge="curvature"``: the curvature
+    discrepancy) of the next orientation-keeping candidate is than the chosen one's, from the
+    isometry decision's info (inf where no other keeps the orientation,
     NaN where none was chosen)."""
-    j, ori, res = info["handedness_choice"], info["handedness_orientations"], info["handedness_residuals"]
+    j, ori = info["handedness_choice"], info["handedness_orientations"]
+    res = info.get("handedness_curvatures", info["handedness_residuals"])  # what the pick minimized
     if j < 0:
         return float("nan")
     others = [r for t, (o, r) in enumerate(zip(ori, res)) if t != j and o >= 0.5 and not np.isnan(r)]

@@ -19,6 +19,10 @@ images, each solved again in its basin (one LBP batch for all meshes and modes,
    of the head) is farther from an isometry. The residuals are compared within the pair.
 
 No threshold but the mirrored line (a majority of triples) and the refinement's own schedule.
+The option ``twin_judge="curvature"`` takes, of the orientation-keeping candidates, the one whose
+dense map carries the data's signed mean curvature best instead (:class:`~.curvature.CurvatureJudge`,
+extrinsic: a chest is not a back), since the residuals of the truth and its turn often differ by a
+percent or two (docs/notes.md has the probe).
 Where no candidate keeps the orientation (a template without modes, the cats of TOSCA, or a
 half-mirrored mixture whose images are mixtures too), the orientation search (:mod:`.search`)
 gives alternatives and the decision is made again among them and their images. The answer's
@@ -51,12 +55,13 @@ from ..potentials import CRFBatch
 from ..refine import map_residual, zoomout, zoomout_on_subsets, zoomout_progress
 from ..rounds import Solution
 from .context import Context
+from .curvature import CurvatureJudge
 from .modes import mode_images
 from .score import solution_orientation
 from .search import orientation_search
 
 __all__ = ["decide_by_isometry", "finish_candidate", "judge_on_subsets", "judgment_subsets",
-           "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate"]
+           "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate", "twin_keys"]
 
 
 @dataclass
@@ -177,11 +182,12 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
         if alt is not None:
             cands += [(alt.v1[t], alt.v2[t], alt.conf[t]) for t in range(r * n, (r + 1) * n)]
         vs = [c[1] for c in cands]
-        extra = {}
+        extra: dict = {}
         subsets = judgment_subsets(prep, ctx.template, s.judge_vertices)
         if subsets is not None:  # judged on subsets; only the pick is refined on the whole meshes
             ori, residual = judge_on_subsets(ctx, prep, vs, schedule, subsets)
-            j = pick_isometric(ori, residual, s.mirrored)
+            key = twin_keys(ctx, prep, vs, ori, residual, extra)
+            j = pick_isometric(ori, key, s.mirrored)
             pick = refined_candidates(ctx, prep, [vs[max(j, 0)]], schedule, residual=False)[0]
             if j >= 0 and not pick.orientation >= s.mirrored:  # refined, it reverses the orientation:
                 if j > 0:  # as the judgment on the whole meshes would find, none keeps it
@@ -194,12 +200,12 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
             refined = refined_candidates(ctx, prep, vs, schedule, stop_mirrored=True)
             ori = [c.orientation for c in refined]
             residual = [c.residual for c in refined]
-            j = pick_isometric(ori, residual, s.mirrored)
+            extra = {"handedness_refined_to": [c.size for c in refined]}
+            j = pick_isometric(ori, twin_keys(ctx, prep, vs, ori, residual, extra), s.mirrored)
             if j < 0 and finish:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
                 refined[0] = finish_candidate(ctx, prep, refined[0], schedule)
                 ori[0], residual[0] = refined[0].orientation, refined[0].residual
             answer = refined[max(j, 0)]
-            extra = {"handedness_refined_to": [c.size for c in refined]}
         if j > 0:
             sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
         scores[i] = answer.orientation
@@ -240,6 +246,27 @@ def judge_on_subsets(ctx: Context, prep, vs: list, schedule: tuple,
                                         start, stop, step)
     at_markers = torch.from_numpy(np.searchsorted(subsets[0], prep.markers))
     return [solution_orientation(prep, ctx.template, T[at_markers]) for T in maps], residual
+
+
+def twin_keys(ctx: Context, prep, vs: list, orientation: list, residual: list, info: dict) -> list[float]:
+    """What the decision minimizes over the candidates ``vs`` of ``prep`` (``twin_judge``): their
+    ``residual``; or with ``twin_judge="curvature"`` the curvature discrepancy of each candidate's
+    dense map (:class:`~.curvature.CurvatureJudge`), computed for the candidates that can be taken
+    (refined map scoring at least ``mirrored``, a residual) and NaN for the others; those go into
+    ``info["handedness_curvatures"]``."""
+    s = ctx.settings
+    if s.twin_judge != "curvature":
+        return list(residual)
+    judge = None
+    keys = []
+    for v, o, r in zip(vs, orientation, residual):
+        if o >= s.mirrored and not np.isnan(r):
+            judge = judge or CurvatureJudge(prep, ctx.template, s.curvature_time, s.curvature_tolerance, ctx.dense_tau)
+            keys.append(judge(v))
+        else:
+            keys.append(float("nan"))
+    info["handedness_curvatures"] = [round(k, 5) for k in keys]
+    return keys
 
 
 def pick_isometric(orientation: list, residual: list, mirrored: float) -> int:

@@ -43,6 +43,10 @@ class HandednessSettings:
     #: (results/protocol_db9b60a/) it mirrored E2 SCAPE mesh069 -> mesh024: a near tie of the full
     #: residuals (0.013%) that the subsets saw as a 2.1% margin, so its answer passed as clear
     judge_vertices: int = 0
+    #: (MatcherSettings.twin_judge) the isometry decision's key among orientation-keeping twins:
+    #: "residual" (the refined map's spectral residual) or "curvature" (the twin's dense map's
+    #: :class:`~.curvature.CurvatureJudge` discrepancy, ``curvature_time`` and ``curvature_tolerance``)
+    twin_judge: str = "residual"
     #: orientation="hybrid": the isometry decision's answer is taken without the search where its
     #: refined map scores at least ``isometry_accept`` and the next orientation-keeping candidate's
     #: residual is more than ``isometry_margin`` (relative) larger (tuned: E2 + E4 offline, runs at
@@ -114,4 +118,4 @@ class HandednessSettings:
         return cls(mode=config.orientation, orientation_min=config.orientation_min,
                    orientation_margin=config.orientation_margin, starts=config.orientation_starts,
                    polish=config.polish, turn_search=config.turn_search, turn_margin=config.turn_margin,
-                   judge_vertices=config.judge_vertices)
+                   judge_vertices=config.judge_vertices, twin_judge=config.twin_judge)
