@@ -17,8 +17,10 @@ Tried as the default at 68f508b (reverted): the whole protocol (results/protocol
 3,000 vertices went 4.9 -> 3.4 s (results/bench_speed_68f508b.json); but the asymmetric synthetic
 hand (``--hand``) gained two spurious orientation-reversing "modes" (settled distortion 0.036-0.038,
 just under ``mode_max_distortion``, against 0.021 for the cat's mirror), which changes the
-decision on that shape (two tests). A second chance needs a stricter test (for example
-``symmetry_max_distortion``) and a protocol run of its own. A study, not part of the product.
+decision on that shape (two tests). ``--strict`` (a settled answer must also be under
+``symmetry_max_distortion``) keeps the hand at none and gives cat0 its mirror: that is the
+default since fbba981 (``modes._collect``), so this script's plain mode now shows the variant
+that was reverted. A study, not part of the product.
 """
 
 from __future__ import annotations
