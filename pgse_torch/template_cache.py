@@ -90,7 +90,7 @@ def label_key(matcher) -> str:
     for name in ("geodesics", "samples", "model_index", "model_faces", "modes"):
         h.update(getattr(matcher, name).numpy().tobytes())
     settings = {k: v for k, v in matcher.settings().items() if k not in ("max_memory", "kernel")}
-    if not settings.get("fill_holes"):  # off (the default): the key of the matchers before the option
+    if not settings.get("fill_holes"):  # off (on by default since 6eea366): the key it had before the option
         settings.pop("fill_holes", None)
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     return h.hexdigest()
