@@ -133,15 +133,23 @@ def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k
     return nearest_distances(phi_z.to(torch.float32), emb, chunk)
 
 
-def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256) -> float:
+def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256,
+                 trim: float = 0.0) -> float:
     """How far the point map ``labels`` (data working vertex -> model working vertex) is from an
     isometry at the scale of ``k`` eigenfunctions: its functional map ``C`` there, then the mean
     distance from each data vertex's spectral embedding ``Phi_Z[z]`` to the nearest carried model
     vertex ``Phi_X[x] C^T``, over ``sqrt(k)`` (ZoomOut's own residual at its fixed point). A near
     isometry (the truth, and on a symmetric shape its mirror) leaves a small residual; a map far
     from one at that scale (a body turned front to back: toes onto heels) a larger one. Compared
-    between candidate maps of one pair, never against a fixed level."""
-    return float(embedding_distances(data, model, labels, k, chunk).mean()) / k ** 0.5
+    between candidate maps of one pair, never against a fixed level.
+
+    ``trim`` (0: the plain mean): the mean over the ``1 - trim`` share of data vertices nearest to
+    their carried model vertex, so that the rims of a scan's holes, where every map is far from an
+    isometry, do not drown the difference between candidates."""
+    d = embedding_distances(data, model, labels, k, chunk)
+    if trim > 0:
+        d = torch.sort(d).values[:max(1, int((1 - trim) * len(d)))]
+    return float(d.mean()) / k ** 0.5
 
 
 def spectral_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int) -> float:

@@ -20,7 +20,7 @@ __all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES
 DESCRIPTORS = ("wks", "none")
 ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "report")
 #: what the isometry decision picks its orientation-keeping twin by (``twin_judge``)
-TWIN_JUDGES = ("residual", "curvature")
+TWIN_JUDGES = ("residual", "curvature", "trimmed")
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,9 @@ class MatcherSettings:
             spectral residual (intrinsic); "curvature", how well the twin's dense map carries
             the data's signed mean curvature onto the template's
             (:class:`~pgse_torch.handedness.curvature.CurvatureJudge`: extrinsic, it tells the
-            truth from its turn, front from back). An option under study (docs/notes.md).
+            truth from its turn, front from back); "trimmed", the residual over the 90% of data
+            vertices nearest to their carried template vertex (``HandednessSettings.residual_trim``:
+            the rims of holes left out). Options under study (docs/notes.md, BENCHMARKS.md).
 
     Data side:
         geodesic_backend: "exact" (the native solver of :mod:`pgse_torch.exact`, else pygeodesic)

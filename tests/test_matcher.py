@@ -263,6 +263,27 @@ def test_the_isometry_decision_can_pick_its_twin_by_curvature(symmetric_matcher,
         PGSEMatcher.from_state_dict(sd, twin_judge="crf")
 
 
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_the_isometry_decision_can_judge_trimmed_residuals(symmetric_matcher, mirrored):
+    """``twin_judge="trimmed"``: the same candidates and refined maps, each judged by its residual
+    without the vertices farthest off (never above the plain residual), the smallest of those that
+    keep the orientation taken: the right twin on the symmetric hand and its mirror image."""
+    model, rx, m = symmetric_matcher
+    sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
+    data, truth = _symmetric_hand_data(rx, mirrored)
+    plain = PGSEMatcher.from_state_dict(sd, orientation="isometry")(data).info
+    res = PGSEMatcher.from_state_dict(sd, orientation="isometry", twin_judge="trimmed")(data)
+    info = res.info
+    ori, trimmed, j = info["handedness_orientations"], info["handedness_residuals"], info["handedness_choice"]
+    assert ori == plain["handedness_orientations"] and info["handedness_candidates"] > 1
+    pairs = [(t, p) for t, p in zip(trimmed, plain["handedness_residuals"]) if not np.isnan(p)]
+    assert pairs and all(t <= p for t, p in pairs)
+    eligible = [t for t, o in enumerate(ori) if o >= 0.5 and not np.isnan(trimmed[t])]
+    assert j == min(eligible, key=lambda t: (trimmed[t], t))
+    err = marker_errors(model, res, truth)
+    assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
+
+
 @pytest.mark.parametrize("orientation", ["isometry", "hybrid"])
 @pytest.mark.parametrize("mirrored", [False, True])
 def test_the_isometry_decision_judged_on_subsets(symmetric_matcher, mirrored, orientation):

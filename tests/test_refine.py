@@ -143,6 +143,27 @@ def test_spectral_residual_tells_an_isometry_from_the_turn():
     assert spectral_residual(spec, spec, ident, 20) < 0.02
 
 
+def test_a_trimmed_residual_leaves_out_the_vertices_farthest_off():
+    """``map_residual(trim=)``: the mean over the ``1 - trim`` share of vertices nearest to their
+    carried vertex (``trim=0``: the plain mean), so that a patch mapped far away (as a hole's rim
+    is) moves it less than the mean."""
+    from pgse_torch.refine import embedding_distances, map_residual
+
+    v, f, base = _bumped_ellipsoid()
+    spec = unit_area_spectrum(v, f)
+    ident = torch.arange(len(v))
+    patch = np.argsort(((base - base[0]) ** 2).sum(1))[: len(v) // 20]  # 5% of the vertices, one patch
+    bad = ident.clone()
+    bad[torch.from_numpy(patch)] = int(np.argmax(((base - base[0]) ** 2).sum(1)))  # mapped to the far end
+    d = embedding_distances(spec, spec, bad, 40)
+    assert map_residual(spec, spec, bad, 40) == float(d.mean()) / 40 ** 0.5
+    kept = torch.sort(d).values[: int(0.9 * len(d))]
+    assert map_residual(spec, spec, bad, 40, trim=0.1) == pytest.approx(float(kept.mean()) / 40 ** 0.5, rel=1e-6)
+    plain = map_residual(spec, spec, bad, 40) - map_residual(spec, spec, ident, 40)
+    trimmed = map_residual(spec, spec, bad, 40, trim=0.1) - map_residual(spec, spec, ident, 40, trim=0.1)
+    assert plain > 0 and trimmed < 0.8 * plain, (plain, trimmed)  # the patch also bends C: not all of it goes
+
+
 def test_zoomout_on_whole_subsets_is_zoomout(hand_pair, hand_matcher):
     """:func:`zoomout_on_subsets` with every vertex in both subsets is :func:`zoomout_many` (the
     same maps) with :func:`map_residual`'s residuals; on real subsets its maps land in the model

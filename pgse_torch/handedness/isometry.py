@@ -22,7 +22,9 @@ No threshold but the mirrored line (a majority of triples) and the refinement's 
 The option ``twin_judge="curvature"`` takes, of the orientation-keeping candidates, the one whose
 dense map carries the data's signed mean curvature best instead (:class:`~.curvature.CurvatureJudge`,
 extrinsic: a chest is not a back), since the residuals of the truth and its turn often differ by a
-percent or two (docs/notes.md has the probe).
+percent or two (docs/notes.md has the probe). The option ``twin_judge="trimmed"`` keeps the residual but
+leaves out the ``residual_trim`` share of data vertices farthest from their carried template vertex
+(on a scan with holes, the holes' rims).
 Where no candidate keeps the orientation (a template without modes, the cats of TOSCA, or a
 half-mirrored mixture whose images are mixtures too), the orientation search (:mod:`.search`)
 gives alternatives and the decision is made again among them and their images. The answer's
@@ -115,14 +117,21 @@ def refined_candidates(ctx: Context, prep, vs: list, schedule: tuple, residual: 
             scored[j] = o = solution_orientation(prep, ctx.template, T[markers])
             under[j] = under[j] + 1 if o < line else 0
             return k < last and under[j] >= 2
-    out = []
+    out, trim = [], residual_trim(ctx.settings)
     for j, (T, k) in enumerate(zoomout_progress(data, model, dense, start, stop, step, stop_early=stop_early)):
         if k < last:
             out.append(RefinedCandidate(T, scored[j], float("nan"), k, True))
         else:
             out.append(RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]),
-                                        map_residual(data, model, T, last) if residual else float("nan"), last))
+                                        map_residual(data, model, T, last, trim=trim) if residual else float("nan"),
+                                        last))
     return out
+
+
+def residual_trim(settings) -> float:
+    """The share of data vertices the candidates' residuals leave out: ``residual_trim`` with
+    ``twin_judge="trimmed"``, else 0 (the plain mean)."""
+    return settings.residual_trim if settings.twin_judge == "trimmed" else 0.0
 
 
 def finish_candidate(ctx: Context, prep, cand: RefinedCandidate, schedule: tuple) -> RefinedCandidate:
@@ -135,7 +144,8 @@ def finish_candidate(ctx: Context, prep, cand: RefinedCandidate, schedule: tuple
     data, model = prep.spectrum, ctx.template.spectrum()
     T = zoomout(data, model, cand.labels, cand.size + step, stop, step) if cand.size < last else cand.labels
     markers = torch.from_numpy(prep.markers)
-    return RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]), map_residual(data, model, T, last), last)
+    return RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]),
+                            map_residual(data, model, T, last, trim=residual_trim(ctx.settings)), last)
 
 
 def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list,

@@ -47,6 +47,10 @@ class HandednessSettings:
     #: "residual" (the refined map's spectral residual) or "curvature" (the twin's dense map's
     #: :class:`~.curvature.CurvatureJudge` discrepancy, ``curvature_time`` and ``curvature_tolerance``)
     twin_judge: str = "residual"
+    #: twin_judge="trimmed": the share of data vertices farthest from their carried template vertex
+    #: that the residual leaves out (the rims of holes); chosen a priori, not tuned (the probe's
+    #: ``spectrim_100``, scripts/probe_candidates.py, uses the same share)
+    residual_trim: float = 0.1
     #: orientation="hybrid": the isometry decision's answer is taken without the search where its
     #: refined map scores at least ``isometry_accept`` and the next orientation-keeping candidate's
     #: residual is more than ``isometry_margin`` (relative) larger (tuned: E2 + E4 offline, runs at
