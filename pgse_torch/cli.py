@@ -45,6 +45,8 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--judge-vertices", type=int, default=0,
                    help="faster, an option: the isometry decision judges its candidates on this many vertices of each "
                         "mesh and refines only the one it takes (0: every candidate on the whole meshes, the default)")
+    p.add_argument("--polish-twin", action="store_true",
+                   help="polish a twin that the isometry decision takes over the first answer (an option under study)")
     p.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed"], default="residual",
                    help="what the isometry decision picks among the twins that keep the orientation by: the refined "
                         "map's spectral residual (default), how well it carries the surface curvature, or the residual without the "
@@ -76,7 +78,8 @@ def _matcher_kwargs(args) -> dict:
         num_markers=args.markers, target_vertices=target, max_memory=args.max_memory,
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
-        judge_vertices=args.judge_vertices, twin_judge=args.twin_judge, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
+        judge_vertices=args.judge_vertices, twin_judge=args.twin_judge, polish_twin=args.polish_twin,
+        fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)
         kw.update({k: v for k, v in FAST.items() if args.refine or k != "zoomout"})

@@ -93,6 +93,10 @@ class MatcherSettings:
             truth from its turn, front from back); "trimmed", the residual over the 90% of data
             vertices nearest to their carried template vertex (``HandednessSettings.residual_trim``:
             the rims of holes left out). Options under study (docs/notes.md, BENCHMARKS.md).
+        polish_twin: where the isometry decision takes a twin (a mode image) over the first answer,
+            polish it as the first answer was (``polish``) and refine it again; the polished map
+            is kept unless it scores mirrored. Off by default (an option under study: the mode
+            images are solved in their basins but not polished).
 
     Data side:
         geodesic_backend: "exact" (the native solver of :mod:`pgse_torch.exact`, else pygeodesic)
@@ -144,13 +148,15 @@ class MatcherSettings:
     judge_vertices: int = 0
     fill_holes: bool = True
     twin_judge: str = "residual"
+    polish_twin: bool = False
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
                 "tol": float, "max_iter": int, "patience": int, "refine": bool, "max_domain": int,
                 "radius_factor": float, "dense": bool, "dense_tau": float, "orientation_margin": float,
                 "orientation_min": float, "orientation_starts": int, "sigma_d": float, "turn_search": bool,
-                "turn_margin": float, "isometry_fallback": bool, "judge_vertices": int, "fill_holes": bool}
+                "turn_margin": float, "isometry_fallback": bool, "judge_vertices": int, "fill_holes": bool,
+                "polish_twin": bool}
         for name, kind in conv.items():
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))

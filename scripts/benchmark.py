@@ -81,6 +81,7 @@ def main(argv=None):
                     help="the data meshes' geodesic backend (the matcher's geodesic_backend; templates stay exact)")
     ap.add_argument("--judge-vertices", type=int, default=0,
                     help="the matcher's judge_vertices (the isometry decision's candidates judged on this many vertices; 0: whole meshes)")
+    ap.add_argument("--polish-twin", action="store_true", help="the matcher's polish_twin")
     ap.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed"], default="residual",
                     help="the matcher's twin_judge (what the isometry decision picks its orientation-keeping twin by)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
@@ -136,7 +137,7 @@ def main(argv=None):
                     descriptor_cap=args.descriptor_cap if args.descriptor_cap > 0 else None, orientation_min=args.orientation_min,
                     orientation_starts=args.orientation_starts, turn_search=args.turn_search,
                     isometry_fallback=args.isometry_fallback, judge_vertices=args.judge_vertices,
-                    twin_judge=args.twin_judge, geodesic_backend=args.geodesics,
+                    twin_judge=args.twin_judge, polish_twin=args.polish_twin, geodesic_backend=args.geodesics,
                     polish=tuple(int(x) for x in args.polish.split(",") if x),
                     zoomout=() if args.zoomout == "off" else tuple(int(x) for x in args.zoomout.split(":")))
     if args.sigma_ratio is not None:

@@ -284,6 +284,26 @@ def test_the_isometry_decision_can_judge_trimmed_residuals(symmetric_matcher, mi
     assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
 
 
+def test_a_twin_taken_can_be_polished(symmetric_matcher):
+    """``polish_twin``: where the isometry decision takes a mode image over the first answer (the
+    mirror image of the symmetric hand), that twin is polished and refined again; the answer keeps
+    the orientation and the error bound, and the other candidates and the choice are the same."""
+    model, rx, m = symmetric_matcher
+    sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
+    data, truth = _symmetric_hand_data(rx, True)
+    plain = PGSEMatcher.from_state_dict(sd, orientation="isometry")(data)
+    res = PGSEMatcher.from_state_dict(sd, orientation="isometry", polish_twin=True)(data)
+    assert plain.info["handedness_switched"] and "handedness_twin_polish_moves" not in plain.info
+    info = res.info
+    assert info["handedness_choice"] == plain.info["handedness_choice"] > 0
+    assert info["handedness_orientations"] == plain.info["handedness_orientations"]
+    assert info["handedness_twin_polish_moves"] >= 0
+    if info["handedness_twin_polish_moves"] == 0:
+        assert torch.equal(res.model_vertices, plain.model_vertices)
+    err = marker_errors(model, res, truth)
+    assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
+
+
 @pytest.mark.parametrize("orientation", ["isometry", "hybrid"])
 @pytest.mark.parametrize("mirrored", [False, True])
 def test_the_isometry_decision_judged_on_subsets(symmetric_matcher, mirrored, orientation):

@@ -59,6 +59,7 @@ from ..rounds import Solution
 from .context import Context
 from .curvature import CurvatureJudge
 from .modes import mode_images
+from .polish import polish_mesh
 from .score import solution_orientation
 from .search import orientation_search
 
@@ -218,6 +219,8 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
             answer = refined[max(j, 0)]
         if j > 0:
             sol.v1[i], sol.v2[i], sol.conf[i] = cands[j]
+            if s.polish_twin:
+                answer = _polish_twin(ctx, sol, i, prep, batch, answer, cands[j], schedule, extra)
         scores[i] = answer.orientation
         chosen.append(answer)
         infos.append({"handedness_candidates": len(cands), "handedness_choice": int(j),
@@ -227,6 +230,23 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
                       "handedness_orientations": [round(o, 4) for o in ori],
                       "handedness_residuals": [round(x, 5) for x in residual], **extra})
     return infos, chosen
+
+
+def _polish_twin(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch, answer: RefinedCandidate,
+                 twin: tuple, schedule: tuple, info: dict) -> RefinedCandidate:
+    """``polish_twin``: the twin taken for mesh ``i`` (in ``sol``) polished as the first answer was,
+    and refined again; kept unless its refined map scores mirrored (then the unpolished twin and
+    ``answer``, its refined map, stay). Records the moves in ``info["handedness_twin_polish_moves"]``."""
+    moves = polish_mesh(ctx, sol, i, prep, batch)
+    info["handedness_twin_polish_moves"] = int(moves)
+    if not moves:
+        return answer
+    again = refined_candidates(ctx, prep, [sol.v2[i]], schedule)[0]
+    if again.orientation >= ctx.settings.mirrored:
+        return again
+    sol.v1[i], sol.v2[i], sol.conf[i] = twin
+    info["handedness_twin_polish_moves"] = 0
+    return answer
 
 
 def judgment_subsets(prep, template, vertices: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray] | None:

@@ -51,6 +51,8 @@ class HandednessSettings:
     #: that the residual leaves out (the rims of holes); chosen a priori, not tuned (the probe's
     #: ``spectrim_100``, scripts/probe_candidates.py, uses the same share)
     residual_trim: float = 0.1
+    #: (MatcherSettings.polish_twin) polish a twin the isometry decision takes, then refine it again
+    polish_twin: bool = False
     #: orientation="hybrid": the isometry decision's answer is taken without the search where its
     #: refined map scores at least ``isometry_accept`` and the next orientation-keeping candidate's
     #: residual is more than ``isometry_margin`` (relative) larger (tuned: E2 + E4 offline, runs at
@@ -122,4 +124,5 @@ class HandednessSettings:
         return cls(mode=config.orientation, orientation_min=config.orientation_min,
                    orientation_margin=config.orientation_margin, starts=config.orientation_starts,
                    polish=config.polish, turn_search=config.turn_search, turn_margin=config.turn_margin,
-                   judge_vertices=config.judge_vertices, twin_judge=config.twin_judge)
+                   judge_vertices=config.judge_vertices, twin_judge=config.twin_judge,
+                   polish_twin=config.polish_twin)
