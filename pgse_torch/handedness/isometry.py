@@ -235,14 +235,17 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
 def _polish_twin(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch, answer: RefinedCandidate,
                  twin: tuple, schedule: tuple, info: dict) -> RefinedCandidate:
     """``polish_twin``: the twin taken for mesh ``i`` (in ``sol``) polished as the first answer was,
-    and refined again; kept unless its refined map scores mirrored (then the unpolished twin and
-    ``answer``, its refined map, stay). Records the moves in ``info["handedness_twin_polish_moves"]``."""
+    and refined again; kept where its refined map still keeps the orientation and its residual is
+    no larger than the unpolished twin's (the polish maximizes the CRF score, which cannot tell a
+    twin from its turn, so it can carry the twin into the turn's basin: BENCHMARKS.md), else the
+    unpolished twin and ``answer``, its refined map, stay. Records the moves kept in
+    ``info["handedness_twin_polish_moves"]``."""
     moves = polish_mesh(ctx, sol, i, prep, batch)
     info["handedness_twin_polish_moves"] = int(moves)
     if not moves:
         return answer
     again = refined_candidates(ctx, prep, [sol.v2[i]], schedule)[0]
-    if again.orientation >= ctx.settings.mirrored:
+    if again.orientation >= ctx.settings.mirrored and not again.residual > answer.residual:
         return again
     sol.v1[i], sol.v2[i], sol.conf[i] = twin
     info["handedness_twin_polish_moves"] = 0
