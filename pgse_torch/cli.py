@@ -58,6 +58,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--fill-holes", action=argparse.BooleanOptionalAction, default=True,
                    help="compute the geodesics and spectrum of the data and of the template with their holes closed "
                         "(labels stay on the mesh's own vertices; closed meshes are untouched; default on)")
+    p.add_argument("--hole-fill", choices=["fan", "faired"], default="fan",
+                   help="how --fill-holes closes a hole: a fan around its centroid (default) or a patch sampled like "
+                        "the mesh around it and faired (an option under study)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
@@ -79,6 +82,7 @@ def _matcher_kwargs(args) -> dict:
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
         judge_vertices=args.judge_vertices, twin_judge=args.twin_judge, polish_twin=args.polish_twin,
+        hole_fill=args.hole_fill,
         fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)

@@ -17,6 +17,7 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
 from .mesh import Mesh, PreparedMesh, prepare_mesh
+from .mesh.holes import boundary_loops
 from .mesh.holes import fill_holes as close_holes
 from .sampling import DATA_TIE
 
@@ -63,9 +64,14 @@ class DataPrep:
         return self._normals
 
 
+def _holes(faces: np.ndarray, filled_faces: np.ndarray) -> int:
+    """The number of holes closed: boundary loops of ``faces`` that ``filled_faces`` closed."""
+    return len(boundary_loops(faces)) - len(boundary_loops(filled_faces))
+
+
 def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 3000, backend: str = "exact",
                  seed: int = 0, descriptor: str = "wks", spectrum: bool = False, workers: int = 1,
-                 fill_holes: bool = False) -> DataPrep:
+                 fill_holes: bool = False, fill_method: str = "fan") -> DataPrep:
     """Clean/simplify a data mesh, sample ``num_markers`` markers and compute their geodesics (and
     the mesh's spectrum where the descriptor or ``spectrum=True``, for the refinement, needs it).
 
@@ -92,9 +98,11 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
         raise MeshError(mesh.name, f"mesh has {n} usable vertices, fewer than the {num_markers} markers requested")
     vertices, faces, filled = prepared.vertices, prepared.faces, 0
     if fill_holes:
-        vertices, faces, filled = close_holes(prepared.vertices, prepared.faces)
+        vertices, faces, filled = close_holes(prepared.vertices, prepared.faces, method=fill_method)
         if filled:
-            prepared.repairs.append(f"geodesics and spectrum on the mesh with {filled} hole(s) filled")
+            what = (f"{filled} hole(s) filled" if fill_method == "fan" else
+                    f"{_holes(prepared.faces, faces)} hole(s) filled ({fill_method}, {filled} vertices added)")
+            prepared.repairs.append(f"geodesics and spectrum on the mesh with {what}")
     t1 = time.perf_counter()
     solver = GeodesicSolver(vertices, faces, backend, mesh.name)
     markers, fields, start = solver.farthest_point_fields(num_markers, seed=seed, workers=workers if num_markers > 2 else 1,

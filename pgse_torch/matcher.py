@@ -186,7 +186,7 @@ class PGSEMatcher(nn.Module):
         if t is None or t.geodesics is not self.geodesics or t.samples is not self.samples:
             t = self._template = Template(self.geodesics, self.samples, self.signature, self.sample_geodesics,
                                           self.model_vertices, self.model_faces, self._stored_spectrum(),
-                                          int(self.model_holes_filled))
+                                          int(self.model_holes_filled), self.config.hole_fill)
         return t
 
     @property
@@ -297,12 +297,14 @@ class PGSEMatcher(nn.Module):
                 (:func:`~pgse_torch.template.build_template`), so both sides are alike.
         """
         mesh = as_mesh(model)
-        fill = (settings.get("config") or MatcherSettings()).replace(
-            **{k: v for k, v in settings.items() if k != "config"}).fill_holes
+        config = (settings.get("config") or MatcherSettings()).replace(
+            **{k: v for k, v in settings.items() if k != "config"})
+        fill, method = config.fill_holes, config.hole_fill
         key = None
         if cache_dir is not None:
             key = template_path(cache_dir, mesh.content_hash(), num_model_samples, model_target_vertices,
-                                template_backend, template_seed, dtype, fill_holes=fill)
+                                template_backend, template_seed, dtype, fill_holes=fill,
+                                fill_method=method if fill else "fan")
             state = read_state(key)
             if state is not None:
                 matcher = cls.from_state_dict(state, **settings)
@@ -313,7 +315,7 @@ class PGSEMatcher(nn.Module):
                     matcher.save(key)  # written without what this matcher computed: add it
                 return matcher
         t = build_template(mesh, num_model_samples, model_target_vertices, template_backend, template_seed,
-                           progress=progress, workers=workers, dtype=dtype, fill_holes=fill)
+                           progress=progress, workers=workers, dtype=dtype, fill_holes=fill, fill_method=method)
         matcher = cls(t.geodesics, t.samples, t.model_index, t.model_vertices, t.model_faces, t.model_num_original,
                       holes_filled=t.holes_filled, **settings)
         matcher.template_time = t.seconds
@@ -372,7 +374,8 @@ class PGSEMatcher(nn.Module):
         c = self.config
         return prepare_data(as_mesh(data, name), c.num_markers, c.target_vertices, c.geodesic_backend, c.seed,
                             c.descriptor, spectrum=bool(c.dense and c.zoomout) or c.orientation in ("isometry", "hybrid"),
-                            workers=min(torch.get_num_threads(), os.cpu_count() or 1), fill_holes=c.fill_holes)
+                            workers=min(torch.get_num_threads(), os.cpu_count() or 1), fill_holes=c.fill_holes,
+                            fill_method=c.hole_fill)
 
     # ------------------------------------------------------------------ inference
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from .descriptors import SPECTRUM_SIZE
 from .geodesics import BACKENDS
 from .lbp import KERNELS, parse_memory
+from .mesh.holes import FILL_METHODS
 
 __all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES", "TWIN_JUDGES", "FAST"]
 
@@ -107,6 +108,9 @@ class MatcherSettings:
             a template built by ``PGSEMatcher.from_mesh`` with it has its holes closed the same
             way, so both sides are alike. On by default (closed meshes are untouched); off, open
             meshes are solved as they are (BENCHMARKS.md has both).
+        hole_fill: how ``fill_holes`` closes a hole (:data:`~pgse_torch.mesh.holes.FILL_METHODS`):
+            "fan" (one vertex per hole, a flat cap) or "faired" (a patch sampled like the mesh
+            around it and faired to continue its surface; an option under study, docs/notes.md).
         dense: also label every data vertex (:mod:`pgse_torch.dense`).
         dense_tau: width of the dense labels' weight toward near markers.
         zoomout: spectral refinement of the dense labels (:mod:`pgse_torch.refine`):
@@ -149,6 +153,7 @@ class MatcherSettings:
     fill_holes: bool = True
     twin_judge: str = "residual"
     polish_twin: bool = False
+    hole_fill: str = "fan"
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
@@ -185,6 +190,8 @@ class MatcherSettings:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
         if self.descriptor_cap is not None and not self.descriptor_cap > 0:
             raise ValueError(f"descriptor_cap must be positive or None, got {self.descriptor_cap!r}")
+        if self.hole_fill not in FILL_METHODS:
+            raise ValueError(f"hole_fill must be one of {FILL_METHODS}, got {self.hole_fill!r}")
         if self.twin_judge not in TWIN_JUDGES:
             raise ValueError(f"twin_judge must be one of {TWIN_JUDGES}, got {self.twin_judge!r}")
         if self.judge_vertices < 0:

@@ -48,13 +48,15 @@ class TemplateTensors:
 
 def build_template(mesh: Mesh, num_model_samples: int = 150, model_target_vertices: int | None = 3000,
                    backend: str = "exact", seed: int = 0, progress: bool = False, workers: int | None = None,
-                   dtype: torch.dtype = torch.float32, fill_holes: bool = False) -> TemplateTensors:
+                   dtype: torch.dtype = torch.float32, fill_holes: bool = False,
+                   fill_method: str = "fan") -> TemplateTensors:
     """Clean and simplify the model mesh, compute its all-pairs geodesics (normalized by their
     maximum, in float64, stored as ``dtype``) and its ``num_model_samples`` farthest-point samples.
 
     ``fill_holes``: the geodesics are computed with the mesh's holes closed
     (:func:`~pgse_torch.mesh.fill_holes`, as the data's are with the matcher's ``fill_holes``) and
-    kept between the mesh's own vertices only; a closed mesh gets exactly what it gets without."""
+    kept between the mesh's own vertices only; a closed mesh gets exactly what it gets without.
+    ``fill_method``: how (:data:`~pgse_torch.mesh.holes.FILL_METHODS`)."""
     t0 = time.perf_counter()
     prepared = prepare_mesh(mesh, model_target_vertices)
     n = prepared.num_vertices
@@ -70,7 +72,7 @@ def build_template(mesh: Mesh, num_model_samples: int = 150, model_target_vertic
     # shape is exactly symmetric (the demo's synthetic hand lost its mode that way)
     vertices, faces, filled = prepared.vertices, prepared.faces, 0
     if fill_holes:
-        vertices, faces, filled = close_holes(prepared.vertices, prepared.faces)
+        vertices, faces, filled = close_holes(prepared.vertices, prepared.faces, method=fill_method)
     solver = GeodesicSolver(vertices, faces, backend, mesh.name, native=False)
     dist = solver.all_pairs(progress=progress, workers=workers)
     if filled:
@@ -95,13 +97,14 @@ class Template:
         signature: ``(N_X,)`` geodesic signature g of every vertex (mean of its row).
         sample_geodesics: ``(L, L)`` geodesics between the samples.
         vertices: ``(N_X, 3) float64`` numpy positions; faces ``(F_X, 3) int64``.
-        holes_filled: the number of holes closed for the geodesics (:func:`build_template`'s
-            ``fill_holes``): the spectrum is then the filled mesh's too (:meth:`full_spectrum`).
+        holes_filled: the number of vertices added to close the holes for the geodesics
+            (:func:`build_template`'s ``fill_holes``; with the "fan" fill one per hole): the
+            spectrum is then the filled mesh's too (:meth:`full_spectrum`), filled by ``fill_method``.
     """
 
     def __init__(self, geodesics: torch.Tensor, samples: torch.Tensor, signature: torch.Tensor,
                  sample_geodesics: torch.Tensor, vertices: torch.Tensor, faces: torch.Tensor,
-                 spectrum: Spectrum | None = None, holes_filled: int = 0):
+                 spectrum: Spectrum | None = None, holes_filled: int = 0, fill_method: str = "fan"):
         self.geodesics = geodesics
         self.samples = samples
         self.signature = signature
@@ -110,6 +113,7 @@ class Template:
         self.faces = faces.numpy()
         self._wks: torch.Tensor | None = None
         self.holes_filled = int(holes_filled)
+        self.fill_method = fill_method
         self._full: Spectrum | None = spectrum  # the filled mesh's where holes_filled; computed on first use where not given
         self._spectrum: Spectrum | None = None
         self._normals: np.ndarray | None = None
@@ -131,7 +135,7 @@ class Template:
         if self._full is None:
             v, f = self.vertices, self.faces
             if self.holes_filled:
-                v, f, filled = close_holes(v, f)
+                v, f, filled = close_holes(v, f, method=self.fill_method)
                 if filled != self.holes_filled:
                     raise ValueError(f"template: {filled} holes to fill, but its geodesics were computed with "
                                      f"{self.holes_filled}")

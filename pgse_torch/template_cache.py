@@ -50,12 +50,13 @@ def default_cache_dir() -> Path:
 
 
 def template_path(cache_dir, content_hash: str, num_model_samples: int, model_target_vertices, template_backend: str,
-                  template_seed: int, dtype, fill_holes: bool = False) -> Path:
+                  template_seed: int, dtype, fill_holes: bool = False, fill_method: str = "fan") -> Path:
     """The cache file of a template with this mesh content and these build settings
-    (``fill_holes``: its holes closed for the geodesics and spectrum)."""
+    (``fill_holes``: its holes closed for the geodesics and spectrum, by ``fill_method``; the
+    "fan" fill keeps the key it had before the methods)."""
     h = hashlib.sha1(content_hash.encode())
     build = (CACHE_VERSION, num_model_samples, model_target_vertices, template_backend, template_seed, str(dtype),
-             bool(fill_holes))
+             bool(fill_holes)) + ((fill_method,) if fill_holes and fill_method != "fan" else ())
     h.update(repr(build).encode())
     return Path(os.fspath(cache_dir)) / f"template-{h.hexdigest()[:20]}.pt"
 
@@ -92,5 +93,7 @@ def label_key(matcher) -> str:
     settings = {k: v for k, v in matcher.settings().items() if k not in ("max_memory", "kernel")}
     if not settings.get("fill_holes"):  # off (on by default since 6eea366): the key it had before the option
         settings.pop("fill_holes", None)
+    if settings.get("hole_fill") == "fan":  # the default: the key it had before the option
+        settings.pop("hole_fill", None)
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     return h.hexdigest()

@@ -96,6 +96,7 @@ def main(argv=None):
                     help="skip the feature-point errors (exact geodesics on the full-resolution target; E1 needs only T_e)")
     ap.add_argument("--fill-holes", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's fill_holes (holes of data and template closed for their geodesics and spectrum; default on)")
+    ap.add_argument("--hole-fill", choices=["fan", "faired"], default="fan", help="the matcher's hole_fill")
     ap.add_argument("--fast", action="store_true",
                     help="the fast mode (pgse_torch.FAST: --geodesics dijkstra --judge-vertices 1000 --polish 2 --zoomout 20:100:8)")
     args = ap.parse_args(argv)
@@ -143,6 +144,8 @@ def main(argv=None):
     if args.sigma_ratio is not None:
         settings["sigma_ratio"] = args.sigma_ratio
     settings["fill_holes"] = args.fill_holes
+    if args.hole_fill != "fan":  # the default leaves the settings as they were before the option
+        settings["hole_fill"] = args.hole_fill
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}

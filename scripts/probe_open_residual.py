@@ -18,7 +18,14 @@ judgment) and recorded with:
   the graph's distance from the first marker to its farthest vertex; ``r`` in ``--radii``);
 * its curvature discrepancy (:func:`~pgse_torch.handedness.curvature.curvature_discrepancy` of the
   data's and the template's signed mean curvature under the refined map, plain and forgiving an
-  offset of 0.05 of the template's size): the extrinsic measure that tells a chest from a back.
+  offset of 0.05 of the template's size): the extrinsic measure that tells a chest from a back;
+* ``curvature_anticorr_<t>``: minus the area-weighted correlation of the data's and the carried
+  template's curvature (heat time ``t``): blind to a curvature scale or offset that differs
+  between subjects (SCAPE against TOSCA michael), which the squared difference is not;
+* ``distortion``: the mean absolute change of the markers' geodesics to every data vertex under
+  the refined map (``|d_Z(m_k, x) - d_X(T m_k, T x)|``, both normalized: the CRF's pairwise
+  criterion read on the dense map); ``distortion_near``: the same over the pairs closer than 0.2
+  (the scale where a turn bends the surface: toes against heels).
 
 ``--experiment e6`` / ``e7`` (with ``--run`` the protocol run's e6.json / e7.json) takes the same
 measures on E6 (SCAPE meshes onto TOSCA michael0) and on E7's 2,000-vertex and 3%-holes rows (TOSCA
@@ -68,9 +75,17 @@ def boundary_distance(vertices: np.ndarray, faces: np.ndarray, start: int) -> np
     return csgraph.dijkstra(g, directed=False, indices=border, min_only=True) / scale
 
 
-def summary(path: str) -> None:
-    rows = json.loads(Path(path).read_text())
-    ways = [k for k in rows[0]["calls"][0]["candidates"][0] if k.startswith(("residual", "curvature"))] if rows else []
+def weighted_correlation(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> float:
+    """Correlation of ``a`` and ``b`` weighted by ``w``."""
+    w = w / w.sum()
+    a, b = a - (w * a).sum(), b - (w * b).sum()
+    return float((w * a * b).sum() / np.sqrt((w * a * a).sum() * (w * b * b).sum()))
+
+
+def summary(paths: list[str]) -> None:
+    rows = [r for path in paths for r in json.loads(Path(path).read_text())]
+    ways = [k for k in rows[0]["calls"][0]["candidates"][0]
+            if k.startswith(("residual", "curvature", "distortion"))] if rows else []
     for way in ways:
         right = total = 0
         for r in rows:
@@ -78,14 +93,18 @@ def summary(path: str) -> None:
                 ok = [x for x in c["candidates"] if x["orientation"] >= 0.5 and np.isfinite(x[way])]
                 if len(ok) < 2:
                     continue
+                errors = sorted(x["marker_error"] for x in ok)
+                if errors[1] - errors[0] < 0.02:  # no candidate clearly the best: nothing to tell
+                    continue
                 total += 1
                 right += min(ok, key=lambda x: x[way]) is min(ok, key=lambda x: x["marker_error"])
-        print(f"{way}: the smallest {way} is the best candidate in {right} of {total} calls")
+        print(f"{way}: the smallest {way} is the best candidate in {right} of {total} calls "
+              "(calls with an oriented candidate 0.02 better than the others)")
 
 
 def main() -> None:
     if sys.argv[1:2] == ["--summary"]:
-        summary(sys.argv[2])
+        summary(sys.argv[2:])
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out")
@@ -93,6 +112,7 @@ def main() -> None:
     ap.add_argument("--rows", choices=["mirrored", "all"], default="mirrored")
     ap.add_argument("--limit", type=int, default=40)
     ap.add_argument("--radii", default="0.03,0.06,0.1")
+    ap.add_argument("--shard", default="0/1", help="i/n: every n-th job from the i-th (run n processes)")
     ap.add_argument("--experiment", choices=["e5", "e6", "e7"], default="e5",
                     help="e6 / e7 (the run's e6.json / e7.json): the error is taken at the 36 shared feature "
                          "points; e7: its 2,000-vertex and 3%%-holes rows")
@@ -107,6 +127,8 @@ def main() -> None:
     others = [key(r) for r in done if not r["flipped"]]
     jobs = (mirrored + others[::max(1, len(others) // max(1, len(mirrored)))][:len(mirrored)]
             if args.rows == "mirrored" else [key(r) for r in done])[:args.limit]
+    shard, shards = (int(x) for x in args.shard.split("/"))
+    jobs = jobs[shard::shards]
     pairs, src_set, tgt_set = protocol_pairs(args.experiment)
     position = {(p["source"], p["target"]): n for n, p in enumerate(pairs)}
     cache = str(ROOT / "results" / "cache")
@@ -127,6 +149,10 @@ def main() -> None:
         # curvature discrepancy of each twin's refined map (plain, and forgiving a 0.05 offset)
         cz = mean_curvature(prep.prepared.vertices, prep.prepared.faces)
         cx = mean_curvature(ctx.template.vertices, ctx.template.faces)
+        curv = {t: (mean_curvature(prep.prepared.vertices, prep.prepared.faces, time=t),
+                    ctx.template.curvature(t)) for t in (0.003, 0.01, 0.03)}
+        fields = torch.from_numpy(prep.fields).to(torch.float64)
+        near = fields < 0.2
         if "range" not in state or state.get("range_of") != state["target"]:
             state.update(range=curvature_range(cx, geo, 0.05), range_of=state["target"])
         areas = vertex_areas(prep.prepared.vertices, prep.prepared.faces)
@@ -138,6 +164,12 @@ def main() -> None:
                    "decision_orientation": out[j].orientation, "decision_stopped": out[j].stopped,
                    "curvature": curvature_discrepancy(cz, cx, c.labels.numpy(), areas),
                    "curvature_range": curvature_discrepancy(cz, cx, c.labels.numpy(), areas, state["range"])}
+            for t, (a, b) in curv.items():
+                row[f"curvature_anticorr_{t}"] = -weighted_correlation(a, b[c.labels.numpy()], areas)
+            G = geo[c.labels[torch.from_numpy(prep.markers)]][:, c.labels].to(torch.float64)
+            diff = (G - fields).abs()
+            row["distortion"] = float(diff.mean())
+            row["distortion_near"] = float(diff[near].mean())
             for r in radii:
                 mask = far > r
                 row[f"residual_far_{r}"] = float(d[mask].mean()) / k ** 0.5 if mask.any() else float("nan")

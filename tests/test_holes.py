@@ -1,6 +1,7 @@
 """Holes closed for the geodesics and spectrum (``fill_holes``, on by default), never for the labels."""
 
 import numpy as np
+import pytest
 import torch
 import trimesh
 
@@ -40,6 +41,39 @@ def test_boundary_loops_and_fill():
     # each fill vertex is its loop's centroid
     for loop, c in zip(loops, v[len(m.vertices):]):
         assert np.allclose(c, m.vertices[loop].mean(axis=0))
+
+
+def cap_removed(sub=4, height=0.95):
+    """A unit icosphere without the faces whose centroid lies above ``height``: one round hole."""
+    s = trimesh.creation.icosphere(sub)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces)
+    f = f[v[f].mean(axis=1)[:, 2] < height]
+    used = np.unique(f)
+    remap = np.full(len(v), -1)
+    remap[used] = np.arange(len(used))
+    return v[used], remap[f]
+
+
+def test_the_faired_fill_restores_the_surface():
+    """The faired patch closes the hole with vertices at about the mesh's spacing that lie on the
+    sphere the hole was cut from (the fan's single vertex sits on the flat rim's centroid)."""
+    v, f = cap_removed()
+    fan_v, _, fan_n = fill_holes(v, f, method="fan")
+    v2, f2, filled = fill_holes(v, f, method="faired")
+    assert fan_n == 1 and filled > 10
+    assert np.array_equal(v2[:len(v)], v) and np.array_equal(f2[:len(f)], f)
+    assert boundary_loops(f2) == []
+    e = directed_edges(f2)  # closed and consistently oriented
+    assert len(np.unique(e, axis=0)) == len(e)
+    assert {tuple(x) for x in e} == {tuple(x) for x in e[:, ::-1]}
+    r = np.linalg.norm(v2[len(v):], axis=1)
+    assert np.all(np.abs(r - 1) < 0.02)  # on the sphere
+    assert abs(np.linalg.norm(fan_v[-1]) - 1) > 0.04  # the fan's is not
+    # the patch's edges are about as long as the mesh's
+    edges = lambda faces, verts: np.linalg.norm(verts[faces[:, 0]] - verts[faces[:, 1]], axis=1)  # noqa: E731
+    assert edges(f2[len(f):], v2).max() < 2.5 * edges(f, v).mean()
+    with pytest.raises(ValueError, match="fill method"):
+        fill_holes(v, f, method="nope")
 
 
 def test_a_long_border_stays_open(hand_pair):
