@@ -25,7 +25,11 @@ judgment) and recorded with:
 * ``distortion``: the mean absolute change of the markers' geodesics to every data vertex under
   the refined map (``|d_Z(m_k, x) - d_X(T m_k, T x)|``, both normalized: the CRF's pairwise
   criterion read on the dense map); ``distortion_near``: the same over the pairs closer than 0.2
-  (the scale where a turn bends the surface: toes against heels).
+  (the scale where a turn bends the surface: toes against heels);
+* ``extremity_<r>``: the mean distance from the image of each of the data's extremities to the
+  nearest of the template's (an extremity: a local maximum of the geodesic signature within
+  ``r``; the data's among its markers, whose signatures its fields give): an isometry maps tips
+  to tips, the turn maps the toes onto the heels.
 
 ``--experiment e6`` / ``e7`` (with ``--run`` the protocol run's e6.json / e7.json) takes the same
 measures on E6 (SCAPE meshes onto TOSCA michael0) and on E7's 2,000-vertex and 3%-holes rows (TOSCA
@@ -82,10 +86,18 @@ def weighted_correlation(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> float:
     return float((w * a * b).sum() / np.sqrt((w * a * a).sum() * (w * b * b).sum()))
 
 
+def extremities(signature: np.ndarray, distances: np.ndarray, radius: float) -> np.ndarray:
+    """Indices whose ``signature`` is the largest within ``radius`` (``distances`` between the
+    same points)."""
+    near = np.asarray(distances) <= radius
+    best = np.where(near, signature[None, :], -np.inf).max(axis=1)
+    return np.flatnonzero(signature >= best)
+
+
 def summary(paths: list[str]) -> None:
     rows = [r for path in paths for r in json.loads(Path(path).read_text())]
     ways = [k for k in rows[0]["calls"][0]["candidates"][0]
-            if k.startswith(("residual", "curvature", "distortion"))] if rows else []
+            if k.startswith(("residual", "curvature", "distortion", "extremity"))] if rows else []
     for way in ways:
         right = total = 0
         for r in rows:
@@ -153,6 +165,9 @@ def main() -> None:
                     ctx.template.curvature(t)) for t in (0.003, 0.01, 0.03)}
         fields = torch.from_numpy(prep.fields).to(torch.float64)
         near = fields < 0.2
+        g_data = prep.fields.mean(axis=1)  # each marker's geodesic signature
+        g_model = ctx.template.signature.numpy()
+        tips = {r: (extremities(g_data, prep.dz, r), extremities(g_model, geo.numpy(), r)) for r in (0.1, 0.15, 0.2)}
         if "range" not in state or state.get("range_of") != state["target"]:
             state.update(range=curvature_range(cx, geo, 0.05), range_of=state["target"])
         areas = vertex_areas(prep.prepared.vertices, prep.prepared.faces)
@@ -170,6 +185,10 @@ def main() -> None:
             diff = (G - fields).abs()
             row["distortion"] = float(diff.mean())
             row["distortion_near"] = float(diff[near].mean())
+            at = c.labels[torch.from_numpy(prep.markers)].numpy()
+            for r, (td, tm) in tips.items():
+                row[f"extremity_{r}"] = float(geo.numpy()[np.ix_(at[td], tm)].min(axis=1).mean())
+                row[f"extremity_max_{r}"] = float(geo.numpy()[np.ix_(at[td], tm)].min(axis=1).max())
             for r in radii:
                 mask = far > r
                 row[f"residual_far_{r}"] = float(d[mask].mean()) / k ** 0.5 if mask.any() else float("nan")

@@ -9,6 +9,9 @@
 #
 #   nohup bash scripts/run_protocol.sh > results/protocol.log 2>&1 &        # E1-E7
 #   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only
+#   nohup bash scripts/run_protocol.sh untuned > results/untuned.log 2>&1 & # E5 (all 207 rows), E6, E7 only:
+#       the experiments of issue 21 that no threshold was tuned on (about 25 minutes); with
+#       PGSE_BENCH_ARGS="--hole-fill faired" PGSE_BENCH_OUT=results/faired_<commit>, an option on them
 #   nohup bash scripts/run_protocol.sh fast > results/fast.log 2>&1 &       # the fast mode's subset
 #   python scripts/report.py ...   # the tables of BENCHMARKS.md from those JSONs
 #
@@ -36,6 +39,15 @@ if [ "${1:-}" = fast ]; then  # --fast on E2 SCAPE (all), every 3rd E2 TOSCA pai
     $B --fast --dataset e4 --dense-samples 0 --out "$OUT/e4.json" ) > "$OUT/stream_b.log" 2>&1 &
   wait
   echo "fast subset at $C done: $OUT"
+  exit 0
+fi
+if [ "${1:-}" = untuned ]; then
+  ( $B --dataset e5 --holes 0.01,0.03,0.05 --every 2 --offset 0 --dense-samples 0 --out "$OUT/e5.json"
+    $B --dataset e6 --dense-samples 0 --out "$OUT/e6.json" ) > "$OUT/stream_a.log" 2>&1 &
+  ( $B --dataset e5 --holes 0.01,0.03,0.05 --every 2 --offset 1 --dense-samples 0 --out "$OUT/e5_b.json"
+    $B --dataset e7 --resolutions 1000,2000,4000 --dense-samples 0 --out "$OUT/e7.json" ) > "$OUT/stream_b.log" 2>&1 &
+  wait
+  echo "untuned experiments (E5-E7) at $C done: $OUT"
   exit 0
 fi
 if [ "${1:-}" = core ]; then

@@ -161,3 +161,32 @@ def test_template_with_filled_holes(tmp_path):
     b = PGSEMatcher.from_mesh(closed, **kw)
     assert torch.equal(a.geodesics, b.geodesics) and torch.equal(a.samples, b.samples)
     assert torch.equal(a.spectrum_vectors, b.spectrum_vectors) and int(b.model_holes_filled) == 0
+
+
+def test_the_faired_fill_in_the_matcher(tmp_path, hand_pair, hand_matcher):
+    """``hole_fill="faired"``: a template's filled spectrum is rebuilt the same way from its
+    tensors (the fill's vertex count kept), its cache entry and the label key differ from the fan's,
+    and a holed data mesh is matched with its labels on its own vertices."""
+    v, f = cap_removed(sub=3, height=0.95)
+    m = Mesh(v, f, "capless sphere")
+    kw = dict(num_model_samples=40, model_target_vertices=None, num_markers=20, workers=1, cache_dir=tmp_path)
+    fan = PGSEMatcher.from_mesh(m, **kw)
+    faired = PGSEMatcher.from_mesh(m, hole_fill="faired", **kw)
+    assert int(fan.model_holes_filled) == 1 and int(faired.model_holes_filled) > 1
+    assert len(list(tmp_path.glob("template-*.pt"))) == 2
+    assert not torch.equal(fan.geodesics, faired.geodesics)
+    state = faired.state_dict()
+    for k in ("spectrum_values", "spectrum_vectors", "spectrum_mass"):
+        state.pop(k)
+    lazy = PGSEMatcher.from_state_dict(state, hole_fill="faired")
+    assert np.array_equal(lazy.template.full_spectrum().vectors, faired.spectrum_vectors.numpy())
+    again = PGSEMatcher.from_mesh(m, hole_fill="faired", **kw)
+    assert torch.equal(again.geodesics, faired.geodesics) and len(list(tmp_path.glob("template-*.pt"))) == 2
+    _, data, _ = hand_pair
+    centre = int(np.argmin(np.linalg.norm(data.vertices - data.vertices.mean(axis=0), axis=1)))
+    holed = Mesh(data.vertices, data.faces[~np.isin(data.faces, [centre]).any(axis=1)], "holed hand")
+    hm = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), hole_fill="faired")
+    assert label_key(hm) != label_key(hand_matcher)
+    r = hm(holed)
+    assert r.dense.shape == (data.num_vertices,)
+    assert any("hole(s) filled (faired" in x for x in r.info["repairs"])

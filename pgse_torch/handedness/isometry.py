@@ -109,7 +109,7 @@ def refined_candidates(ctx: Context, prep, vs: list, schedule: tuple, residual: 
     start, stop, step = schedule
     data, model = prep.spectrum, ctx.template.spectrum()
     markers = torch.from_numpy(prep.markers)
-    last = start + (stop - start) // step * step  # the last size ZoomOut uses
+    last = last_size(schedule)
     stop_early, scored = None, {}
     if stop_mirrored:
         line, under = ctx.settings.refine_stop, [0] * len(dense)
@@ -129,6 +129,12 @@ def refined_candidates(ctx: Context, prep, vs: list, schedule: tuple, residual: 
     return out
 
 
+def last_size(schedule: tuple) -> int:
+    """The last size ZoomOut reaches with ``schedule = (start, stop, step)``."""
+    start, stop, step = schedule
+    return start + (stop - start) // step * step
+
+
 def residual_trim(settings) -> float:
     """The share of data vertices the candidates' residuals leave out: ``residual_trim`` with
     ``twin_judge="trimmed"``, else 0 (the plain mean)."""
@@ -141,7 +147,7 @@ def finish_candidate(ctx: Context, prep, cand: RefinedCandidate, schedule: tuple
     if not cand.stopped:
         return cand
     start, stop, step = schedule
-    last = start + (stop - start) // step * step
+    last = last_size(schedule)
     data, model = prep.spectrum, ctx.template.spectrum()
     T = zoomout(data, model, cand.labels, cand.size + step, stop, step) if cand.size < last else cand.labels
     markers = torch.from_numpy(prep.markers)
@@ -239,11 +245,16 @@ def _polish_twin(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch, ans
     no larger than the unpolished twin's (the polish maximizes the CRF score, which cannot tell a
     twin from its turn, so it can carry the twin into the turn's basin: BENCHMARKS.md), else the
     unpolished twin and ``answer``, its refined map, stay. Records the moves kept in
-    ``info["handedness_twin_polish_moves"]``."""
+    ``info["handedness_twin_polish_moves"]``. (With ``judge_vertices`` the twin's map was refined
+    without a residual: it is measured here, so the guard compares like with like.)"""
     moves = polish_mesh(ctx, sol, i, prep, batch)
     info["handedness_twin_polish_moves"] = int(moves)
     if not moves:
         return answer
+    if np.isnan(answer.residual):
+        answer = RefinedCandidate(answer.labels, answer.orientation,
+                                  map_residual(prep.spectrum, ctx.template.spectrum(), answer.labels, last_size(schedule),
+                                               trim=residual_trim(ctx.settings)), answer.size, answer.stopped)
     again = refined_candidates(ctx, prep, [sol.v2[i]], schedule)[0]
     if again.orientation >= ctx.settings.mirrored and not again.residual > answer.residual:
         return again

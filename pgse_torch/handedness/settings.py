@@ -4,7 +4,7 @@ The first block comes from the matcher's settings (:class:`~pgse_torch.settings.
 part of the label-cache key); the rest are fixed. Distances are normalized geodesics (the
 model's largest geodesic distance is 1); curvature times are in unit-area units. A value marked
 "(tuned: ...)" was chosen on those benchmark pairs, so figures on them are not held out for it;
-E5-E7 (scripts/run_untuned.sh) were not used to choose anything.
+E5-E7 (``scripts/run_protocol.sh untuned``) were not used to choose anything.
 """
 
 from __future__ import annotations
