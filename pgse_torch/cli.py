@@ -47,10 +47,10 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                         "mesh and refines only the one it takes (0: every candidate on the whole meshes, the default)")
     p.add_argument("--polish-twin", action="store_true",
                    help="polish a twin that the isometry decision takes over the first answer (an option under study)")
-    p.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed"], default="residual",
+    p.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed", "median"], default="residual",
                    help="what the isometry decision picks among the twins that keep the orientation by: the refined "
                         "map's spectral residual (default), how well it carries the surface curvature, or the residual without the "
-                        "10%% of vertices farthest off (holes' rims) (options under study)")
+                        "10%% of vertices farthest off (holes' rims), or its median on meshes with holes (options under study)")
     p.add_argument("--fast", action="store_true",
                    help="the fast mode (pgse_torch.FAST): --geodesics dijkstra for the data (the template stays exact), "
                         "--judge-vertices 1000, one polish pass, ZoomOut in steps of 8; under 2 s per 3,000-vertex pair, "

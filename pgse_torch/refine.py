@@ -134,7 +134,7 @@ def embedding_distances(data: Spectrum, model: Spectrum, labels: torch.Tensor, k
 
 
 def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, chunk: int = 256,
-                 trim: float = 0.0) -> float:
+                 trim: float = 0.0, median: bool = False) -> float:
     """How far the point map ``labels`` (data working vertex -> model working vertex) is from an
     isometry at the scale of ``k`` eigenfunctions: its functional map ``C`` there, then the mean
     distance from each data vertex's spectral embedding ``Phi_Z[z]`` to the nearest carried model
@@ -145,8 +145,11 @@ def map_residual(data: Spectrum, model: Spectrum, labels: torch.Tensor, k: int, 
 
     ``trim`` (0: the plain mean): the mean over the ``1 - trim`` share of data vertices nearest to
     their carried model vertex, so that the rims of a scan's holes, where every map is far from an
-    isometry, do not drown the difference between candidates."""
+    isometry, do not drown the difference between candidates. ``median``: the median instead of
+    the mean (robust to up to half the vertices far off, with no share to choose)."""
     d = embedding_distances(data, model, labels, k, chunk)
+    if median:
+        return float(torch.median(d)) / k ** 0.5
     if trim > 0:
         d = torch.sort(d).values[:max(1, int((1 - trim) * len(d)))]
     return float(d.mean()) / k ** 0.5

@@ -13,7 +13,8 @@ judgment) and recorded with:
 * its marker error against the truth (SCAPE meshes share vertex ids: data marker ``i``'s truth is
   template vertex ``i``, taken at the nearest working vertex; normalized template geodesics);
 * its refined map's orientation score;
-* its residual (:func:`~pgse_torch.refine.map_residual`, every data vertex), and the same mean over
+* its residual (:func:`~pgse_torch.refine.map_residual`, every data vertex), its median
+  (``residual_median``) and means without the 25% / 50% of vertices farthest off, and the same mean over
   the data vertices farther than ``r`` from the holes' boundary (edge-graph distance normalized by
   the graph's distance from the first marker to its farthest vertex; ``r`` in ``--radii``);
 * its curvature discrepancy (:func:`~pgse_torch.handedness.curvature.curvature_discrepancy` of the
@@ -189,6 +190,11 @@ def main() -> None:
             for r, (td, tm) in tips.items():
                 row[f"extremity_{r}"] = float(geo.numpy()[np.ix_(at[td], tm)].min(axis=1).mean())
                 row[f"extremity_max_{r}"] = float(geo.numpy()[np.ix_(at[td], tm)].min(axis=1).max())
+            # robust readings of the same per-vertex distances: the median, and the mean without
+            # the share q of vertices farthest off (twin_judge="trimmed" is q = 0.1)
+            row["residual_median"] = float(np.median(d)) / k ** 0.5
+            for q in (0.25, 0.5):
+                row[f"residual_trim_{q}"] = float(np.sort(d)[:int(round((1 - q) * len(d)))].mean()) / k ** 0.5
             for r in radii:
                 mask = far > r
                 row[f"residual_far_{r}"] = float(d[mask].mean()) / k ** 0.5 if mask.any() else float("nan")

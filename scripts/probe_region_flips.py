@@ -12,7 +12,11 @@ and for every template mode ``M`` and every set of regions, the recombined answe
 regions, ``v`` elsewhere) is scored by the CRF (:meth:`~pgse_torch.potentials.CRFBatch.score`) and
 by its true marker error (SCAPE meshes share vertex ids). Recorded per row: the first answer's
 error and score, the best recombination by the truth (the oracle: is it a mixture of modes at all?)
-and the recombination the CRF scores highest, with its error.
+and the recombination the CRF scores highest, with its error. The oracle's recombination and the
+CRF's are also solved again in their basins (both rounds with every marker's round-1 states within
+``mode_basin`` of its recombined vertex, as a mode's image is) and polished: their scores and errors
+then (``oracle_solved``, ``crf_solved``) say whether the CRF would prefer the unmixed answer once it
+is settled, which a search over recombinations needs.
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ from scipy.spatial import cKDTree
 
 from pgse_torch import PGSEMatcher, load_mesh
 from pgse_torch.handedness import isometry as I
+from pgse_torch.handedness.modes import guided_masks
+from pgse_torch.handedness.polish import polish
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLES = [0.01, 0.03, 0.05]
@@ -48,10 +54,14 @@ def main() -> None:
     ap.add_argument("--regions", type=int, default=6)
     ap.add_argument("--limit", type=int, default=1000)
     ap.add_argument("--shard", default="0/1", help="i/n: every n-th row from the i-th")
+    ap.add_argument("--only", default="", help="only these rows, e.g. mesh035:mesh047:0.01,mesh059:mesh052:0.03")
     args = ap.parse_args()
     torch.set_num_threads(1)
     done = json.loads(Path(args.run).read_text())["pairs"]
     jobs = [(r["source"], r["target"], r["holes"], r["flipped"], r["feature_no_flip"]["mean"]) for r in done]
+    if args.only:
+        wanted = {(s, t, float(h)) for s, t, h in (x.split(":") for x in args.only.split(","))}
+        jobs = [j for j in jobs if (j[0], j[1], j[2]) in wanted]
     shard, shards = (int(x) for x in args.shard.split("/"))
     jobs = jobs[:args.limit][shard::shards]
     pairs, src_set, tgt_set = protocol_pairs("e5")
@@ -84,6 +94,17 @@ def main() -> None:
                               "oracle": min(combos, key=lambda c: c["error"]) if combos else None,
                               "crf": max(combos, key=lambda c: c["score"]) if combos else None,
                               "full_modes": [c for c in combos if all(c["regions"])]}
+
+            def settled(c):  # the recombination solved again in its basin and polished
+                take = torch.from_numpy(np.asarray(c["regions"], bool)[reg])
+                u = torch.where(take, ctx.modes[c["mode"]][v], v)
+                one = batch.row(i)
+                s = ctx.rounds.solve(one, state_mask=guided_masks(ctx.template, u[None], ctx.settings.mode_basin))
+                polish(ctx, one, prep, s.v1, s.v2, s.conf)
+                return {"error": err(s.v2[0]), "score": batch.score(s.v2[0], i) - base}
+            if combos and args.only:
+                state["first"]["oracle_solved"] = settled(state["first"]["oracle"])
+                state["first"]["crf_solved"] = settled(state["first"]["crf"])
         return orig(ctx, sol, batch, preps, scores, rows, schedule, finish)
 
     I._decide = spy

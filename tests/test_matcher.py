@@ -284,6 +284,35 @@ def test_the_isometry_decision_can_judge_trimmed_residuals(symmetric_matcher, mi
     assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
 
 
+def test_the_median_residual_reads_open_meshes_only(symmetric_matcher):
+    """``twin_judge="median"``: the residuals of a data mesh with a boundary (the flat hand's
+    outline) are the medians, not the means, and the smallest of those that keep the orientation
+    is taken; a closed data mesh is read by the plain mean, as by default."""
+    from types import SimpleNamespace
+
+    from pgse_torch.handedness.isometry import residual_reading
+    from pgse_torch.settings import MatcherSettings
+
+    s = MatcherSettings(twin_judge="median")
+    assert residual_reading(s, SimpleNamespace(open=True)) == {"median": True}
+    assert residual_reading(s, SimpleNamespace(open=False)) == {}
+    assert residual_reading(MatcherSettings(), SimpleNamespace(open=True)) == {}
+    model, rx, m = symmetric_matcher
+    sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
+    data, truth = _symmetric_hand_data(rx, False)
+    mean = PGSEMatcher.from_state_dict(sd, orientation="isometry")(data).info
+    res = PGSEMatcher.from_state_dict(sd, orientation="isometry", twin_judge="median")(data)
+    info = res.info
+    ori, med, j = info["handedness_orientations"], info["handedness_residuals"], info["handedness_choice"]
+    assert ori == mean["handedness_orientations"] and info["handedness_candidates"] > 1
+    pairs = [(a, b) for a, b in zip(med, mean["handedness_residuals"]) if not np.isnan(b)]
+    assert pairs and all(a != b for a, b in pairs)
+    eligible = [t for t, o in enumerate(ori) if o >= 0.5 and not np.isnan(med[t])]
+    assert j == min(eligible, key=lambda t: (med[t], t))
+    err = marker_errors(model, res, truth)
+    assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
+
+
 def test_a_twin_taken_can_be_polished(symmetric_matcher):
     """``polish_twin``: where the isometry decision takes a mode image over the first answer (the
     mirror image of the symmetric hand), that twin is polished and refined again; the answer keeps

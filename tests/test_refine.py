@@ -162,6 +162,10 @@ def test_a_trimmed_residual_leaves_out_the_vertices_farthest_off():
     plain = map_residual(spec, spec, bad, 40) - map_residual(spec, spec, ident, 40)
     trimmed = map_residual(spec, spec, bad, 40, trim=0.1) - map_residual(spec, spec, ident, 40, trim=0.1)
     assert plain > 0 and trimmed < 0.8 * plain, (plain, trimmed)  # the patch also bends C: not all of it goes
+    # the median: robust to the patch with no share to choose
+    assert map_residual(spec, spec, bad, 40, median=True) == float(torch.median(d)) / 40 ** 0.5
+    median = map_residual(spec, spec, bad, 40, median=True) - map_residual(spec, spec, ident, 40, median=True)
+    assert median < 0.8 * plain, (plain, median)
 
 
 def test_zoomout_on_whole_subsets_is_zoomout(hand_pair, hand_matcher):

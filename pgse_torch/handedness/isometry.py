@@ -118,13 +118,13 @@ def refined_candidates(ctx: Context, prep, vs: list, schedule: tuple, residual: 
             scored[j] = o = solution_orientation(prep, ctx.template, T[markers])
             under[j] = under[j] + 1 if o < line else 0
             return k < last and under[j] >= 2
-    out, trim = [], residual_trim(ctx.settings)
+    out, reading = [], residual_reading(ctx.settings, prep)
     for j, (T, k) in enumerate(zoomout_progress(data, model, dense, start, stop, step, stop_early=stop_early)):
         if k < last:
             out.append(RefinedCandidate(T, scored[j], float("nan"), k, True))
         else:
             out.append(RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]),
-                                        map_residual(data, model, T, last, trim=trim) if residual else float("nan"),
+                                        map_residual(data, model, T, last, **reading) if residual else float("nan"),
                                         last))
     return out
 
@@ -135,10 +135,17 @@ def last_size(schedule: tuple) -> int:
     return start + (stop - start) // step * step
 
 
-def residual_trim(settings) -> float:
-    """The share of data vertices the candidates' residuals leave out: ``residual_trim`` with
-    ``twin_judge="trimmed"``, else 0 (the plain mean)."""
-    return settings.residual_trim if settings.twin_judge == "trimmed" else 0.0
+def residual_reading(settings, prep) -> dict:
+    """How the candidates' residuals of data mesh ``prep`` read the per-vertex distances
+    (:func:`~pgse_torch.refine.map_residual`'s keywords): ``twin_judge="trimmed"`` leaves out the
+    ``residual_trim`` share farthest off; ``twin_judge="median"`` takes the median on a mesh with a
+    boundary (its holes' rims and fill are far off under every map) and the mean on a closed one;
+    otherwise the plain mean."""
+    if settings.twin_judge == "trimmed":
+        return {"trim": settings.residual_trim}
+    if settings.twin_judge == "median" and prep.open:
+        return {"median": True}
+    return {}
 
 
 def finish_candidate(ctx: Context, prep, cand: RefinedCandidate, schedule: tuple) -> RefinedCandidate:
@@ -152,7 +159,7 @@ def finish_candidate(ctx: Context, prep, cand: RefinedCandidate, schedule: tuple
     T = zoomout(data, model, cand.labels, cand.size + step, stop, step) if cand.size < last else cand.labels
     markers = torch.from_numpy(prep.markers)
     return RefinedCandidate(T, solution_orientation(prep, ctx.template, T[markers]),
-                            map_residual(data, model, T, last, trim=residual_trim(ctx.settings)), last)
+                            map_residual(data, model, T, last, **residual_reading(ctx.settings, prep)), last)
 
 
 def decide_by_isometry(ctx: Context, sol: Solution, batch: CRFBatch, preps: list,
@@ -254,7 +261,7 @@ def _polish_twin(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch, ans
     if np.isnan(answer.residual):
         answer = RefinedCandidate(answer.labels, answer.orientation,
                                   map_residual(prep.spectrum, ctx.template.spectrum(), answer.labels, last_size(schedule),
-                                               trim=residual_trim(ctx.settings)), answer.size, answer.stopped)
+                                               **residual_reading(ctx.settings, prep)), answer.size, answer.stopped)
     again = refined_candidates(ctx, prep, [sol.v2[i]], schedule)[0]
     if again.orientation >= ctx.settings.mirrored and not again.residual > answer.residual:
         return again
