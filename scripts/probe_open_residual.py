@@ -30,7 +30,11 @@ judgment) and recorded with:
 * ``extremity_<r>``: the mean distance from the image of each of the data's extremities to the
   nearest of the template's (an extremity: a local maximum of the geodesic signature within
   ``r``; the data's among its markers, whose signatures its fields give): an isometry maps tips
-  to tips, the turn maps the toes onto the heels.
+  to tips, the turn maps the toes onto the heels;
+* with ``--fine K`` (e.g. 200): ``residual_at_K``, the refined map's residual read at ``K``
+  eigenfunctions of both meshes (their spectra computed again to ``K``; the data's on its filled
+  mesh), and ``residual_zoomed_K``, the same after ZoomOut continued from 100 to ``K`` (step 10):
+  the twins differ in fine detail (a face, the feet), which 100 eigenfunctions resolve coarsely.
 
 ``--experiment e6`` / ``e7`` (with ``--run`` the protocol run's e6.json / e7.json) takes the same
 measures on E6 (SCAPE meshes onto TOSCA michael0) and on E7's 2,000-vertex and 3%-holes rows (TOSCA
@@ -56,10 +60,12 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
+from pgse_torch.descriptors import Spectrum, unit_area_spectrum  # noqa: E402
 from pgse_torch.handedness import isometry as I  # noqa: E402
 from pgse_torch.handedness.curvature import curvature_discrepancy, curvature_range, mean_curvature  # noqa: E402
 from pgse_torch.mesh import vertex_areas  # noqa: E402
-from pgse_torch.refine import embedding_distances  # noqa: E402
+from pgse_torch.mesh.holes import fill_holes  # noqa: E402
+from pgse_torch.refine import embedding_distances, map_residual, zoomout  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLES = [0.01, 0.03, 0.05]
@@ -78,6 +84,11 @@ def boundary_distance(vertices: np.ndarray, faces: np.ndarray, start: int) -> np
     if len(border) == 0:
         return np.full(n, np.inf)
     return csgraph.dijkstra(g, directed=False, indices=border, min_only=True) / scale
+
+
+def restricted(spec: Spectrum, n: int) -> Spectrum:
+    """``spec`` at the first ``n`` vertices (a filled mesh's own)."""
+    return Spectrum(spec.values, np.ascontiguousarray(spec.vectors[:n]), np.ascontiguousarray(spec.mass[:n]))
 
 
 def weighted_correlation(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> float:
@@ -125,6 +136,7 @@ def main() -> None:
     ap.add_argument("--rows", choices=["mirrored", "all"], default="mirrored")
     ap.add_argument("--limit", type=int, default=40)
     ap.add_argument("--radii", default="0.03,0.06,0.1")
+    ap.add_argument("--fine", type=int, default=0, help="also the residuals at this many eigenfunctions (0: not)")
     ap.add_argument("--shard", default="0/1", help="i/n: every n-th job from the i-th (run n processes)")
     ap.add_argument("--experiment", choices=["e5", "e6", "e7"], default="e5",
                     help="e6 / e7 (the run's e6.json / e7.json): the error is taken at the 36 shared feature "
@@ -186,6 +198,11 @@ def main() -> None:
             diff = (G - fields).abs()
             row["distortion"] = float(diff.mean())
             row["distortion_near"] = float(diff[near].mean())
+            if args.fine:
+                fd, fm = fine_spectra(prep, ctx.template)
+                row[f"residual_at_{args.fine}"] = map_residual(fd, fm, c.labels, args.fine)
+                T = zoomout(fd, fm, c.labels, 110, args.fine, 10)
+                row[f"residual_zoomed_{args.fine}"] = map_residual(fd, fm, T, args.fine)
             at = c.labels[torch.from_numpy(prep.markers)].numpy()
             for r, (td, tm) in tips.items():
                 row[f"extremity_{r}"] = float(geo.numpy()[np.ix_(at[td], tm)].min(axis=1).mean())
@@ -201,6 +218,23 @@ def main() -> None:
             cands.append(row)
         calls.append({"candidates": cands, "interior_share": {str(r): float(np.mean(far > r)) for r in radii}})
         return out
+
+    fine_cache: dict = {}
+
+    def fine_spectra(prep, template):
+        """The data's and the template's spectra to ``--fine`` eigenpairs, read at their own vertices."""
+        key = id(prep)
+        if fine_cache.get("data_of") != key:
+            n = prep.prepared.num_vertices
+            v, f, _ = fill_holes(prep.prepared.vertices, prep.prepared.faces)
+            fine_cache.update(data=restricted(unit_area_spectrum(v, f, args.fine), n), data_of=key)
+        if fine_cache.get("model_of") != state["target"]:
+            v, f = template.vertices, template.faces
+            n = len(v)
+            if template.holes_filled:
+                v, f, _ = fill_holes(v, f)
+            fine_cache.update(model=restricted(unit_area_spectrum(v, f, args.fine), n), model_of=state["target"])
+        return fine_cache["data"], fine_cache["model"]
 
     I.refined_candidates = spy
     rows = []
