@@ -42,7 +42,8 @@ class DataPrep:
         spectrum: the working mesh's Laplace-Beltrami eigenpairs (the WKS's; the spectral
             refinement's basis), or None (neither is used).
         timings: seconds per stage.
-        open: the working mesh has a boundary (holes, filled for the geodesics or not, or a border).
+        open (property): the working mesh has a boundary (holes, filled for the geodesics or not,
+            or a border); computed on first use.
     """
 
     prepared: PreparedMesh
@@ -53,7 +54,12 @@ class DataPrep:
     timings: dict = field(default_factory=dict)
     wz: np.ndarray | None = None
     spectrum: Spectrum | None = None
-    open: bool = False
+
+    @property
+    def open(self) -> bool:
+        if getattr(self, "_open", None) is None:
+            self._open = bool(boundary_loops(self.prepared.faces))
+        return self._open
 
     @property
     def name(self) -> str:
@@ -128,5 +134,5 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
         spec = Spectrum(spec.values, np.ascontiguousarray(spec.vectors[:n]), np.ascontiguousarray(spec.mass[:n]))
     t3 = time.perf_counter()
     return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz, wz=wz,
-                    spectrum=spec, open=bool(boundary_loops(prepared.faces)),
+                    spectrum=spec,
                     timings={"prepare": t1 - t0, "geodesics": t2 - t1, "descriptor": t3 - t2})
