@@ -263,54 +263,42 @@ def test_the_isometry_decision_can_pick_its_twin_by_curvature(symmetric_matcher,
         PGSEMatcher.from_state_dict(sd, twin_judge="crf")
 
 
-@pytest.mark.parametrize("mirrored", [False, True])
-def test_the_isometry_decision_can_judge_trimmed_residuals(symmetric_matcher, mirrored):
-    """``twin_judge="trimmed"``: the same candidates and refined maps, each judged by its residual
-    without the vertices farthest off (never above the plain residual), the smallest of those that
-    keep the orientation taken: the right twin on the symmetric hand and its mirror image."""
+@pytest.mark.parametrize("judge, mirrored", [("trimmed", False), ("trimmed", True), ("median", False)])
+def test_the_isometry_decision_can_read_the_residuals_robustly(symmetric_matcher, judge, mirrored):
+    """``twin_judge="trimmed"`` / ``"median"``: the same candidates and refined maps, each judged by
+    its residual without the vertices farthest off (never above the plain residual) / by its median
+    (the flat hand has a boundary, its outline: so the median, not the mean), the smallest of those
+    that keep the orientation taken: the right twin on the symmetric hand and its mirror image."""
     model, rx, m = symmetric_matcher
     sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
     data, truth = _symmetric_hand_data(rx, mirrored)
     plain = PGSEMatcher.from_state_dict(sd, orientation="isometry")(data).info
-    res = PGSEMatcher.from_state_dict(sd, orientation="isometry", twin_judge="trimmed")(data)
+    res = PGSEMatcher.from_state_dict(sd, orientation="isometry", twin_judge=judge)(data)
     info = res.info
-    ori, trimmed, j = info["handedness_orientations"], info["handedness_residuals"], info["handedness_choice"]
+    ori, read, j = info["handedness_orientations"], info["handedness_residuals"], info["handedness_choice"]
     assert ori == plain["handedness_orientations"] and info["handedness_candidates"] > 1
-    pairs = [(t, p) for t, p in zip(trimmed, plain["handedness_residuals"]) if not np.isnan(p)]
-    assert pairs and all(t <= p for t, p in pairs)
-    eligible = [t for t, o in enumerate(ori) if o >= 0.5 and not np.isnan(trimmed[t])]
-    assert j == min(eligible, key=lambda t: (trimmed[t], t))
+    pairs = [(t, p) for t, p in zip(read, plain["handedness_residuals"]) if not np.isnan(p)]
+    assert pairs and all((t <= p) if judge == "trimmed" else (t != p) for t, p in pairs)
+    eligible = [t for t, o in enumerate(ori) if o >= 0.5 and not np.isnan(read[t])]
+    assert j == min(eligible, key=lambda t: (read[t], t))
     err = marker_errors(model, res, truth)
     assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
 
 
-def test_the_median_residual_reads_open_meshes_only(symmetric_matcher):
-    """``twin_judge="median"``: the residuals of a data mesh with a boundary (the flat hand's
-    outline) are the medians, not the means, and the smallest of those that keep the orientation
-    is taken; a closed data mesh is read by the plain mean, as by default."""
+def test_the_median_reads_only_meshes_with_a_boundary():
+    """``twin_judge="median"`` reads a closed data mesh by the plain mean, as by default."""
     from types import SimpleNamespace
 
+    from pgse_torch.handedness import HandednessSettings
     from pgse_torch.handedness.isometry import residual_reading
     from pgse_torch.settings import MatcherSettings
 
-    s = MatcherSettings(twin_judge="median")
+    s = HandednessSettings.from_matcher(MatcherSettings(twin_judge="median"))
     assert residual_reading(s, SimpleNamespace(open=True)) == {"median": True}
     assert residual_reading(s, SimpleNamespace(open=False)) == {}
-    assert residual_reading(MatcherSettings(), SimpleNamespace(open=True)) == {}
-    model, rx, m = symmetric_matcher
-    sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
-    data, truth = _symmetric_hand_data(rx, False)
-    mean = PGSEMatcher.from_state_dict(sd, orientation="isometry")(data).info
-    res = PGSEMatcher.from_state_dict(sd, orientation="isometry", twin_judge="median")(data)
-    info = res.info
-    ori, med, j = info["handedness_orientations"], info["handedness_residuals"], info["handedness_choice"]
-    assert ori == mean["handedness_orientations"] and info["handedness_candidates"] > 1
-    pairs = [(a, b) for a, b in zip(med, mean["handedness_residuals"]) if not np.isnan(b)]
-    assert pairs and all(a != b for a, b in pairs)
-    eligible = [t for t, o in enumerate(ori) if o >= 0.5 and not np.isnan(med[t])]
-    assert j == min(eligible, key=lambda t: (med[t], t))
-    err = marker_errors(model, res, truth)
-    assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
+    assert residual_reading(HandednessSettings(), SimpleNamespace(open=True)) == {}
+    trimmed = HandednessSettings(twin_judge="trimmed")
+    assert residual_reading(trimmed, SimpleNamespace(open=False)) == {"trim": trimmed.residual_trim}
 
 
 def test_a_twin_taken_can_be_polished(symmetric_matcher):
