@@ -76,6 +76,24 @@ def test_the_faired_fill_restores_the_surface():
         fill_holes(v, f, method="nope")
 
 
+def test_a_degenerate_faired_patch_falls_back_to_fans(monkeypatch):
+    """A faired patch with degenerate faces (here every new vertex collapsed onto one point) would
+    break the geodesics: the holes are closed by fans instead."""
+    import pgse_torch.mesh.holes as H
+
+    v, f = cap_removed()
+
+    def collapsed(vertices, faces, n):
+        out = vertices.copy()
+        out[n:] = vertices[n:].mean(axis=0)
+        return out
+    monkeypatch.setattr(H, "_faired", collapsed)
+    fan = fill_holes(v, f, method="fan")
+    got = fill_holes(v, f, method="faired")
+    assert got[2] == fan[2] == 1
+    assert np.array_equal(got[0], fan[0]) and np.array_equal(got[1], fan[1])
+
+
 def test_a_long_border_stays_open(hand_pair):
     """The flat hand's outline is a border, not a hole: longer than sqrt(area)."""
     model = hand_pair[0]

@@ -12,7 +12,8 @@ intended border and stay open. Two ways (``method``):
   it, placed where the bi-Laplacian (umbrella operator) vanishes with the mesh's own vertices
   held: a smooth cap that continues the surface's slope across the rim rather than a flat one.
   The spectrum's eigenfunctions at the sizes ZoomOut reads (wavelengths of a few edge lengths)
-  then see a surface rather than a single vertex where a hole was. The matcher's option
+  then see a surface rather than a single vertex where a hole was. Where a patch comes out with a
+  degenerate face (a rim twisted so that the patch folds), the mesh's holes are closed by fans. The matcher's option
 ``fill_holes`` computes the data's geodesics and spectrum on the filled mesh and reads them at the
 mesh's own vertices only (:func:`pgse_torch.markers.prepare_data`); the labels, the markers and
 the result are on the mesh's own vertices as before.
@@ -85,6 +86,12 @@ def fill_holes(vertices: np.ndarray, faces: np.ndarray, max_perimeter: float = H
     filled = len(out_v) - n
     if method == "faired" and filled:
         out_v = _faired(out_v, out_f, n)
+        patch = face_areas(out_v, out_f[len(faces):])
+        typical = float(np.mean(face_areas(vertices, faces))) if len(faces) else 0.0
+        if not (np.all(np.isfinite(out_v)) and patch.min() > 1e-6 * typical):
+            # a patch folded onto itself (a twisted rim): degenerate faces would break the
+            # geodesics; the fan closes every hole without them
+            return fill_holes(vertices, faces, max_perimeter, method="fan")
     return out_v, out_f, filled
 
 
