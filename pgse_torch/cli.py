@@ -47,7 +47,7 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                         "mesh and refines only the one it takes (0: every candidate on the whole meshes, the default)")
     p.add_argument("--polish-twin", action="store_true",
                    help="polish a twin that the isometry decision takes over the first answer (an option under study)")
-    p.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed", "median"], default="residual",
+    p.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed", "median", "rigid"], default="residual",
                    help="what the isometry decision picks among the twins that keep the orientation by: the refined "
                         "map's spectral residual (default), how well it carries the surface curvature, or the residual without the "
                         "10%% of vertices farthest off (holes' rims), or its median on meshes with holes (options under study)")

@@ -21,7 +21,7 @@ __all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES
 DESCRIPTORS = ("wks", "none")
 ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "report")
 #: what the isometry decision picks its orientation-keeping twin by (``twin_judge``)
-TWIN_JUDGES = ("residual", "curvature", "trimmed", "median")
+TWIN_JUDGES = ("residual", "curvature", "trimmed", "median", "rigid")
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,9 @@ class MatcherSettings:
             truth from its turn, front from back); "trimmed", the residual over the 90% of data
             vertices nearest to their carried template vertex (``HandednessSettings.residual_trim``:
             the rims of holes left out); "median", the residual's median on a data mesh with a
-            boundary (holes, filled or not) and its mean on a closed one. Options under study
+            boundary (holes, filled or not) and its mean on a closed one; "rigid", how far the
+            refined map is from a proper rotation patch by patch
+            (:func:`~pgse_torch.handedness.rigidity.patch_misfit`: chirality). Options under study
             (docs/notes.md, BENCHMARKS.md).
         polish_twin: where the isometry decision takes a twin (a mode image) over the first answer,
             polish it as the first answer was (``polish``) and refine it again; the polished map

@@ -82,7 +82,7 @@ def main(argv=None):
     ap.add_argument("--judge-vertices", type=int, default=0,
                     help="the matcher's judge_vertices (the isometry decision's candidates judged on this many vertices; 0: whole meshes)")
     ap.add_argument("--polish-twin", action="store_true", help="the matcher's polish_twin")
-    ap.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed", "median"], default="residual",
+    ap.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed", "median", "rigid"], default="residual",
                     help="the matcher's twin_judge (what the isometry decision picks its orientation-keeping twin by)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--zoomout", default="20:100:4", help="the refinement's start:stop:step ('off': none)")

@@ -31,6 +31,11 @@ judgment) and recorded with:
   nearest of the template's (an extremity: a local maximum of the geodesic signature within
   ``r``; the data's among its markers, whose signatures its fields give): an isometry maps tips
   to tips, the turn maps the toes onto the heels;
+* ``procrustes_<r>``: how far the map is from rigid, patch by patch: around each marker, the data
+  vertices within ``r`` and their images, each side centred and scaled to unit RMS, the best proper
+  rotation between them (SVD, det +1), and the mean squared misfit left; averaged over the markers
+  (``procrustes_any_<r>``: reflections allowed too). Extrinsic and local like the curvature, but
+  blind to a patch's scale and bending, and chiral: a left foot is not a rotated right foot;
 * with ``--fine K`` (e.g. 200): ``residual_at_K``, the refined map's residual read at ``K``
   eigenfunctions of both meshes (their spectra computed again to ``K``; the data's on its filled
   mesh), and ``residual_zoomed_K``, the same after ZoomOut continued from 100 to ``K`` (step 10):
@@ -86,6 +91,29 @@ def boundary_distance(vertices: np.ndarray, faces: np.ndarray, start: int) -> np
     return csgraph.dijkstra(g, directed=False, indices=border, min_only=True) / scale
 
 
+def patch_misfit(data_v: np.ndarray, model_v: np.ndarray, fields: np.ndarray, labels: np.ndarray,
+                 radius: float) -> tuple[float, float]:
+    """(proper rotations only, reflections allowed): the mean over the markers' patches (data
+    vertices within ``radius`` of the marker) of the misfit left by the best rotation between the
+    patch and its image, both centred and scaled to unit RMS."""
+    proper, anyr = [], []
+    for k in range(len(fields)):
+        idx = np.flatnonzero(fields[k] < radius)
+        if len(idx) < 6:
+            continue
+        P = data_v[idx] - data_v[idx].mean(axis=0)
+        Q = model_v[labels[idx]] - model_v[labels[idx]].mean(axis=0)
+        P /= max(np.sqrt((P * P).sum(axis=1).mean()), 1e-300)
+        Q /= max(np.sqrt((Q * Q).sum(axis=1).mean()), 1e-300)
+        U, S, Vt = np.linalg.svd(P.T @ Q)
+        d = np.sign(np.linalg.det(U @ Vt))
+        fit_any = S.sum() / len(idx)
+        fit_proper = (S[0] + S[1] + d * S[2]) / len(idx)
+        proper.append(2 - 2 * fit_proper)  # mean |R P - Q|^2 with unit-RMS sides
+        anyr.append(2 - 2 * fit_any)
+    return float(np.mean(proper)), float(np.mean(anyr))
+
+
 def restricted(spec: Spectrum, n: int) -> Spectrum:
     """``spec`` at the first ``n`` vertices (a filled mesh's own)."""
     return Spectrum(spec.values, np.ascontiguousarray(spec.vectors[:n]), np.ascontiguousarray(spec.mass[:n]))
@@ -109,7 +137,7 @@ def extremities(signature: np.ndarray, distances: np.ndarray, radius: float) -> 
 def summary(paths: list[str]) -> None:
     rows = [r for path in paths for r in json.loads(Path(path).read_text())]
     ways = [k for k in rows[0]["calls"][0]["candidates"][0]
-            if k.startswith(("residual", "curvature", "distortion", "extremity"))] if rows else []
+            if k.startswith(("residual", "curvature", "distortion", "extremity", "procrustes"))] if rows else []
     for way in ways:
         right = total = 0
         for r in rows:
@@ -198,6 +226,9 @@ def main() -> None:
             diff = (G - fields).abs()
             row["distortion"] = float(diff.mean())
             row["distortion_near"] = float(diff[near].mean())
+            for r in (0.05, 0.1):
+                row[f"procrustes_{r}"], row[f"procrustes_any_{r}"] = patch_misfit(
+                    prep.prepared.vertices, ctx.template.vertices, prep.fields, c.labels.numpy(), r)
             if args.fine:
                 fd, fm = fine_spectra(prep, ctx.template)
                 row[f"residual_at_{args.fine}"] = map_residual(fd, fm, c.labels, args.fine)

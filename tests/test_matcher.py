@@ -285,6 +285,43 @@ def test_the_isometry_decision_can_read_the_residuals_robustly(symmetric_matcher
     assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
 
 
+def test_the_isometry_decision_can_judge_rigidity(symmetric_matcher):
+    """``twin_judge="rigid"``: the same candidates and refined maps, the orientation-keeping one whose
+    map is nearest to a proper rotation patch by patch taken (its misfits in the info)."""
+    model, rx, m = symmetric_matcher
+    sd = PGSEMatcher.from_state_dict(m.state_dict(), orientation="isometry").state_dict()  # modes searched
+    data, truth = _symmetric_hand_data(rx, True)
+    plain = PGSEMatcher.from_state_dict(sd, orientation="isometry")(data).info
+    res = PGSEMatcher.from_state_dict(sd, orientation="isometry", twin_judge="rigid")(data)
+    info = res.info
+    ori, rig, j = info["handedness_orientations"], info["handedness_rigidity"], info["handedness_choice"]
+    assert ori == plain["handedness_orientations"] and len(rig) == info["handedness_candidates"] > 1
+    eligible = [t for t, r in enumerate(rig) if not np.isnan(r)]
+    assert eligible and all(ori[t] >= 0.5 for t in eligible)
+    assert j == min(eligible, key=lambda t: (rig[t], t))
+    err = marker_errors(model, res, truth)
+    assert res.orientation > 0.8 and err.mean() < MEAN_BOUND, err
+
+
+def test_patch_misfit_reads_chirality():
+    """A rotated, scaled copy fits with a proper rotation (misfit ~0); a mirrored copy of a chiral
+    shape fits only with reflections allowed."""
+    from pgse_torch.handedness.rigidity import patch_misfit
+
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(200, 3)) * [3.0, 2.0, 1.0]  # no symmetry
+    c, s_ = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+    fields = np.linalg.norm(v[:5, None] - v[None], axis=2)
+    fields /= fields.max()
+    ident = np.arange(len(v))
+    assert patch_misfit(v, 2.5 * v @ R.T, fields, ident, 0.5) < 1e-9
+    mirrored = v * [1, 1, -1]
+    assert patch_misfit(v, mirrored, fields, ident, 0.5, proper=False) < 1e-9
+    assert patch_misfit(v, mirrored, fields, ident, 0.5) > 0.1
+    assert np.isnan(patch_misfit(v, v, fields, ident, 0.0))
+
+
 def test_the_median_reads_only_meshes_with_a_boundary():
     """``twin_judge="median"`` reads a closed data mesh by the plain mean, as by default."""
     from types import SimpleNamespace

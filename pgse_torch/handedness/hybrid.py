@@ -44,7 +44,7 @@ def isometry_margin(info: dict) -> float:
     isometry decision's info (inf where no other keeps the orientation,
     NaN where none was chosen)."""
     j, ori = info["handedness_choice"], info["handedness_orientations"]
-    res = info.get("handedness_curvatures", info["handedness_residuals"])  # what the pick minimized
+    res = info.get("handedness_rigidity", info.get("handedness_curvatures", info["handedness_residuals"]))  # what the pick minimized
     if j < 0:
         return float("nan")
     others = [r for t, (o, r) in enumerate(zip(ori, res)) if t != j and o >= 0.5 and not np.isnan(r)]

@@ -60,6 +60,7 @@ from .context import Context
 from .curvature import CurvatureJudge
 from .modes import mode_images
 from .polish import polish_mesh
+from .rigidity import patch_misfit
 from .score import solution_orientation
 from .search import orientation_search
 
@@ -210,7 +211,7 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
         subsets = judgment_subsets(prep, ctx.template, s.judge_vertices)
         if subsets is not None:  # judged on subsets; only the pick is refined on the whole meshes
             ori, residual = judge_on_subsets(ctx, prep, vs, schedule, subsets)
-            key = twin_keys(ctx, prep, vs, ori, residual, extra)
+            key = twin_keys(ctx, prep, vs, ori, residual, extra)  # (rigid: no whole-mesh maps here)
             j = pick_isometric(ori, key, s.mirrored)
             pick = refined_candidates(ctx, prep, [vs[max(j, 0)]], schedule, residual=False)[0]
             if j >= 0 and not pick.orientation >= s.mirrored:  # refined, it reverses the orientation:
@@ -225,7 +226,8 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
             ori = [c.orientation for c in refined]
             residual = [c.residual for c in refined]
             extra = {"handedness_refined_to": [c.size for c in refined]}
-            j = pick_isometric(ori, twin_keys(ctx, prep, vs, ori, residual, extra), s.mirrored)
+            j = pick_isometric(ori, twin_keys(ctx, prep, vs, ori, residual, extra, [c.labels for c in refined]),
+                               s.mirrored)
             if j < 0 and finish:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
                 refined[0] = finish_candidate(ctx, prep, refined[0], schedule)
                 ori[0], residual[0] = refined[0].orientation, refined[0].residual
@@ -299,13 +301,19 @@ def judge_on_subsets(ctx: Context, prep, vs: list, schedule: tuple,
     return [solution_orientation(prep, ctx.template, T[at_markers]) for T in maps], residual
 
 
-def twin_keys(ctx: Context, prep, vs: list, orientation: list, residual: list, info: dict) -> list[float]:
+def twin_keys(ctx: Context, prep, vs: list, orientation: list, residual: list, info: dict,
+              maps: list | None = None) -> list[float]:
     """What the decision minimizes over the candidates ``vs`` of ``prep`` (``twin_judge``): their
     ``residual``; or with ``twin_judge="curvature"`` the curvature discrepancy of each candidate's
     dense map (:class:`~.curvature.CurvatureJudge`), computed for the candidates that can be taken
     (refined map scoring at least ``mirrored``, a residual) and NaN for the others; those go into
     ``info["handedness_curvatures"]``."""
     s = ctx.settings
+    if s.twin_judge == "rigid" and maps is not None:
+        keys = [patch_misfit(prep.prepared.vertices, ctx.template.vertices, prep.fields, T.numpy(), s.rigid_radius)
+                if o >= s.mirrored and not np.isnan(r) else float("nan") for T, o, r in zip(maps, orientation, residual)]
+        info["handedness_rigidity"] = [round(k, 5) for k in keys]
+        return keys
     if s.twin_judge != "curvature":
         return list(residual)
     judge = None

@@ -51,6 +51,10 @@ class HandednessSettings:
     #: that the residual leaves out (the rims of holes); chosen a priori, not tuned (the probe's
     #: ``spectrim_100``, scripts/probe_candidates.py, uses the same share)
     residual_trim: float = 0.1
+    #: twin_judge="rigid": the patches' geodesic radius of :func:`~.rigidity.patch_misfit` (about a
+    #: hand's breadth; of 0.05 and 0.1, tried on every E5-E7 row, 0.05 picked the best twin more
+    #: often: 185 / 177 of 191 on E5, all of E6 and E7 with either; results/probe_procrustes/)
+    rigid_radius: float = 0.05
     #: (MatcherSettings.polish_twin) polish a twin the isometry decision takes, then refine it again
     polish_twin: bool = False
     #: orientation="hybrid": the isometry decision's answer is taken without the search where its
