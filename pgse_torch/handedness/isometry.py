@@ -24,7 +24,9 @@ dense map carries the data's signed mean curvature best instead (:class:`~.curva
 extrinsic: a chest is not a back), since the residuals of the truth and its turn often differ by a
 percent or two (docs/notes.md has the probe). The option ``twin_judge="trimmed"`` keeps the residual but
 leaves out the ``residual_trim`` share of data vertices farthest from their carried template vertex
-(on a scan with holes, the holes' rims).
+(on a scan with holes, the holes' rims); ``"median"`` takes its median on a data mesh with a
+boundary; ``"rigid"`` takes the refined map's patch-by-patch misfit to a proper rotation
+(:mod:`.rigidity`, chiral). All options under study, with their runs in BENCHMARKS.md.
 Where no candidate keeps the orientation (a template without modes, the cats of TOSCA, or a
 half-mirrored mixture whose images are mixtures too), the orientation search (:mod:`.search`)
 gives alternatives and the decision is made again among them and their images. The answer's
@@ -307,7 +309,9 @@ def twin_keys(ctx: Context, prep, vs: list, orientation: list, residual: list, i
     ``residual``; or with ``twin_judge="curvature"`` the curvature discrepancy of each candidate's
     dense map (:class:`~.curvature.CurvatureJudge`), computed for the candidates that can be taken
     (refined map scoring at least ``mirrored``, a residual) and NaN for the others; those go into
-    ``info["handedness_curvatures"]``."""
+    ``info["handedness_curvatures"]``. With ``twin_judge="rigid"`` and the candidates' refined
+    ``maps`` (whole meshes), the same for :func:`~.rigidity.patch_misfit` (radius ``rigid_radius``),
+    into ``info["handedness_rigidity"]``; without ``maps`` (the ``judge_vertices`` path) the residual."""
     s = ctx.settings
     if s.twin_judge == "rigid" and maps is not None:
         keys = [patch_misfit(prep.prepared.vertices, ctx.template.vertices, prep.fields, T.numpy(), s.rigid_radius)
