@@ -303,8 +303,7 @@ class PGSEMatcher(nn.Module):
         key = None
         if cache_dir is not None:
             key = template_path(cache_dir, mesh.content_hash(), num_model_samples, model_target_vertices,
-                                template_backend, template_seed, dtype, fill_holes=fill,
-                                fill_method=method if fill else "fan")
+                                template_backend, template_seed, dtype, fill_holes=fill, fill_method=method)
             state = read_state(key)
             if state is not None:
                 matcher = cls.from_state_dict(state, **settings)

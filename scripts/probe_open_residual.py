@@ -58,13 +58,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, corrs, cut_holes, protocol_pairs
+from benchmarks import SHARED, corrs, cut_holes, protocol_pairs, protocol_template
 from scipy import sparse
 from scipy.sparse import csgraph
-from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from pgse_torch import PGSEMatcher, load_mesh  # noqa: E402
+from pgse_torch import load_mesh  # noqa: E402
 from pgse_torch.descriptors import Spectrum, unit_area_spectrum  # noqa: E402
 from pgse_torch.handedness import isometry as I  # noqa: E402
 from pgse_torch.handedness.curvature import curvature_discrepancy, curvature_range, mean_curvature  # noqa: E402
@@ -272,11 +271,8 @@ def main() -> None:
     matcher = None
     for src, tgt, holes in jobs:
         if matcher is None or state.get("target") != tgt:
-            X = load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off")
-            matcher = PGSEMatcher.from_mesh(X, cache_dir=cache, num_model_samples=150, model_target_vertices=2000,
-                                            target_vertices=2000, num_markers=100)
-            working = X.vertices[matcher.model_index.numpy()]
-            state.update(target=tgt, truth_working=cKDTree(working).query(X.vertices)[1])
+            matcher, nearest = protocol_template(tgt_set, tgt, cache)
+            state.update(target=tgt, truth_working=nearest)
         Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
         kept = np.ones(len(Z.vertices), bool)
         if args.experiment == "e5":  # the protocol run's cuts (its variants: HOLES)

@@ -29,10 +29,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, cut_holes, protocol_pairs
-from scipy.spatial import cKDTree
+from benchmarks import SHARED, cut_holes, protocol_pairs, protocol_template
 
-from pgse_torch import PGSEMatcher, load_mesh
+from pgse_torch import load_mesh
 from pgse_torch.handedness import isometry as I
 from pgse_torch.handedness.modes import guided_masks
 from pgse_torch.handedness.polish import polish
@@ -112,11 +111,8 @@ def main() -> None:
     out, matcher = [], None
     for src, tgt, holes, flipped, no_flip in jobs:
         if matcher is None or state.get("target") != tgt:
-            X = load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off")
-            matcher = PGSEMatcher.from_mesh(X, cache_dir=cache, num_model_samples=150, model_target_vertices=2000,
-                                            target_vertices=2000, num_markers=100)
-            working = X.vertices[matcher.model_index.numpy()]
-            state.update(target=tgt, truth_working=cKDTree(working).query(X.vertices)[1])
+            matcher, nearest = protocol_template(tgt_set, tgt, cache)
+            state.update(target=tgt, truth_working=nearest)
         Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
         Z, _ = cut_holes(Z, holes, seed=position[(src, tgt)] * len(HOLES) + HOLES.index(holes))
         state.pop("first", None)

@@ -13,8 +13,9 @@ intended border and stay open. Two ways (``method``):
   held: a smooth cap that continues the surface's slope across the rim rather than a flat one.
   The spectrum's eigenfunctions at the sizes ZoomOut reads (wavelengths of a few edge lengths)
   then see a surface rather than a single vertex where a hole was. Where a patch comes out with a
-  degenerate face (a rim twisted so that the patch folds), the mesh's holes are closed by fans. The matcher's option
-``fill_holes`` computes the data's geodesics and spectrum on the filled mesh and reads them at the
+  degenerate face (a rim twisted so that the patch folds), the mesh's holes are closed by fans.
+
+The matcher's option ``fill_holes`` computes the data's geodesics and spectrum on the filled mesh and reads them at the
 mesh's own vertices only (:func:`pgse_torch.markers.prepare_data`); the labels, the markers and
 the result are on the mesh's own vertices as before.
 """
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .topology import face_areas
+from .topology import face_areas, unique_edges
 
 __all__ = ["HOLE_PERIMETER", "FILL_METHODS", "boundary_loops", "fill_holes"]
 
@@ -157,8 +158,7 @@ def _faired(vertices: np.ndarray, faces: np.ndarray, n: int) -> np.ndarray:
     from scipy.sparse.linalg import spsolve
 
     total = len(vertices)
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e, _, _ = unique_edges(faces, total)
     A = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
                           shape=(total, total)).tocsr()
     deg = np.asarray(A.sum(axis=1)).ravel()

@@ -22,7 +22,7 @@ SHARED = Path(os.environ.get("PGSE_SHARED", Path(__file__).resolve().parents[3] 
 DATA = SHARED / "data"
 
 __all__ = ["SHARED", "DATA", "shared_available", "corrs", "dense_errors", "cut_holes", "e1_pairs", "protocol_pairs",
-           "truth_markers"]
+           "truth_markers", "protocol_template"]
 
 
 def shared_available() -> bool:
@@ -132,3 +132,18 @@ def truth_markers(matcher, model: Mesh, prep) -> torch.Tensor:
     return torch.tensor([to_working[int(o)] if int(o) in to_working
                          else int(np.argmin(((working - model.vertices[o]) ** 2).sum(1)))
                          for o in prep.prepared.index[prep.markers]])
+
+
+def protocol_template(dataset: str, name: str, cache_dir):
+    """The protocol's template ``name`` of ``dataset`` ("scape", "tosca") as the protocol runs build
+    it (2,000 working vertices, 150 samples, 100 markers, default settings; cached in ``cache_dir``)
+    and, for each of its full-resolution vertices, the nearest working vertex: ``(matcher, nearest)``."""
+    from scipy.spatial import cKDTree
+
+    from pgse_torch import PGSEMatcher, load_mesh
+
+    X = load_mesh(DATA / dataset / f"{name}.off")
+    matcher = PGSEMatcher.from_mesh(X, cache_dir=cache_dir, num_model_samples=150, model_target_vertices=2000,
+                                    target_vertices=2000, num_markers=100)
+    working = X.vertices[matcher.model_index.numpy()]
+    return matcher, cKDTree(working).query(X.vertices)[1]
