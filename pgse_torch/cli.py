@@ -51,6 +51,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
                    help="what the isometry decision picks among the twins that keep the orientation by: the refined "
                         "map's spectral residual (default), how well it carries the surface curvature, or the residual without the "
                         "10%% of vertices farthest off (holes' rims), or its median on meshes with holes (options under study)")
+    p.add_argument("--turn-judge", choices=["curvature", "rigid"], default="curvature",
+                   help="what the turn search judges its orientation-keeping candidates by: the curvature their dense maps "
+                        "carry over (default) or their patches' misfit to a proper rotation (an option under study)")
     p.add_argument("--fast", action="store_true",
                    help="the fast mode (pgse_torch.FAST): --geodesics dijkstra for the data (the template stays exact), "
                         "--judge-vertices 1000, one polish pass, ZoomOut in steps of 8; under 2 s per 3,000-vertex pair, "
@@ -82,7 +85,7 @@ def _matcher_kwargs(args) -> dict:
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
         judge_vertices=args.judge_vertices, twin_judge=args.twin_judge, polish_twin=args.polish_twin,
-        hole_fill=args.hole_fill,
+        turn_judge=args.turn_judge, hole_fill=args.hole_fill,
         fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)

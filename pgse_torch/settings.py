@@ -16,12 +16,14 @@ from .geodesics import BACKENDS
 from .lbp import KERNELS, parse_memory
 from .mesh.holes import FILL_METHODS
 
-__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES", "TWIN_JUDGES", "FAST"]
+__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES", "TWIN_JUDGES", "TURN_JUDGES", "FAST"]
 
 DESCRIPTORS = ("wks", "none")
 ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "report")
 #: what the isometry decision picks its orientation-keeping twin by (``twin_judge``)
 TWIN_JUDGES = ("residual", "curvature", "trimmed", "median", "rigid")
+#: what the turn search judges its orientation-keeping candidates by (``turn_judge``)
+TURN_JUDGES = ("curvature", "rigid")
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,11 @@ class MatcherSettings:
             off, only the orientation score chooses.
         turn_margin: a turn candidate replaces the answer (the mirror's image, on its side) only if it
             fits the curvature this much (relative) better.
+        turn_judge: what the turn search (and ``orientation="modes"``) judges its orientation-keeping
+            candidates by: "curvature" (default; :class:`~pgse_torch.handedness.curvature.CurvatureJudge`)
+            or "rigid", each candidate's dense map's patch-by-patch misfit to a proper rotation
+            (:class:`~pgse_torch.handedness.rigidity.RigidJudge`: chirality), under the same
+            ``turn_margin``. An option under study (BENCHMARKS.md).
         isometry_fallback: with ``orientation="search"`` and the refinement on, an answer whose
             refined map scores mirrored is decided again by the isometry decision
             (:mod:`pgse_torch.handedness.fallback`; the template's modes are searched on first use).
@@ -152,6 +159,7 @@ class MatcherSettings:
     descriptor_cap: float | None = 0.2
     turn_search: bool = True
     turn_margin: float = 0.05
+    turn_judge: str = "curvature"
     isometry_fallback: bool = True
     judge_vertices: int = 0
     fill_holes: bool = True
@@ -196,6 +204,8 @@ class MatcherSettings:
             raise ValueError(f"descriptor_cap must be positive or None, got {self.descriptor_cap!r}")
         if self.hole_fill not in FILL_METHODS:
             raise ValueError(f"hole_fill must be one of {FILL_METHODS}, got {self.hole_fill!r}")
+        if self.turn_judge not in TURN_JUDGES:
+            raise ValueError(f"turn_judge must be one of {TURN_JUDGES}, got {self.turn_judge!r}")
         if self.twin_judge not in TWIN_JUDGES:
             raise ValueError(f"twin_judge must be one of {TWIN_JUDGES}, got {self.twin_judge!r}")
         if self.judge_vertices < 0:

@@ -84,6 +84,8 @@ def main(argv=None):
     ap.add_argument("--polish-twin", action="store_true", help="the matcher's polish_twin")
     ap.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed", "median", "rigid"], default="residual",
                     help="the matcher's twin_judge (what the isometry decision picks its orientation-keeping twin by)")
+    ap.add_argument("--turn-judge", choices=["curvature", "rigid"], default="curvature",
+                    help="the matcher's turn_judge (what the turn search judges its orientation-keeping candidates by)")
     ap.add_argument("--polish", default="2,3", help="region counts of the matcher's polish step ('' for none)")
     ap.add_argument("--zoomout", default="20:100:4", help="the refinement's start:stop:step ('off': none)")
     ap.add_argument("--samples", type=int, default=150)
@@ -146,6 +148,8 @@ def main(argv=None):
     settings["fill_holes"] = args.fill_holes
     if args.hole_fill != "fan":  # the default leaves the settings as they were before the option
         settings["hole_fill"] = args.hole_fill
+    if args.turn_judge != "curvature":  # likewise
+        settings["turn_judge"] = args.turn_judge
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}

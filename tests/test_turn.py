@@ -86,6 +86,42 @@ def test_tolerant_discrepancy_forgives_a_small_shift_not_the_turn():
     assert curvature_discrepancy(h, h, np.arange(len(v)), a, model_range=(lo, hi)) == 0.0
 
 
+def test_the_rigid_judge_sees_the_turn_and_forgives_a_rotation():
+    """``turn_judge="rigid"``'s misfit (:func:`patch_misfit`): the plain ellipsoid's turn is a proper
+    rotation, which fits every patch; with a bump on one side and a dent on the other the turned
+    map lays the bump's patches on the dent's, which no proper rotation fits."""
+    from pgse_torch.handedness.rigidity import patch_misfit
+
+    v, f, base = _bump_and_dent()
+    turned = cKDTree(base).query(base * np.array([1.0, -1.0, -1.0]))[1]
+    markers = [int(np.argmax(base[:, 2])), int(np.argmin(base[:, 2])), int(np.argmax(base[:, 0]))]
+    fields = np.stack([GeodesicSolver(v, f, backend="dijkstra").distances(m) for m in markers])
+    fields /= fields.max()
+    ident = np.arange(len(v))
+    assert patch_misfit(v, v, fields, ident, 0.15) < 1e-9
+    plain = patch_misfit(base, base, fields, turned, 0.15)
+    assert plain < 1e-3
+    assert patch_misfit(v, v, fields, turned, 0.15) > 0.03  # 0.069 (0.022 with reflections allowed)
+
+
+def test_the_turn_search_can_judge_rigidity(hand_pair, hand_matcher):
+    """``turn_judge="rigid"``: the same candidates as the curvature judge's, judged by their patches'
+    misfit to a proper rotation (at most 2); the answer keeps the error bound."""
+    model, data, truth = hand_pair
+    base = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search")(data).info
+    m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search", turn_judge="rigid")
+    assert m.settings()["turn_judge"] == "rigid"
+    res = m(data)
+    info = res.info
+    assert info["turn_orientations"] == base["turn_orientations"]
+    judged = [d for d in info["turn_discrepancies"] if not np.isnan(d)]
+    assert 0 <= info["curvature_discrepancy"] <= 2 and all(0 <= d <= 2 for d in judged)
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), res.model_vertices, truth[res.markers])
+    assert err.mean() < MEAN_BOUND, err
+    with pytest.raises(ValueError, match="turn_judge"):
+        PGSEMatcher.from_state_dict(hand_matcher.state_dict(), turn_judge="nope")
+
+
 def test_the_modes_decision_keeps_a_right_answer_and_reports(hand_pair, hand_matcher):
     model, data, truth = hand_pair
     m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="modes")

@@ -15,7 +15,8 @@ between them, but the surfaces are oriented and embedded:
    :mod:`.score`, is near 1 for a map that keeps left and right and near 0 for a mirrored one);
 2. of that side's candidates not scoring mirrored, the side's own one (the first answer, or
    its image under the mirror) stays unless the curvature judge
-   (:class:`~.curvature.CurvatureJudge`: extrinsic, it tells a chest from a back) finds another
+   (:class:`~.curvature.CurvatureJudge`: extrinsic, it tells a chest from a back; ``turn_judge``
+   picks :class:`~.rigidity.RigidJudge` instead) finds another
    whose dense map carries the data's curvature clearly (``turn_margin``) better: the turn of
    the first answer, or the front/back mirror of a front/back-mirrored one.
 
@@ -37,10 +38,10 @@ import numpy as np
 from ..potentials import CRFBatch
 from ..rounds import Solution
 from .context import Context
-from .curvature import CurvatureJudge
 from .modes import mode_images, mode_orientations
 from .polish import polish_mesh
 from .score import solution_orientation
+from .turn import front_back_judge
 
 __all__ = ["decide_by_modes", "pick_candidate", "turn_confirmed"]
 
@@ -64,7 +65,7 @@ def decide_by_modes(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, s
         fit = [float("nan")] * len(cands)
         side = _side(ori, reversing, s.mirrored)
         if s.turn_search:
-            judge = CurvatureJudge(prep, ctx.template, s.curvature_time, s.curvature_tolerance, ctx.dense_tau)
+            judge = front_back_judge(ctx, prep)
             fit = [judge(c[1]) if reversing[j] == side and ori[j] >= s.mirrored else float("nan")
                    for j, c in enumerate(cands)]
         j = pick_candidate(ori, fit, reversing, s.mirrored, own, s.turn_margin)

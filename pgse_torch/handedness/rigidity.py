@@ -18,8 +18,11 @@ chirality is what tells the twins apart.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-__all__ = ["patch_misfit"]
+from ..dense import solution_labels
+
+__all__ = ["patch_misfit", "RigidJudge"]
 
 
 def patch_misfit(data_vertices: np.ndarray, model_vertices: np.ndarray, fields: np.ndarray, labels: np.ndarray,
@@ -56,3 +59,22 @@ def patch_misfit(data_vertices: np.ndarray, model_vertices: np.ndarray, fields: 
         d = float(np.sign(np.linalg.det(U @ Vt))) if proper else 1.0
         out.append(2.0 - 2.0 * (S[0] + S[1] + d * S[2]) / len(idx))
     return float(np.mean(out)) if out else float("nan")
+
+
+class RigidJudge:
+    """The patch misfit (:func:`patch_misfit`, proper rotations) of solutions on one data mesh, the
+    same interface as :class:`~.curvature.CurvatureJudge` (lower: fits better): ``judge(v)`` takes
+    the dense map of the solution ``v (K,)`` and measures it on the working meshes, the patches
+    being the data's markers' geodesic discs of ``radius``."""
+
+    def __init__(self, prep, template, radius: float, dense_tau: float):
+        self.data_vertices = np.asarray(prep.prepared.vertices, np.float64)
+        self.model_vertices = np.asarray(template.vertices, np.float64)
+        self.fields = torch.from_numpy(prep.fields)
+        self.geodesics = template.geodesics
+        self.radius = radius
+        self.dense_tau = dense_tau
+
+    def __call__(self, v: torch.Tensor) -> float:
+        lab, _ = solution_labels(self.fields, self.geodesics, v, self.dense_tau)
+        return patch_misfit(self.data_vertices, self.model_vertices, self.fields.numpy(), lab.numpy(), self.radius)

@@ -31,6 +31,8 @@ class HandednessSettings:
     #: a turn candidate must fit the curvature this much (relative) better than the answer (the
     #: mirror's image, on its side) (tuned: E2 SCAPE, E4, for the turn search; kept for the modes)
     turn_margin: float = 0.05
+    #: (MatcherSettings.turn_judge) the turn search's judge: "curvature" or "rigid" (:mod:`.rigidity`)
+    turn_judge: str = "curvature"
 
     #: under this a solution scores mirrored (more triples flipped than kept)
     mirrored: float = 0.5
@@ -128,5 +130,6 @@ class HandednessSettings:
         return cls(mode=config.orientation, orientation_min=config.orientation_min,
                    orientation_margin=config.orientation_margin, starts=config.orientation_starts,
                    polish=config.polish, turn_search=config.turn_search, turn_margin=config.turn_margin,
+                   turn_judge=config.turn_judge,
                    judge_vertices=config.judge_vertices, twin_judge=config.twin_judge,
                    polish_twin=config.polish_twin)

@@ -10,8 +10,9 @@ anchor held and every other marker kept in an annulus around its vertex in that 
 (``turn_annulus``), where the front/back flip of that solution, the truth for a front/back
 mirror, is the nearest mode left. The orientation-preserving candidates and the answer are
 judged by the curvature their dense maps carry over (:class:`~.curvature.CurvatureJudge`:
-extrinsic, so it sees front from back): :func:`turn_choice`, and for a mirrored answer on a
-nearly closed mesh :func:`mirror_exit`.
+extrinsic, so it sees front from back; with ``turn_judge="rigid"``, by their patches' misfit to a
+proper rotation, :class:`~.rigidity.RigidJudge`): :func:`turn_choice`, and for a mirrored answer on
+a nearly closed mesh :func:`mirror_exit`.
 """
 
 from __future__ import annotations
@@ -24,10 +25,20 @@ from ..rounds import Solution
 from .context import Context
 from .curvature import CurvatureJudge
 from .polish import polish
+from .rigidity import RigidJudge
 from .score import solution_orientation
 from .search import anchor_picks, anchored_starts, held_state_mask
 
-__all__ = ["turn_search", "turn_choice", "mirror_exit", "flip_restart_mask"]
+__all__ = ["turn_search", "turn_choice", "mirror_exit", "flip_restart_mask", "front_back_judge"]
+
+
+def front_back_judge(ctx: Context, prep):
+    """The judge of orientation-keeping candidates on ``prep`` (``turn_judge``): the curvature their
+    dense maps carry over (default) or their patches' misfit to a proper rotation ("rigid")."""
+    s = ctx.settings
+    if s.turn_judge == "rigid":
+        return RigidJudge(prep, ctx.template, s.rigid_radius, ctx.dense_tau)
+    return CurvatureJudge(prep, ctx.template, s.curvature_time, s.curvature_tolerance, ctx.dense_tau)
 
 
 def turn_search(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch, scores, starts=None) -> dict:
@@ -54,7 +65,7 @@ def turn_search(ctx: Context, sol: Solution, i: int, prep, batch: CRFBatch, scor
         for c in _flip_restarts(ctx, one, prep, anchor, flips):
             cands.append(c)
             ori.append(solution_orientation(prep, ctx.template, c[1]))
-    judge = CurvatureJudge(prep, ctx.template, s.curvature_time, s.curvature_tolerance, ctx.dense_tau)
+    judge = front_back_judge(ctx, prep)
     return _judge_and_switch(ctx, sol, i, prep, scores, cands, ori, judge, score_before)
 
 
