@@ -95,5 +95,7 @@ def label_key(matcher) -> str:
         settings.pop("fill_holes", None)
     if settings.get("hole_fill") == "fan":  # the default: the key it had before the option
         settings.pop("hole_fill", None)
+    if settings.get("turn_judge") == "curvature":  # likewise
+        settings.pop("turn_judge", None)
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     return h.hexdigest()

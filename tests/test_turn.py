@@ -111,6 +111,8 @@ def test_the_turn_search_can_judge_rigidity(hand_pair, hand_matcher):
     base = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search")(data).info
     m = PGSEMatcher.from_state_dict(hand_matcher.state_dict(), orientation="search", turn_judge="rigid")
     assert m.settings()["turn_judge"] == "rigid"
+    from pgse_torch.template_cache import label_key
+    assert label_key(m) != label_key(hand_matcher)  # labels cached under one judge are not the other's
     res = m(data)
     info = res.info
     assert info["turn_orientations"] == base["turn_orientations"]
