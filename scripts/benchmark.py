@@ -45,14 +45,15 @@ def job_key(row: dict) -> tuple:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", choices=["tosca", "scape", "e1", "e3", "e4", "e5", "e6", "e7"], default="tosca",
+    ap.add_argument("--dataset", choices=["tosca", "scape", "e1", "e3", "e4", "e5", "e6", "e7", "e8"], default="tosca",
                     help="tosca / scape: E2 pairs; e1: TOSCA class meshes to the class's mesh 0 with T_e (PROTOCOL E1); "
                          "e3: SCAPE E2 pairs with the data at --resolutions vertices; "
                          "e4: SCAPE mesh000 as the model, each TOSCA michael as the data (PROTOCOL E4); "
                          "e5: SCAPE E2 pairs with --holes of the data's area cut out; "
                          "e6: TOSCA michael0 as the model, every SCAPE mesh as the data (the reverse of E4); "
                          "e7: SCAPE mesh000 as the model, each TOSCA michael as the data at --resolutions vertices and "
-                         "at the default resolution with --e7-holes of its area cut out")
+                         "at the default resolution with --e7-holes of its area cut out; "
+                         "e8: SCAPE mesh000 as the model, every other SCAPE mesh as the data (one neutral template)")
     ap.add_argument("--e7-holes", type=float, default=0.03, help="e7: fraction of the data's area removed in its holed variant")
     ap.add_argument("--resolutions", default="4000,2000,1000", help="e3: data-mesh vertex counts")
     ap.add_argument("--holes", default="0,0.01,0.03,0.05", help="e5: fractions of the data's area removed (3 holes)")
@@ -124,7 +125,7 @@ def main(argv=None):
     pairs = pairs[args.offset::args.every]
     if args.limit:
         pairs = pairs[:args.limit]
-    experiment = {"e1": "E1", "e3": "E3", "e4": "E4", "e5": "E5", "e6": "E6", "e7": "E7"}.get(args.dataset, "E2")
+    experiment = {"e1": "E1", "e3": "E3", "e4": "E4", "e5": "E5", "e6": "E6", "e7": "E7", "e8": "E8"}.get(args.dataset, "E2")
     if args.dataset == "e3":
         variants = [("data_vertices", int(x)) for x in args.resolutions.split(",")]
     elif args.dataset == "e7":

@@ -43,7 +43,8 @@ judgment) and recorded with:
 
 ``--experiment e6`` / ``e7`` (with ``--run`` the protocol run's e6.json / e7.json) takes the same
 measures on E6 (SCAPE meshes onto TOSCA michael0) and on E7's 2,000-vertex and 3%-holes rows (TOSCA
-michael onto SCAPE mesh000), the error at the 36 feature points both sets share instead.
+michael onto SCAPE mesh000), the error at the 36 feature points both sets share instead;
+``--experiment scape`` (the run's e2_scape.json) on E2's SCAPE pairs, whole meshes.
 
 The summary (``--summary FILE``) counts, per way of reading the residual or the curvature, how often the
 orientation-keeping candidate it prefers is the one with the smallest marker error.
@@ -165,9 +166,10 @@ def main() -> None:
     ap.add_argument("--radii", default="0.03,0.06,0.1")
     ap.add_argument("--fine", type=int, default=0, help="also the residuals at this many eigenfunctions (0: not)")
     ap.add_argument("--shard", default="0/1", help="i/n: every n-th job from the i-th (run n processes)")
-    ap.add_argument("--experiment", choices=["e5", "e6", "e7"], default="e5",
+    ap.add_argument("--experiment", choices=["e5", "e6", "e7", "scape"], default="e5",
                     help="e6 / e7 (the run's e6.json / e7.json): the error is taken at the 36 shared feature "
-                         "points; e7: its 2,000-vertex and 3%%-holes rows")
+                         "points; e7: its 2,000-vertex and 3%%-holes rows; scape: E2's SCAPE pairs (the run's "
+                         "e2_scape.json), whole meshes, the error as on E5")
     args = ap.parse_args()
     torch.set_num_threads(1)
     radii = [float(x) for x in args.radii.split(",")]
@@ -279,7 +281,7 @@ def main() -> None:
             Z, kept = cut_holes(Z, holes, seed=position[(src, tgt)] * len(HOLES) + HOLES.index(holes))
         elif holes:  # E7's holed variant: the 4th of run_protocol.sh's variants (1,000 / 2,000 / 4,000 vertices, holes)
             Z, kept = cut_holes(Z, holes, seed=position[(src, tgt)] * 4 + 3)
-        if args.experiment == "e5":  # SCAPE meshes share vertex ids: each marker's own id on the model
+        if args.experiment in ("e5", "scape"):  # SCAPE meshes share vertex ids: each marker's own id on the model
             def error(prep, labels, geo):
                 truth = state["truth_working"][prep.prepared.index[prep.markers]]  # the cut mesh keeps every id
                 return float(geo[labels[torch.from_numpy(prep.markers)], torch.from_numpy(truth)].mean())

@@ -86,6 +86,8 @@ def e2_table(d: dict, label: str) -> list[str]:
         title = f"### E4: SCAPE mesh000 as the template, {len(rows)} TOSCA michael meshes as the data (36 shared human feature points)"
     elif d["dataset"] == "e6":
         title = f"### E6: TOSCA michael0 as the template, {len(rows)} SCAPE meshes as the data (36 shared human feature points)"
+    elif d["dataset"] == "e8":
+        title = f"### E8: SCAPE mesh000 as the template, the {len(rows)} other SCAPE meshes as the data (one neutral template)"
     else:
         title = f"### E2, {d['dataset'].upper()}: {len(rows)} published pairs"
     title += _run_tag(d)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The whole protocol (../shared/benchmarks/PROTOCOL.md) and the untuned experiments E6/E7 at one
+# The whole protocol (../shared/benchmarks/PROTOCOL.md) and the untuned experiments E6-E8 at one
 # commit, default settings, data and templates at 2,000 working vertices, into
 # results/protocol_<commit>/ (each JSON written row by row). Needs ../shared. Two streams side by
 # side, one thread each (the labels do not depend on the thread count). Templates are cached in
@@ -9,7 +9,7 @@
 #
 #   nohup bash scripts/run_protocol.sh > results/protocol.log 2>&1 &        # E1-E7
 #   nohup bash scripts/run_protocol.sh core > results/protocol.log 2>&1 &   # E2 and E4 only
-#   nohup bash scripts/run_protocol.sh untuned > results/untuned.log 2>&1 & # E5 (all 207 rows), E6, E7 only:
+#   nohup bash scripts/run_protocol.sh untuned > results/untuned.log 2>&1 & # E5 (all 207 rows), E6, E7, E8 only:
 #       the experiments of issue 21 that no threshold was tuned on (about 25 minutes); with
 #       PGSE_BENCH_ARGS="--hole-fill faired" PGSE_BENCH_OUT=results/faired_<commit>, an option on them
 #   nohup bash scripts/run_protocol.sh fast > results/fast.log 2>&1 &       # the fast mode's subset
@@ -43,11 +43,13 @@ if [ "${1:-}" = fast ]; then  # --fast on E2 SCAPE (all), every 3rd E2 TOSCA pai
 fi
 if [ "${1:-}" = untuned ]; then
   ( $B --dataset e5 --holes 0.01,0.03,0.05 --every 2 --offset 0 --dense-samples 0 --out "$OUT/e5.json"
-    $B --dataset e6 --dense-samples 0 --out "$OUT/e6.json" ) > "$OUT/stream_a.log" 2>&1 &
+    $B --dataset e6 --dense-samples 0 --out "$OUT/e6.json"
+    $B --dataset e8 --dense-samples 0 --every 2 --offset 0 --out "$OUT/e8.json" ) > "$OUT/stream_a.log" 2>&1 &
   ( $B --dataset e5 --holes 0.01,0.03,0.05 --every 2 --offset 1 --dense-samples 0 --out "$OUT/e5_b.json"
-    $B --dataset e7 --resolutions 1000,2000,4000 --dense-samples 0 --out "$OUT/e7.json" ) > "$OUT/stream_b.log" 2>&1 &
+    $B --dataset e7 --resolutions 1000,2000,4000 --dense-samples 0 --out "$OUT/e7.json"
+    $B --dataset e8 --dense-samples 0 --every 2 --offset 1 --out "$OUT/e8_b.json" ) > "$OUT/stream_b.log" 2>&1 &
   wait
-  echo "untuned experiments (E5-E7) at $C done: $OUT"
+  echo "untuned experiments (E5-E8) at $C done: $OUT"
   exit 0
 fi
 if [ "${1:-}" = core ]; then
@@ -64,6 +66,7 @@ fi
   $B --dataset e3 --every 23 --offset 11 --dense-samples 0 --out "$OUT/e3_b.json"  # resolutions
   $B --dataset e6 --dense-samples 0 --out "$OUT/e6.json"
   $B --dataset e7 --resolutions 1000,2000,4000 --dense-samples 0 --out "$OUT/e7.json"
+  $B --dataset e8 --dense-samples 0 --out "$OUT/e8.json"
   $B --dataset e1 --dense-samples 0 --every 2 --offset 1 --out "$OUT/e1_b.json"   # E1 in two halves,
 ) > "$OUT/stream_a.log" 2>&1 &                                                     # one per stream
 (

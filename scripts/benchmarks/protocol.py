@@ -107,8 +107,9 @@ def e1_pairs():
 def protocol_pairs(dataset: str):
     """The protocol's pairs of ``dataset`` (tosca, scape, e3, e5: the published pairs whose meshes are
     in ../shared; e4 and e7: each TOSCA michael onto SCAPE mesh000; e6: every SCAPE mesh onto TOSCA
-    michael0, the 36 human feature points shared by both sets giving the truth) as ``(pairs, source set, target set)``,
-    each pair a dict with "source" and "target" (and the published "algorithms")."""
+    michael0, the 36 human feature points shared by both sets giving the truth; e8: every other SCAPE mesh onto
+    SCAPE mesh000, the labelling of a dataset against one template in a neutral pose) as ``(pairs, source set,
+    target set)``, each pair a dict with "source" and "target" (and the published "algorithms")."""
     if dataset in ("e4", "e7"):
         src_dir = SHARED / "data" / "tosca"
         return ([{"source": f"michael{i}", "target": "mesh000", "algorithms": {}} for i in range(20)
@@ -117,6 +118,10 @@ def protocol_pairs(dataset: str):
         src_dir = SHARED / "data" / "scape"
         return ([{"source": f"mesh{i:03d}", "target": "michael0", "algorithms": {}} for i in range(71)
                  if (src_dir / f"mesh{i:03d}.off").exists()], "scape", "tosca")
+    if dataset == "e8":
+        src_dir = SHARED / "data" / "scape"
+        return ([{"source": f"mesh{i:03d}", "target": "mesh000", "algorithms": {}} for i in range(1, 71)
+                 if (src_dir / f"mesh{i:03d}.off").exists()], "scape", "scape")
     ds = "scape" if dataset in ("e3", "e5") else dataset
     pub = json.loads((SHARED / "benchmarks" / f"published_bim_{ds}.json").read_text())
     d = SHARED / "data" / ds
