@@ -11,6 +11,11 @@ are the answers the hybrid gives, if each decision is what it was in its run (ch
 by ``benchmark.py --orientation hybrid --pairs ...``). A grid of both lines, chosen on E2 + E4
 (``--tune``) with E5-E7 held out; times are the runs' own (two streams on two cores), the hybrid's
 the isometry run's plus the default's where the search runs.
+
+With a hybrid default run (since 2af2915) the default's answer where the isometry run is not clear
+is the search's only where the default itself searched (``info["hybrid_decision"]``); elsewhere it
+is the default's own isometry answer, so the figures are then an approximation. With an isometry
+run of ``twin_judge="rigid"`` the margin is read on the twins' rigidity (``isometry_margin``).
 """
 
 from __future__ import annotations
@@ -66,6 +71,7 @@ def main(argv=None) -> int:
     ap.add_argument("default")
     ap.add_argument("isometry")
     ap.add_argument("--tune", default="E2,E4", help="experiments the lines are chosen on; the rest are held out")
+    ap.add_argument("--margins", default="0,0.02,0.05,0.1", help="the margin lines of the grid")
     ap.add_argument("--out", default="")
     args = ap.parse_args(argv)
     D, I = rows(Path(args.default)), rows(Path(args.isometry))
@@ -73,7 +79,7 @@ def main(argv=None) -> int:
     tune = set(args.tune.split(","))
     grid = []
     for accept in (0.8, 0.85, 0.9):
-        for margin in (0.0, 0.02, 0.05, 0.1):
+        for margin in (float(x) for x in args.margins.split(",")):
             rs = combine(D, I, keys, accept, margin)
             t = summary([r for r in rs if r["experiment"] in tune])
             h = summary([r for r in rs if r["experiment"] not in tune])

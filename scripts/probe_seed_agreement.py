@@ -1,0 +1,94 @@
+"""Does a second solve from other markers agree with the first where the first is right, and not
+where it is wrong? A flag that needs no judge (a probe for issue 21; nothing in the matcher uses it).
+
+    python scripts/probe_seed_agreement.py results/probe_seed_agreement/scape.json --experiment scape [--shard 0/2]
+
+Every row of the experiment (``scape``: E2's 69 SCAPE pairs; ``e5``: them with the protocol's 1% /
+3% / 5% holes, cut as the protocol runs cut them; ``e8``: every other SCAPE mesh onto mesh000;
+``e6``: every SCAPE mesh onto TOSCA michael0; ``e4``: TOSCA michael onto SCAPE mesh000, which are
+also E7's 2,000-vertex rows) is matched with the default settings of the protocol runs (2,000 working vertices,
+templates cached in results/cache) and again with ``seed=1`` (the data's farthest-point markers
+start elsewhere: other markers, another CRF, the same template). Recorded per row: each answer's
+error at the feature points (no flip, flip allowed, mirrored), and their disagreement, the mean
+geodesic distance (over sqrt(area), on the full-resolution template) between the two answers'
+images of the source's feature points. The ambiguous pose pairs are wrong under some conditions
+and right under others (BENCHMARKS.md), so a second solve may land elsewhere where the first is
+wrong; where the first is right, both should.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from benchmarks import SHARED, corrs, cut_holes, protocol_pairs
+from benchmarks.protocol import protocol_template
+
+from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
+from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.mesh import face_areas
+from pgse_torch.metrics import feature_point_errors, geodesic_errors
+
+ROOT = Path(__file__).resolve().parents[1]
+HOLES = (0.01, 0.03, 0.05)
+
+
+def jobs(experiment: str) -> tuple[list, str, str]:
+    """``[(source, target, holes, hole seed)]``, the source set and the target set."""
+    pairs, src_set, tgt_set = protocol_pairs(experiment)
+    if experiment == "e5":  # benchmark.py's seeds: the row's place in the full list
+        return [(p["source"], p["target"], h, n * len(HOLES) + k) for n, p in enumerate(pairs)
+                for k, h in enumerate(HOLES)], src_set, tgt_set
+    return [(p["source"], p["target"], 0.0, 0) for p in pairs], src_set, tgt_set
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out")
+    ap.add_argument("--experiment", choices=["scape", "e4", "e5", "e6", "e8"], default="scape")
+    ap.add_argument("--seed", type=int, default=1, help="the second solve's farthest-point seed")
+    ap.add_argument("--shard", default="0/1", help="i/n: every n-th row from the i-th (run n processes)")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    todo, src_set, tgt_set = jobs(args.experiment)
+    shard, shards = (int(x) for x in args.shard.split("/"))
+    todo = todo[shard::shards]
+    rows: list = []
+    state: dict = {}
+    for src, tgt, holes, hole_seed in todo:
+        if state.get("target") != tgt:
+            matcher, _ = protocol_template(tgt_set, tgt, str(ROOT / "results" / "cache"))
+            Xp = prepare_mesh(load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off"))
+            state = {"target": tgt, "matcher": matcher, "other": PGSEMatcher.from_state_dict(matcher.state_dict(), seed=args.seed),
+                     "Xp": Xp, "solver": GeodesicSolver(Xp.vertices, Xp.faces, name=tgt),
+                     "area": float(face_areas(Xp.vertices, Xp.faces).sum()), "fields": {}}
+        Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
+        kept = np.ones(len(Z.vertices), bool)
+        if holes:
+            Z, kept = cut_holes(Z, holes, seed=hole_seed)
+        _, pid_s, sym = corrs(src_set, src)
+        _, pid_t, _ = corrs(tgt_set, tgt)
+        keep = kept[pid_s]
+        tw = state["Xp"].to_working
+        row = {"source": src, "target": tgt, "holes": holes}
+        images = []
+        for name, m in (("first", state["matcher"]), ("second", state["other"])):
+            res = m(Z)
+            img = tw[res.dense[pid_s]]
+            fe = feature_point_errors(state["solver"], img, tw[pid_t], sym, state["area"], state["fields"])
+            row[name] = {"no_flip": float(fe.direct[keep].mean()), "flip_allowed": float(fe.errors[keep].mean()),
+                         "flipped": fe.flipped, "orientation": float(res.orientation),
+                         "decision": res.info.get("hybrid_decision")}
+            images.append(img[keep])
+        row["disagreement"] = float(geodesic_errors(state["solver"], images[1], images[0], state["area"], state["fields"]).mean())
+        rows.append(row)
+        Path(args.out).write_text(json.dumps(rows, indent=1))
+        print(src, tgt, holes, f"first {row['first']['no_flip']:.3f} second {row['second']['no_flip']:.3f} "
+              f"disagreement {row['disagreement']:.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
