@@ -10,8 +10,9 @@ also E7's 2,000-vertex rows) is matched with the default settings of the protoco
 templates cached in results/cache) and again with ``seed=1`` (the data's farthest-point markers
 start elsewhere: other markers, another CRF, the same template). Recorded per row: each answer's
 error at the feature points (no flip, flip allowed, mirrored), and their disagreement, the mean
-geodesic distance (over sqrt(area), on the full-resolution template) between the two answers'
-images of the source's feature points. The ambiguous pose pairs are wrong under some conditions
+distance between the two answers' images of the source's feature points, read on the template's
+working geodesics (the matcher's, normalized as the CRF's are; the images at their nearest
+working vertices): a user can compute it, no truth needed. The ambiguous pose pairs are wrong under some conditions
 and right under others (BENCHMARKS.md), so a second solve may land elsewhere where the first is
 wrong; where the first is right, both should.
 """
@@ -30,7 +31,7 @@ from benchmarks.protocol import protocol_template
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.mesh import face_areas
-from pgse_torch.metrics import feature_point_errors, geodesic_errors
+from pgse_torch.metrics import feature_point_errors
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLES = (0.01, 0.03, 0.05)
@@ -60,9 +61,9 @@ def main() -> None:
     state: dict = {}
     for src, tgt, holes, hole_seed in todo:
         if state.get("target") != tgt:
-            matcher, _ = protocol_template(tgt_set, tgt, str(ROOT / "results" / "cache"))
+            matcher, nearest = protocol_template(tgt_set, tgt, str(ROOT / "results" / "cache"))
             Xp = prepare_mesh(load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off"))
-            state = {"target": tgt, "matcher": matcher, "other": PGSEMatcher.from_state_dict(matcher.state_dict(), seed=args.seed),
+            state = {"target": tgt, "matcher": matcher, "nearest": nearest, "other": PGSEMatcher.from_state_dict(matcher.state_dict(), seed=args.seed),
                      "Xp": Xp, "solver": GeodesicSolver(Xp.vertices, Xp.faces, name=tgt),
                      "area": float(face_areas(Xp.vertices, Xp.faces).sum()), "fields": {}}
         Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
@@ -77,13 +78,15 @@ def main() -> None:
         images = []
         for name, m in (("first", state["matcher"]), ("second", state["other"])):
             res = m(Z)
-            img = tw[res.dense[pid_s]]
-            fe = feature_point_errors(state["solver"], img, tw[pid_t], sym, state["area"], state["fields"])
+            img = res.dense[pid_s]  # the template's original vertex ids
+            fe = feature_point_errors(state["solver"], tw[img], tw[pid_t], sym, state["area"], state["fields"])
             row[name] = {"no_flip": float(fe.direct[keep].mean()), "flip_allowed": float(fe.errors[keep].mean()),
                          "flipped": fe.flipped, "orientation": float(res.orientation),
                          "decision": res.info.get("hybrid_decision")}
             images.append(img[keep])
-        row["disagreement"] = float(geodesic_errors(state["solver"], images[1], images[0], state["area"], state["fields"]).mean())
+        G = state["matcher"].geodesics
+        w0, w1 = (torch.from_numpy(np.asarray(state["nearest"][img], np.int64)) for img in images)
+        row["disagreement"] = float(G[w0, w1].mean())
         rows.append(row)
         Path(args.out).write_text(json.dumps(rows, indent=1))
         print(src, tgt, holes, f"first {row['first']['no_flip']:.3f} second {row['second']['no_flip']:.3f} "
