@@ -1,6 +1,7 @@
 """pgse_torch: shape- and pose-invariant correspondences (Tsoli & Black 2011) in PyTorch."""
 
 from .errors import MeshError, PGSEError, ResourceError, ShapeError
+from .hub import HubCheck, HubOpinion
 from .lbp import max_product_lbp
 from .markers import DataPrep
 from .matcher import PGSEMatcher, match
@@ -13,6 +14,8 @@ __version__ = "0.1.0"
 __all__ = [
     "FAST",
     "DataPrep",
+    "HubCheck",
+    "HubOpinion",
     "MatchResult",
     "MatcherSettings",
     "Mesh",

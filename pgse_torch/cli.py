@@ -198,13 +198,14 @@ def _cmd_label(args) -> int:
     tk = {k: kw.pop(k) for k in ("num_model_samples", "model_target_vertices", "template_backend")}
     summary = label_dataset(args.template, args.input, args.output, workers=args.workers, vts=args.vts,
                             progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": _cache_dir(args)},
-                            backend=args.backend, ray_address=args.ray_address)
+                            backend=args.backend, ray_address=args.ray_address, hub=args.hub)
     print(f"done {summary['done']}, skipped {summary['skipped']}, failed {summary['failed']}, "
           f"flagged {len(summary['flagged'])}, {summary['time_s']:.1f}s; manifest {summary['manifest']}")
     for src, why in summary["failures"]:
         print(f"failed: {src}: {why}")
+    why = f"orientation score under {MIRRORED_FLAG}" + (" or the hub disagrees" if args.hub else "")
     for src in summary["flagged"]:
-        print(f"flagged (orientation score under {MIRRORED_FLAG}: the labels may be mirrored, check them): {src}")
+        print(f"flagged ({why}: the labels may be mirrored or turned, check them): {src}")
     return 0
 
 
@@ -259,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--ray-address", default=None,
                     help="Ray cluster to connect to ('auto', 'ray://HOST:10001'); default: start a local Ray for the run")
     lp.add_argument("--vts", action="store_true", help="also write .vts files (1-based template indices)")
+    lp.add_argument("--hub", default=None,
+                    help="a template in a neutral pose (mesh or .pt), not the template itself: every mesh also matched "
+                         "onto it and carried to the template, flagged where the two routes disagree (one more match per mesh)")
     lp.add_argument("--no-progress", action="store_true")
     _add_matcher_options(lp)
     rp = sub.add_parser("render", help="picture of a match result: model and data side by side, regions coloured alike")

@@ -7,7 +7,10 @@ Label format (one ``.npz`` per mesh, what loaders of this field consume):
 * ``markers (K,) int64``, ``model_vertices (K,) int64``, ``marker_confidence (K,) float32``: the
   PGSE markers and their matches; ``orientation ()`` float32: the handedness score;
   ``flagged ()`` bool: the score is under :data:`~pgse_torch.result.MIRRORED_FLAG`, the labels may
-  be mirrored (left/right swapped): check them before training on them.
+  be mirrored (left/right swapped), or, labelled with a hub (:class:`~pgse_torch.hub.HubCheck`),
+  the route through the hub disagrees: check them before training on them;
+* with a hub: ``hub_disagreement ()`` float32 (:attr:`~pgse_torch.hub.HubOpinion.disagreement`) and
+  ``hub_labels (N,) int64``, the labels through the hub.
 
 Optionally the ``.vts`` convention of remeshed correspondence datasets (FAUST_r,
 SCAPE_r): one template vertex index per line, 1-based (:func:`write_vts`).
@@ -56,8 +59,9 @@ def _atomic_write(path: Path, write) -> None:
             tmp.unlink()
 
 
-def save_labels(path, result: MatchResult) -> None:
-    """Write a result's labels as ``.npz`` (atomically)."""
+def save_labels(path, result: MatchResult, opinion=None) -> None:
+    """Write a result's labels as ``.npz`` (atomically); with the hub's ``opinion`` on it
+    (:class:`~pgse_torch.hub.HubOpinion`), its disagreement and labels too, and the flag raised where it disagrees."""
     arrays = {
         "labels": result.dense.astype(np.int64),
         "confidence": result.dense_confidence.astype(np.float32),
@@ -67,6 +71,9 @@ def save_labels(path, result: MatchResult) -> None:
         "orientation": np.float32(result.orientation),
         "flagged": np.bool_(result.flagged),
     }
+    if opinion is not None:
+        arrays.update(flagged=np.bool_(result.flagged or opinion.flagged),
+                      hub_disagreement=np.float32(opinion.disagreement), hub_labels=opinion.labels.astype(np.int64))
 
     def write(tmp):
         with open(tmp, "wb") as fh:
@@ -112,25 +119,42 @@ class CorrespondenceLabeller:
         matcher: the template's :class:`PGSEMatcher`.
         cache_dir: folder of cached labels (None: no cache).
         threshold: confidence at or above which a label is valid.
+        hub: a :class:`PGSEMatcher` of a template in a neutral pose (not the target): every answer
+            also gets the hub's second opinion (:class:`~pgse_torch.hub.HubCheck`; one more match
+            per mesh), and is flagged where the two routes disagree.
 
     Calling it with a mesh (path, :class:`~pgse_torch.Mesh`, trimesh, ``(vertices, faces)``)
     returns ``{"labels": (N,) int64, "confidence": (N,) float32, "valid": (N,) bool}`` as torch
-    tensors, plus ``"orientation": float`` and ``"flagged": bool`` (possibly mirrored).
+    tensors, plus ``"orientation": float`` and ``"flagged": bool`` (possibly mirrored, or the hub
+    disagrees) and with a hub ``"hub_disagreement": float``.
     """
 
-    def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5):
+    def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5, hub: PGSEMatcher | None = None):
         self.matcher = matcher
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self.threshold = float(threshold)
-        self._key = template_key(matcher)
+        self.hub = hub
+        self._key = template_key(matcher) + ("" if hub is None else "+hub" + template_key(hub))
+        self._check = None
+
+    @property
+    def check(self):
+        """The hub's :class:`~pgse_torch.hub.HubCheck` (built on first use: the target onto the hub), or None."""
+        if self._check is None and self.hub is not None:
+            from .hub import HubCheck
+
+            self._check = HubCheck(self.matcher, self.hub)
+        return self._check
 
     def __getstate__(self):
         return {"state": self.matcher.state_dict(), "cache_dir": self.cache_dir, "threshold": self.threshold,
-                "key": self._key}
+                "key": self._key, "hub": None if self.hub is None else self.hub.state_dict()}
 
     def __setstate__(self, s):
         self.matcher = PGSEMatcher.from_state_dict(s["state"])
         self.cache_dir, self.threshold, self._key = s["cache_dir"], s["threshold"], s["key"]
+        self.hub = None if s.get("hub") is None else PGSEMatcher.from_state_dict(s["hub"])
+        self._check = None
 
     def cache_path(self, mesh) -> Path | None:
         if self.cache_dir is None:
@@ -147,20 +171,27 @@ class CorrespondenceLabeller:
                 return load_labels(path, self.threshold)
             except Exception as exc:  # unreadable cache entry: recompute
                 logger.warning("ignoring unreadable label cache %s (%s)", path, exc)
-        result = self.matcher(mesh)
+        result, opinion = self.check.match(mesh) if self.hub is not None else (self.matcher(mesh), None)
         if path is not None:
-            save_labels(path, result)
-        return {"labels": result.dense, "confidence": result.dense_confidence,
-                "valid": result.dense_confidence >= self.threshold, "markers": result.markers,
-                "model_vertices": result.model_vertices, "marker_confidence": result.confidence,
-                "orientation": np.float32(result.orientation), "flagged": np.bool_(result.flagged)}
+            save_labels(path, result, opinion)
+        out = {"labels": result.dense, "confidence": result.dense_confidence,
+               "valid": result.dense_confidence >= self.threshold, "markers": result.markers,
+               "model_vertices": result.model_vertices, "marker_confidence": result.confidence,
+               "orientation": np.float32(result.orientation), "flagged": np.bool_(result.flagged)}
+        if opinion is not None:
+            out.update(flagged=np.bool_(result.flagged or opinion.flagged), hub_disagreement=np.float32(opinion.disagreement),
+                       hub_labels=opinion.labels)
+        return out
 
     def __call__(self, data) -> dict:
         out = self.label(data)
-        return {"labels": torch.from_numpy(np.asarray(out["labels"], np.int64)),
-                "confidence": torch.from_numpy(np.asarray(out["confidence"], np.float32)),
-                "valid": torch.from_numpy(np.asarray(out["valid"], bool)),
-                "orientation": float(out["orientation"]), "flagged": bool(out["flagged"])}
+        items = {"labels": torch.from_numpy(np.asarray(out["labels"], np.int64)),
+                 "confidence": torch.from_numpy(np.asarray(out["confidence"], np.float32)),
+                 "valid": torch.from_numpy(np.asarray(out["valid"], bool)),
+                 "orientation": float(out["orientation"]), "flagged": bool(out["flagged"])}
+        if "hub_disagreement" in out:
+            items["hub_disagreement"] = float(out["hub_disagreement"])
+        return items
 
 
 # --------------------------------------------------------------------------- dataset labelling
@@ -185,30 +216,44 @@ def _output_for(src: Path, root: Path | None, out_dir: Path) -> Path:
 
 
 _W_MATCHER: PGSEMatcher | None = None
+_W_CHECK = None  # the worker's HubCheck, with a hub
 
 
-def _init_label_worker(template_path: str, threads: int):
-    global _W_MATCHER
+def _hub_check(matcher: PGSEMatcher, hub: PGSEMatcher | None):
+    from .hub import HubCheck
+
+    return None if hub is None else HubCheck(matcher, hub)
+
+
+def _init_label_worker(template_path: str, threads: int, hub_path: str | None = None):
+    global _W_MATCHER, _W_CHECK
     torch.set_num_threads(threads)
     _W_MATCHER = PGSEMatcher.load(template_path)
+    _W_CHECK = _hub_check(_W_MATCHER, None if hub_path is None else PGSEMatcher.load(hub_path))
+
+
+def _match(matcher: PGSEMatcher, check, mesh) -> tuple:
+    """``(result, the hub's opinion or None)``."""
+    return check.match(mesh) if check is not None else (matcher(mesh), None)
 
 
 def _label_one(src: str, out: str, vts: bool) -> dict:
     """Label one mesh in a worker; never raises for bad input (returns a failure record)."""
     t0 = time.perf_counter()
     try:
-        return _write_outputs(src, out, vts, _W_MATCHER(as_mesh(src)), t0)
+        return _write_outputs(src, out, vts, *_match(_W_MATCHER, _W_CHECK, as_mesh(src)), t0)
     except (PGSEError, OSError, ValueError) as exc:
         return _failure(src, out, t0, exc)
 
 
-def _write_outputs(src: str, out: str, vts: bool, result, t0: float) -> dict:
-    save_labels(out, result)
+def _write_outputs(src: str, out: str, vts: bool, result, opinion, t0: float) -> dict:
+    save_labels(out, result, opinion)
     if vts:
         write_vts(Path(out).with_suffix(".vts"), result.dense)
+    hub = {} if opinion is None else {"hub_disagreement": round(opinion.disagreement, 5), "hub_flagged": opinion.flagged}
     return {"input": src, "output": out, "status": "done", "time_s": round(time.perf_counter() - t0, 3),
             "mean_confidence": float(result.dense_confidence.mean()), "orientation": result.orientation,
-            "flagged": bool(result.flagged),
+            "flagged": bool(result.flagged or (opinion is not None and opinion.flagged)), **hub,
             **({"turn_ratio": _finite_or_none(result.info["turn_ratio"])} if "turn_ratio" in result.info else {}),
             "vertices": int(result.info["data_vertices"])}
 
@@ -225,18 +270,19 @@ def _failure(src: str, out: str, t0: float, exc: Exception) -> dict:
 class _RayLabeller:
     """Ray actor body: holds one matcher (rebuilt from the template's tensors in the object store)."""
 
-    def __init__(self, state, threads: int):
+    def __init__(self, state, threads: int, hub_state=None):
         torch.set_num_threads(threads)
         self.matcher = PGSEMatcher.from_state_dict(state)
+        self.check = _hub_check(self.matcher, None if hub_state is None else PGSEMatcher.from_state_dict(hub_state))
 
     def match(self, vertices, faces, name):
         try:
-            return self.matcher(Mesh(vertices, faces, name))
+            return _match(self.matcher, self.check, Mesh(vertices, faces, name))
         except PGSEError as exc:
             return exc
 
 
-def _run_ray(todo, vts, template_path: Path, workers: int, address, record):
+def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_path: Path | None = None):
     """Label ``todo`` on Ray: the driver reads each mesh and writes each output (atomically, the
     same files as the local backend); ``workers`` actors, one CPU each, match. Workers need no
     shared file system: meshes go to them as arrays, results come back as ``MatchResult``s."""
@@ -250,8 +296,9 @@ def _run_ray(todo, vts, template_path: Path, workers: int, address, record):
                  **({} if address else {"num_cpus": max(workers, 1)}))
     try:
         state = ray.put(torch.load(template_path, map_location="cpu", weights_only=True))
+        hub = None if hub_path is None else ray.put(torch.load(hub_path, map_location="cpu", weights_only=True))
         actor_cls = ray.remote(num_cpus=1)(_RayLabeller)
-        actors = [actor_cls.remote(state, 1) for _ in range(max(workers, 1))]
+        actors = [actor_cls.remote(state, 1, hub) for _ in range(max(workers, 1))]
         pending, idle, queue = {}, list(actors), list(todo)
         while queue or pending:
             while queue and idle:
@@ -270,10 +317,10 @@ def _run_ray(todo, vts, template_path: Path, workers: int, address, record):
             actor, src, out, t0 = pending.pop(ready[0])
             idle.append(actor)
             try:
-                result = ray.get(ready[0])
-                if isinstance(result, Exception):
-                    raise result
-                record(_write_outputs(src, out, vts, result, t0))
+                got = ray.get(ready[0])
+                if isinstance(got, Exception):
+                    raise got
+                record(_write_outputs(src, out, vts, *got, t0))
             except (PGSEError, OSError, ValueError) as exc:
                 record(_failure(src, out, t0, exc))
     finally:
@@ -283,7 +330,7 @@ def _run_ray(todo, vts, template_path: Path, workers: int, address, record):
 
 def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool = False, progress: bool = True,
                   matcher_kwargs: dict | None = None, manifest_name: str = "manifest.jsonl", backend: str = "local",
-                  ray_address: str | None = None) -> dict:
+                  ray_address: str | None = None, hub=None) -> dict:
     """Label every mesh of a folder or manifest against one template.
 
     Resumable: meshes whose output exists are skipped. Every output is written
@@ -303,10 +350,14 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
             same outputs, manifest and summary.
         ray_address: Ray cluster to connect to ("auto", "ray://host:10001", ...); None starts a
             local Ray instance (with ``workers`` CPUs) for this run. An already initialized Ray is used as is.
+        hub: a template in a neutral pose (the same kinds as ``template``; a mesh is built with
+            ``matcher_kwargs``): every mesh also gets the hub's second opinion
+            (:class:`~pgse_torch.hub.HubCheck`, one more match per mesh), written into its labels
+            (``hub_disagreement``, ``hub_labels``) and the manifest, and is flagged where the two disagree.
 
     Returns:
         Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "flagged": [inputs labelled
-        this run whose answer is flagged as possibly mirrored], "time_s", "manifest"}``.
+        this run whose answer is flagged as possibly mirrored, or that the hub disagrees with], "time_s", "manifest"}``.
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
@@ -318,13 +369,14 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
         if stale.is_file():
             stale.unlink()
     template_path = _saved_template(template, out_dir / "template.pt", progress, matcher_kwargs)
+    hub_path = None if hub is None else _saved_template(hub, out_dir / "hub.pt", progress, matcher_kwargs)
     todo, records = _plan(inputs, out_dir)
     manifest = out_dir / manifest_name
     with _Manifest(manifest, records, len(todo) if progress else None) as record:
         if backend == "ray":
-            _run_ray(todo, vts, template_path, workers, ray_address, record)
+            _run_ray(todo, vts, template_path, workers, ray_address, record, hub_path)
         else:
-            _run_local(todo, vts, template_path, workers, record)
+            _run_local(todo, vts, template_path, workers, record, hub_path)
     return {
         "done": sum(r["status"] == "done" for r in records),
         "skipped": sum(r["status"] == "skipped" for r in records),
@@ -398,11 +450,12 @@ def _plan(inputs, out_dir: Path):
     return todo, records
 
 
-def _run_local(todo, vts: bool, template_path: Path, workers: int, record) -> None:
+def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_path: Path | None = None) -> None:
     """Label ``todo`` in this process (one worker) or in ``workers`` spawned processes, each with
     its share of the cores as torch threads."""
+    hub = None if hub_path is None else str(hub_path)
     if workers <= 1:
-        _init_label_worker(str(template_path), torch.get_num_threads())
+        _init_label_worker(str(template_path), torch.get_num_threads(), hub)
         for s, o in todo:
             record(_label_one(s, o, vts))
         return
@@ -410,7 +463,7 @@ def _run_local(todo, vts: bool, template_path: Path, workers: int, record) -> No
 
     threads = max(1, (os.cpu_count() or 1) // workers)
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_label_worker,
-                             initargs=(str(template_path), threads)) as pool:
+                             initargs=(str(template_path), threads, hub)) as pool:
         futures = [pool.submit(_label_one, s, o, vts) for s, o in todo]
         for fut in as_completed(futures):
             record(fut.result())

@@ -221,3 +221,49 @@ def test_flag_of_a_possibly_mirrored_answer(tmp_path, small_matcher, monkeypatch
     old = {k: v for k, v in np.load(files[0]).items() if k != "flagged"}
     np.savez(tmp_path / "old.npz", **old)
     assert bool(load_labels(tmp_path / "old.npz")["flagged"]) == (not float(old["orientation"]) >= MIRRORED_FLAG)
+
+
+def test_labelling_with_a_hub(tmp_path, small_matcher):
+    """``hub=``: every mesh also gets the hub's second opinion, in its labels, the manifest and the
+    flag; one worker and two give the same files; the labeller carries its hub into workers."""
+    hub = PGSEMatcher.from_mesh(hand(0.18, jitter=0.2, seed=7, name="hub")[0], **SMALL)
+    src = make_folder(tmp_path / "in", 2, bad=True)
+    s1 = label_dataset(small_matcher, src, tmp_path / "o1", progress=False, hub=hub)
+    assert s1["done"] == 2 and s1["failed"] == 1 and (tmp_path / "o1" / "hub.pt").exists()
+    lines = [json.loads(x) for x in (tmp_path / "o1" / "manifest.jsonl").read_text().splitlines()]
+    done = [x for x in lines if x["status"] == "done"]
+    assert all("hub_disagreement" in x and x["flagged"] == (x["hub_flagged"] or x["orientation"] < 0.5) for x in done)
+    assert sorted(s1["flagged"]) == sorted(x["input"] for x in done if x["flagged"])
+    lab = load_labels(tmp_path / "o1" / "a" / "m01.npz")
+    assert lab["hub_labels"].shape == lab["labels"].shape and lab["hub_labels"].max() < int(small_matcher.model_num_original)
+    assert float(lab["hub_disagreement"]) >= 0
+    s2 = label_dataset(small_matcher, src, tmp_path / "o2", progress=False, hub=hub, workers=2)
+    assert s2["done"] == 2
+    for name in ("a/m01.npz", "b/m00.npz"):
+        a, b = load_labels(tmp_path / "o1" / name), load_labels(tmp_path / "o2" / name)
+        assert all(np.array_equal(a[k], b[k]) for k in ("labels", "hub_labels", "hub_disagreement", "flagged"))
+    lab = CorrespondenceLabeller(small_matcher, hub=hub)
+    again = pickle.loads(pickle.dumps(lab))
+    m, r = hand(0.15, jitter=0.2, seed=5)
+    out = again(bend(m, r))
+    assert "hub_disagreement" in out and out["labels"].shape == (m.num_vertices,)
+    assert lab._key != CorrespondenceLabeller(small_matcher)._key  # labels cached with a hub are not reused without
+
+
+def test_pgse_label_with_a_hub(tmp_path, capsys):
+    """``pgse label --hub``: the command line labels a folder with the hub's second opinion and
+    says how many meshes are flagged."""
+    from pgse_torch.cli import main
+
+    src = make_folder(tmp_path / "in", 2, bad=False)
+    for name, spacing, seed in (("template.ply", 0.2, 0), ("hub.ply", 0.18, 7)):
+        m = hand(spacing, jitter=0.2 if seed else 0.0, seed=seed)[0]
+        trimesh.Trimesh(m.vertices, m.faces, process=False).export(tmp_path / name)
+    out = tmp_path / "out"
+    argv = ["label", "--template", str(tmp_path / "template.ply"), "--input", str(src), "--output", str(out),
+            "--hub", str(tmp_path / "hub.ply"), "--samples", "20", "--markers", "10", "--no-progress", "--no-cache"]
+    assert main(argv) == 0
+    said = capsys.readouterr().out
+    assert "done 2, skipped 0, failed 0, flagged" in said
+    lines = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
+    assert len(lines) == 2 and all("hub_disagreement" in x for x in lines) and (out / "hub.pt").exists()

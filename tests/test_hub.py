@@ -1,0 +1,75 @@
+"""The hub's second opinion (:mod:`pgse_torch.hub`): the data carried to the target through a third
+template, and the flag where the two routes disagree."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from pgse_torch import PGSEMatcher
+from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch.hub import HUB_FLAG, HubCheck, nearest_preimage, working_ids
+from pgse_torch.metrics import geodesic_errors
+from pgse_torch.synthetic import hand
+
+# two legs of about one model edge each (0.042 in these units, test_matcher's MEAN_BOUND): the
+# carried map stays within two edges on average
+CARRIED_BOUND = 0.1
+
+
+@pytest.fixture(scope="module")
+def hub_check(hand_pair, hand_matcher):
+    """A hub: another flat hand, triangulated otherwise (jittered, spacing 0.09)."""
+    hub_mesh, _ = hand(0.09, jitter=0.25, seed=3, name="hub")
+    hub = PGSEMatcher.from_mesh(hub_mesh, num_model_samples=80, num_markers=40, workers=1)
+    return HubCheck(hand_matcher, hub)
+
+
+def test_working_ids_and_the_nearest_preimage():
+    assert working_ids(np.array([5, 2, 9]), np.array([9, 5, 5, 2])).tolist() == [2, 0, 0, 1]
+    with pytest.raises(ValueError, match="not working vertices"):
+        working_ids(np.array([5, 2, 9]), np.array([3]))
+    # a path of 4 hub vertices; the target's 3 working vertices land on hub vertices 0, 3, 3
+    x = torch.arange(4.0)
+    G = (x[:, None] - x[None]).abs()
+    assert nearest_preimage(G, np.array([0, 3, 3])).tolist() == [0, 0, 1, 1]  # ties: the first; then the first of 3's
+
+
+def test_the_hub_carries_the_data_to_the_target_and_agrees(hand_pair, hand_matcher, hub_check):
+    model, data, truth = hand_pair
+    assert hub_check.shares_preparation
+    result, opinion = hub_check.match(data)
+    plain = hand_matcher(data)
+    assert np.array_equal(result.dense, plain.dense) and np.array_equal(result.markers, plain.markers)
+    assert opinion.labels.shape == (data.vertices.shape[0],) and opinion.labels.dtype == np.int64
+    m = result.markers
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), opinion.labels[m], truth[m])
+    assert err.mean() < CARRIED_BOUND, err
+    assert 0 <= opinion.disagreement <= HUB_FLAG and not opinion.flagged
+    again = hub_check(data, result)  # from the mesh, prepared again by the hub: the same opinion
+    assert np.array_equal(again.labels, opinion.labels) and again.disagreement == pytest.approx(opinion.disagreement)
+
+
+def test_the_hub_flags_an_answer_it_disagrees_with(hand_pair, hand_matcher, hub_check):
+    """An answer that sends every vertex to the template vertex farthest from the direct image
+    (a wrong answer the hub does not share) is flagged."""
+    _, data, _ = hand_pair
+    result, _ = hub_check.match(data)
+    G = hand_matcher.geodesics
+    w = working_ids(hand_matcher.model_index.numpy(), result.dense)
+    far = G[torch.from_numpy(w)].argmax(dim=1).numpy()
+    wrong = dataclasses.replace(result, dense=hand_matcher.model_index.numpy()[far])
+    opinion = hub_check(data, wrong)
+    assert opinion.flagged and opinion.disagreement > HUB_FLAG
+
+
+def test_a_hub_that_prepares_otherwise_needs_the_mesh(hand_pair, hand_matcher, hub_check):
+    _, data, _ = hand_pair
+    other = HubCheck(hand_matcher, PGSEMatcher.from_state_dict(hub_check.hub.state_dict(), num_markers=30))
+    assert not other.shares_preparation
+    prep = hand_matcher.prepare(data)
+    result = hand_matcher(prep)
+    with pytest.raises(ValueError, match="pass the mesh"):
+        other(prep, result)
+    assert other(data, result).labels.shape == result.dense.shape
