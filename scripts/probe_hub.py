@@ -48,12 +48,50 @@ def hub_for(tgt_set: str, target: str) -> tuple[str, str]:
     return "tosca", f"{cls}{ids[1] if f'{cls}{ids[0]}' == target else ids[0]}"
 
 
+WRONG = 0.15  # an answer is wrong: mirrored, or over this no flip (the protocol runs' count of wrong answers)
+
+
+def summary(folder: Path) -> list[str]:
+    """Markdown table of a folder of this probe's JSONs (``<experiment>_<shard>.json``)."""
+    names = {"scape": "E2 SCAPE", "tosca": "E2 TOSCA", "e4": "E4", "e5": "E5", "e6": "E6", "e8": "E8"}
+    out = ["| experiment | rows | direct: no flip / wrong / mirrored | through the hub: no flip / wrong / mirrored "
+           "| wrong direct answers flagged | right direct answers flagged | both wrong |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    quant: list = []
+    for e, label in names.items():
+        rows = [r for f in sorted(folder.glob(f"{e}_*.json")) for r in json.loads(f.read_text())]
+        if not rows:
+            continue
+        bad = {k: [r[k]["flipped"] or r[k]["no_flip"] > WRONG for r in rows] for k in ("direct", "hub")}
+        wrong = [r for r, b in zip(rows, bad["direct"]) if b]
+        right = [r for r, b in zip(rows, bad["direct"]) if not b]
+
+        def route(k):
+            return (f"{np.mean([r[k]['no_flip'] for r in rows]):.4f} / {sum(bad[k])} / "
+                    f"{sum(r[k]['flipped'] for r in rows)}")
+
+        out.append(f"| {label} | {len(rows)} | {route('direct')} | {route('hub')} | "
+                   f"{sum(r['flagged'] for r in wrong)} of {len(wrong)} | {sum(r['flagged'] for r in right)} of {len(right)} "
+                   f"({np.mean([r['flagged'] for r in right]):.1%}) | {sum(a and b for a, b in zip(bad['direct'], bad['hub']))} |")
+        dr = np.array([r["disagreement"] for r in right])
+        dw = np.array([r["disagreement"] for r in wrong])
+        quant.append(f"| {label} | {np.median(dr):.3f} / {np.quantile(dr, 0.95):.3f} / {dr.max():.3f} | "
+                     + (f"{dw.min():.3f} / {np.median(dw):.3f}" if len(dw) else "-") + " |")
+    return out + ["", "Disagreement (the template's geodesics over its diameter; flag line 0.1):", "",
+                  "| experiment | right direct answers: median / 95% / max | wrong ones: min / median |",
+                  "| --- | --- | --- |"] + quant
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("out")
+    ap.add_argument("out", help="the JSON to write (with --summary: the folder of JSONs to read)")
+    ap.add_argument("--summary", action="store_true", help="print the table of a folder of this probe's JSONs")
     ap.add_argument("--experiment", choices=["scape", "tosca", "e4", "e5", "e6", "e8"], default="scape")
     ap.add_argument("--shard", default="0/1", help="i/n: every n-th row from the i-th (run n processes)")
     args = ap.parse_args()
+    if args.summary:
+        print("\n".join(summary(Path(args.out))))
+        return
     torch.set_num_threads(1)
     pairs, src_set, tgt_set = protocol_pairs(args.experiment)
     if args.experiment == "e5":  # benchmark.py's seeds: the row's place in the full list
