@@ -87,7 +87,8 @@ def main() -> None:
     ap.add_argument("out", help="the JSON to write (with --summary: the folder of JSONs to read)")
     ap.add_argument("--summary", action="store_true", help="print the table of a folder of this probe's JSONs")
     ap.add_argument("--experiment", choices=["scape", "tosca", "e4", "e5", "e6", "e8"], default="scape")
-    ap.add_argument("--shard", default="0/1", help="i/n: every n-th row from the i-th (run n processes)")
+    ap.add_argument("--shard", default="0/1", help="i/n: every n-th target's rows from the i-th (run n processes; "
+                    "one target: every n-th row)")
     args = ap.parse_args()
     if args.summary:
         print("\n".join(summary(Path(args.out))))
@@ -99,7 +100,9 @@ def main() -> None:
     else:
         todo = [(p["source"], p["target"], 0.0, 0) for p in pairs]
     shard, shards = (int(x) for x in args.shard.split("/"))
-    todo = todo[shard::shards]
+    targets = list(dict.fromkeys(t for _, t, _, _ in todo))  # a target's rows stay in one shard (its check is built once)
+    mine = set(targets[shard::shards]) if len(targets) > 1 else None
+    todo = [j for n, j in enumerate(todo) if (j[1] in mine if mine is not None else n % shards == shard)]
     cache = str(ROOT / "results" / "cache")
     rows: list = []
     state: dict = {}
