@@ -18,6 +18,11 @@ when the two matchers prepare data alike).
 
 The carried map is the hub's answer for each data vertex, taken to the target working vertex whose
 own image on the hub is nearest (hub geodesics): its resolution is the hub's working resolution.
+
+Measured on every row of E2, E4, E5, E6 and E8 (``scripts/probe_hub.py``, results/probe_hub/;
+BENCHMARKS.md, "The hub's second opinion"): 20 of the 21 wrong direct answers flagged, 10 of the
+468 right ones. A wrong answer escapes where the data is one the hub maps wrong in the same way
+(E5 mesh035 -> mesh047); a hub that is the target itself says nothing.
 """
 
 from __future__ import annotations
