@@ -142,15 +142,27 @@ def _cmd_match(args) -> int:
     kw = _matcher_kwargs(args)
     matcher = PGSEMatcher.from_mesh(as_mesh(args.model), cache_dir=_cache_dir(args), progress=sys.stderr.isatty(), **kw)
     t1 = time.perf_counter()
-    result = matcher(as_mesh(args.data))
+    arrays, opinion = {}, None
+    if args.hub:
+        from .hub import HubCheck
+
+        hub = PGSEMatcher.from_mesh(as_mesh(args.hub), cache_dir=_cache_dir(args), progress=sys.stderr.isatty(), **kw)
+        result, opinion = HubCheck(matcher, hub).match(args.data)
+        arrays = {"hub_disagreement": np.float32(opinion.disagreement), "hub_labels": opinion.labels,
+                  "flagged": np.bool_(result.flagged or opinion.flagged)}
+    else:
+        result = matcher(as_mesh(args.data))
     t2 = time.perf_counter()
     out = args.output
     tmp = out + ".tmp.npz"
-    np.savez(tmp, **result.to_npz_dict())
+    np.savez(tmp, **{**result.to_npz_dict(), **arrays})
     import os
 
     os.replace(tmp, out)
     print(_summary(result, t1 - t0, t2 - t0))
+    if opinion is not None:
+        print(f"hub {args.hub}: disagreement {opinion.disagreement:.3f}"
+              + (" FLAGGED: the two routes disagree, one is wrong; check the labels" if opinion.flagged else " (agrees)"))
     print(f"wrote {out}")
     return 0
 
@@ -242,6 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", help="model (template) mesh file")
     p.add_argument("data", help="data mesh file")
     p.add_argument("-o", "--output", required=True, help="output .npz (markers, model_vertices, confidence)")
+    p.add_argument("--hub", default=None, help="a template in a neutral pose (mesh), not MODEL: the hub's second "
+                   "opinion (pgse label --hub), its disagreement printed and written")
     _add_matcher_options(p)
     d = sub.add_parser("demo", help="match a built-in synthetic pair and print its error against the truth")
     d.add_argument("-o", "--output", default=None, help="optional .npz of the result")

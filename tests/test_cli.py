@@ -38,6 +38,21 @@ def test_match_writes_npz(tmp_path, capsys):
     assert "do not fit" in capsys.readouterr().err
 
 
+def test_match_with_a_hub(tmp_path, capsys):
+    """``pgse match --hub``: the hub's second opinion printed and written beside the labels."""
+    model, _ = hand(0.2)
+    d0, rz = hand(0.18, jitter=0.2, seed=2)
+    mp = write(model, tmp_path / "model.ply")
+    dp = write(bend(d0, rz), tmp_path / "data.ply")
+    hp = write(hand(0.19, jitter=0.2, seed=4)[0], tmp_path / "hub.ply")
+    out = tmp_path / "r.npz"
+    assert main(["match", mp, dp, "-o", str(out), "-k", "10", "-l", "20", "--hub", hp, "--no-cache"]) == 0
+    r = np.load(out)
+    assert r["hub_labels"].shape == r["dense"].shape and r["hub_labels"].max() < model.num_vertices
+    assert bool(r["flagged"]) == (float(r["hub_disagreement"]) > 0.1 or float(r["orientation"]) < 0.5)
+    assert "hub " in capsys.readouterr().out
+
+
 def test_match_caches_the_template_by_default(tmp_path, monkeypatch, caplog):
     import logging
 
