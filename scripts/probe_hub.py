@@ -23,17 +23,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, corrs, cut_holes, protocol_pairs
-from benchmarks.protocol import protocol_template
+from benchmarks import SHARED, FeatureTruth, corrs, cut_holes, protocol_rows, protocol_template
 
-from pgse_torch import load_mesh, prepare_mesh
-from pgse_torch.geodesics import GeodesicSolver
+from pgse_torch import load_mesh
 from pgse_torch.hub import HubCheck
-from pgse_torch.mesh import face_areas
-from pgse_torch.metrics import feature_point_errors
 
 ROOT = Path(__file__).resolve().parents[1]
-HOLES = (0.01, 0.03, 0.05)
 
 
 def hub_for(tgt_set: str, target: str) -> tuple[str, str]:
@@ -94,11 +89,7 @@ def main() -> None:
         print("\n".join(summary(Path(args.out))))
         return
     torch.set_num_threads(1)
-    pairs, src_set, tgt_set = protocol_pairs(args.experiment)
-    if args.experiment == "e5":  # benchmark.py's seeds: the row's place in the full list
-        todo = [(p["source"], p["target"], h, n * len(HOLES) + k) for n, p in enumerate(pairs) for k, h in enumerate(HOLES)]
-    else:
-        todo = [(p["source"], p["target"], 0.0, 0) for p in pairs]
+    todo, src_set, tgt_set = protocol_rows(args.experiment)
     shard, shards = (int(x) for x in args.shard.split("/"))
     targets = list(dict.fromkeys(t for _, t, _, _ in todo))  # a target's rows stay in one shard (its check is built once)
     mine = set(targets[shard::shards]) if len(targets) > 1 else None
@@ -113,10 +104,8 @@ def main() -> None:
             hub, _ = protocol_template(hub_set, hub_name, cache)
             t0 = time.perf_counter()
             check = HubCheck(matcher, hub)
-            Xp = prepare_mesh(load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off"))
-            state = {"target": tgt, "check": check, "hub": hub_name, "check_s": time.perf_counter() - t0, "Xp": Xp,
-                     "solver": GeodesicSolver(Xp.vertices, Xp.faces, name=tgt),
-                     "area": float(face_areas(Xp.vertices, Xp.faces).sum()), "fields": {}}
+            state = {"target": tgt, "check": check, "hub": hub_name, "check_s": time.perf_counter() - t0,
+                     "truth": FeatureTruth(tgt_set, tgt)}
         Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
         kept = np.ones(len(Z.vertices), bool)
         if holes:
@@ -124,7 +113,6 @@ def main() -> None:
         _, pid_s, sym = corrs(src_set, src)
         _, pid_t, _ = corrs(tgt_set, tgt)
         keep = kept[pid_s]
-        tw = state["Xp"].to_working
         t0 = time.perf_counter()
         result, opinion = state["check"].match(Z)
         dt = time.perf_counter() - t0
@@ -132,9 +120,7 @@ def main() -> None:
                "flagged": opinion.flagged, "time_s": dt, "direct_s": float(sum(result.timings.values())),
                "check_build_s": state["check_s"], "orientation": result.orientation}
         for name, labels in (("direct", result.dense), ("hub", opinion.labels)):
-            fe = feature_point_errors(state["solver"], tw[labels[pid_s]], tw[pid_t], sym, state["area"], state["fields"])
-            row[name] = {"no_flip": float(fe.direct[keep].mean()), "flip_allowed": float(fe.errors[keep].mean()),
-                         "flipped": fe.flipped}
+            row[name] = state["truth"].errors(labels, pid_s, pid_t, sym, keep)
         rows.append(row)
         Path(args.out).write_text(json.dumps(rows, indent=1))
         print(src, tgt, holes, f"direct {row['direct']['no_flip']:.3f}{' M' if row['direct']['flipped'] else ''} "

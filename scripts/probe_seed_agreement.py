@@ -25,25 +25,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, corrs, cut_holes, protocol_pairs
-from benchmarks.protocol import protocol_template
+from benchmarks import SHARED, FeatureTruth, corrs, cut_holes, protocol_rows, protocol_template
 
-from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
-from pgse_torch.geodesics import GeodesicSolver
-from pgse_torch.mesh import face_areas
-from pgse_torch.metrics import feature_point_errors
+from pgse_torch import PGSEMatcher, load_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
-HOLES = (0.01, 0.03, 0.05)
-
-
-def jobs(experiment: str) -> tuple[list, str, str]:
-    """``[(source, target, holes, hole seed)]``, the source set and the target set."""
-    pairs, src_set, tgt_set = protocol_pairs(experiment)
-    if experiment == "e5":  # benchmark.py's seeds: the row's place in the full list
-        return [(p["source"], p["target"], h, n * len(HOLES) + k) for n, p in enumerate(pairs)
-                for k, h in enumerate(HOLES)], src_set, tgt_set
-    return [(p["source"], p["target"], 0.0, 0) for p in pairs], src_set, tgt_set
 
 
 def main() -> None:
@@ -54,7 +40,7 @@ def main() -> None:
     ap.add_argument("--shard", default="0/1", help="i/n: every n-th row from the i-th (run n processes)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    todo, src_set, tgt_set = jobs(args.experiment)
+    todo, src_set, tgt_set = protocol_rows(args.experiment)
     shard, shards = (int(x) for x in args.shard.split("/"))
     todo = todo[shard::shards]
     rows: list = []
@@ -62,10 +48,8 @@ def main() -> None:
     for src, tgt, holes, hole_seed in todo:
         if state.get("target") != tgt:
             matcher, nearest = protocol_template(tgt_set, tgt, str(ROOT / "results" / "cache"))
-            Xp = prepare_mesh(load_mesh(SHARED / "data" / tgt_set / f"{tgt}.off"))
-            state = {"target": tgt, "matcher": matcher, "nearest": nearest, "other": PGSEMatcher.from_state_dict(matcher.state_dict(), seed=args.seed),
-                     "Xp": Xp, "solver": GeodesicSolver(Xp.vertices, Xp.faces, name=tgt),
-                     "area": float(face_areas(Xp.vertices, Xp.faces).sum()), "fields": {}}
+            state = {"target": tgt, "matcher": matcher, "nearest": nearest,
+                     "other": PGSEMatcher.from_state_dict(matcher.state_dict(), seed=args.seed), "truth": FeatureTruth(tgt_set, tgt)}
         Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
         kept = np.ones(len(Z.vertices), bool)
         if holes:
@@ -73,17 +57,13 @@ def main() -> None:
         _, pid_s, sym = corrs(src_set, src)
         _, pid_t, _ = corrs(tgt_set, tgt)
         keep = kept[pid_s]
-        tw = state["Xp"].to_working
         row = {"source": src, "target": tgt, "holes": holes}
         images = []
         for name, m in (("first", state["matcher"]), ("second", state["other"])):
             res = m(Z)
-            img = res.dense[pid_s]  # the template's original vertex ids
-            fe = feature_point_errors(state["solver"], tw[img], tw[pid_t], sym, state["area"], state["fields"])
-            row[name] = {"no_flip": float(fe.direct[keep].mean()), "flip_allowed": float(fe.errors[keep].mean()),
-                         "flipped": fe.flipped, "orientation": float(res.orientation),
+            row[name] = {**state["truth"].errors(res.dense, pid_s, pid_t, sym, keep), "orientation": float(res.orientation),
                          "decision": res.info.get("hybrid_decision")}
-            images.append(img[keep])
+            images.append(res.dense[pid_s][keep])  # the template's original vertex ids
         G = state["matcher"].geodesics
         w0, w1 = (torch.from_numpy(np.asarray(state["nearest"][img], np.int64)) for img in images)
         row["disagreement"] = float(G[w0, w1].mean())

@@ -20,13 +20,9 @@ import time
 from pathlib import Path
 
 import torch
-from benchmarks import SHARED, corrs
-from benchmarks.protocol import protocol_template
+from benchmarks import SHARED, FeatureTruth, corrs, protocol_template
 
-from pgse_torch import load_mesh, prepare_mesh
-from pgse_torch.geodesics import GeodesicSolver
-from pgse_torch.mesh import face_areas
-from pgse_torch.metrics import feature_point_errors
+from pgse_torch import load_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,22 +40,18 @@ def main() -> None:
     rows = []
     for t in args.templates.split(","):
         matcher, _ = protocol_template("scape", t, str(ROOT / "results" / "cache"))
-        Xp = prepare_mesh(load_mesh(scape / f"{t}.off"))
-        solver = GeodesicSolver(Xp.vertices, Xp.faces, name=t)
-        area = float(face_areas(Xp.vertices, Xp.faces).sum())
-        fields: dict = {}
+        truth = FeatureTruth("scape", t)
         for d in data:
             if d == t:
                 continue
             t0 = time.perf_counter()
             res = matcher(load_mesh(scape / f"{d}.off"))
             dt = time.perf_counter() - t0
-            fe = feature_point_errors(solver, Xp.to_working[res.dense[pid]], Xp.to_working[pid], sym, area, fields)
-            rows.append({"template": t, "data": d, "no_flip": float(fe.direct.mean()), "flip_allowed": float(fe.errors.mean()),
-                         "flipped": bool(fe.flipped), "orientation": float(res.orientation),
+            e = truth.errors(res.dense, pid, pid, sym, slice(None))
+            rows.append({"template": t, "data": d, **e, "orientation": float(res.orientation),
                          "decision": res.info.get("hybrid_decision"), "time_s": dt})
-            print(t, d, f"no flip {fe.direct.mean():.3f} flip allowed {fe.errors.mean():.3f}",
-                  "mirrored" if fe.flipped else "", res.info.get("hybrid_decision"), flush=True)
+            print(t, d, f"no flip {e['no_flip']:.3f} flip allowed {e['flip_allowed']:.3f}",
+                  "mirrored" if e["flipped"] else "", res.info.get("hybrid_decision"), flush=True)
             Path(args.out).write_text(json.dumps(rows, indent=1))
 
 

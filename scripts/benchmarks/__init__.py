@@ -7,8 +7,23 @@ as ``python scripts/NAME.py``; pytest adds it through ``pythonpath`` in pyprojec
 
 from .machine import machine, rss_mb
 from .problems import random_lbp_problem
-from .protocol import DATA, SHARED, corrs, cut_holes, dense_errors, e1_pairs, protocol_pairs, protocol_template, shared_available, truth_markers
+from .protocol import (
+                       DATA,
+                       E5_HOLES,
+                       SHARED,
+                       FeatureTruth,
+                       corrs,
+                       cut_holes,
+                       dense_errors,
+                       e1_pairs,
+                       protocol_pairs,
+                       protocol_rows,
+                       protocol_template,
+                       shared_available,
+                       truth_markers,
+)
 from .runs import row_key, run_rows
 
-__all__ = ["DATA", "SHARED", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine", "protocol_pairs", "protocol_template", "random_lbp_problem",
-           "row_key", "rss_mb", "run_rows", "shared_available", "truth_markers"]
+__all__ = ["DATA", "E5_HOLES", "SHARED", "FeatureTruth", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine",
+           "protocol_pairs", "protocol_rows", "protocol_template", "random_lbp_problem", "row_key", "rss_mb", "run_rows",
+           "shared_available", "truth_markers"]

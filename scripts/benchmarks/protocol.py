@@ -22,7 +22,7 @@ SHARED = Path(os.environ.get("PGSE_SHARED", Path(__file__).resolve().parents[3] 
 DATA = SHARED / "data"
 
 __all__ = ["SHARED", "DATA", "shared_available", "corrs", "dense_errors", "cut_holes", "e1_pairs", "protocol_pairs",
-           "truth_markers", "protocol_template"]
+           "truth_markers", "protocol_template", "protocol_rows", "FeatureTruth", "E5_HOLES"]
 
 
 def shared_available() -> bool:
@@ -152,3 +152,43 @@ def protocol_template(dataset: str, name: str, cache_dir):
                                     target_vertices=2000, num_markers=100)
     working = X.vertices[matcher.model_index.numpy()]
     return matcher, cKDTree(working).query(X.vertices)[1]
+
+
+#: E5's hole sizes in the protocol runs (``benchmark.py --holes 0.01,0.03,0.05``)
+E5_HOLES = (0.01, 0.03, 0.05)
+
+
+def protocol_rows(experiment: str) -> tuple[list, str, str]:
+    """The rows of an experiment as the protocol runs cut them: ``([(source, target, holes, hole seed)],
+    source set, target set)``; E5's rows are each pair at :data:`E5_HOLES`, seeded as ``benchmark.py``
+    seeds them (the row's place in the experiment's full list), the others ``holes = 0``."""
+    pairs, src_set, tgt_set = protocol_pairs(experiment)
+    if experiment == "e5":
+        return ([(p["source"], p["target"], h, n * len(E5_HOLES) + k) for n, p in enumerate(pairs)
+                 for k, h in enumerate(E5_HOLES)], src_set, tgt_set)
+    return [(p["source"], p["target"], 0.0, 0) for p in pairs], src_set, tgt_set
+
+
+class FeatureTruth:
+    """The protocol's feature-point errors on one full-resolution target (``dataset``, ``name``):
+    its cleaned mesh, exact geodesics and the truth's distance fields, cached for every map onto it."""
+
+    def __init__(self, dataset: str, name: str):
+        from pgse_torch import load_mesh
+        from pgse_torch.mesh import face_areas
+
+        self.name = name
+        self.prepared = prepare_mesh(load_mesh(DATA / dataset / f"{name}.off"))
+        self.solver = GeodesicSolver(self.prepared.vertices, self.prepared.faces, name=name)
+        self.area = float(face_areas(self.prepared.vertices, self.prepared.faces).sum())
+        self.fields: dict = {}
+
+    def errors(self, labels: np.ndarray, pid_s: np.ndarray, pid_t: np.ndarray, sym: np.ndarray, keep: np.ndarray) -> dict:
+        """``{"no_flip", "flip_allowed", "flipped"}`` of a dense map ``labels`` (target original vertex per
+        source original vertex) at the feature points ``pid_s -> pid_t``, means over those ``keep`` selects."""
+        from pgse_torch.metrics import feature_point_errors
+
+        tw = self.prepared.to_working
+        fe = feature_point_errors(self.solver, tw[np.asarray(labels)[pid_s]], tw[pid_t], sym, self.area, self.fields)
+        return {"no_flip": float(fe.direct[keep].mean()), "flip_allowed": float(fe.errors[keep].mean()),
+                "flipped": fe.flipped}
