@@ -146,10 +146,11 @@ def _cmd_match(args) -> int:
     if args.hub:
         from .hub import HubCheck
 
-        hub = PGSEMatcher.from_mesh(as_mesh(args.hub), cache_dir=_cache_dir(args), progress=sys.stderr.isatty(), **kw)
-        result, opinion = HubCheck(matcher, hub).match(args.data)
-        arrays = {"hub_disagreement": np.float32(opinion.disagreement), "hub_labels": opinion.labels,
-                  "flagged": np.bool_(result.flagged or opinion.flagged)}
+        hubs = [PGSEMatcher.from_mesh(as_mesh(h), cache_dir=_cache_dir(args), progress=sys.stderr.isatty(), **kw)
+                for h in args.hub]
+        result, opinion = HubCheck(matcher, *hubs).match(args.data)
+        arrays = opinion.outputs(result)
+        arrays["dense"], arrays["dense_confidence"] = arrays.pop("labels"), arrays.pop("confidence")
     else:
         result = matcher(as_mesh(args.data))
     t2 = time.perf_counter()
@@ -161,8 +162,9 @@ def _cmd_match(args) -> int:
     os.replace(tmp, out)
     print(_summary(result, t1 - t0, t2 - t0))
     if opinion is not None:
-        print(f"hub {args.hub}: disagreement {opinion.disagreement:.3f}"
-              + (" FLAGGED: the two routes disagree, one is wrong; check the labels" if opinion.flagged else " (agrees)"))
+        print(f"hub {args.hub[0]}: disagreement {opinion.disagreement:.3f}, verdict {opinion.verdict}"
+              + (" FLAGGED: the routes disagree, one is wrong; check the labels" if opinion.flagged else "")
+              + (" (the labels are the hubs', which outvoted the direct answer)" if opinion.corrected else ""))
     print(f"wrote {out}")
     return 0
 
@@ -216,6 +218,9 @@ def _cmd_label(args) -> int:
     for src, why in summary["failures"]:
         print(f"failed: {src}: {why}")
     why = f"orientation score under {MIRRORED_FLAG}" + (" or the hub disagrees" if args.hub else "")
+    corrected = summary.get("corrected", [])
+    if corrected:
+        print(f"corrected {len(corrected)}: two hubs agreed against the direct answer, the labels are theirs")
     for src in summary["flagged"]:
         print(f"flagged ({why}: the labels may be mirrored or turned, check them): {src}")
     return 0
@@ -254,8 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", help="model (template) mesh file")
     p.add_argument("data", help="data mesh file")
     p.add_argument("-o", "--output", required=True, help="output .npz (markers, model_vertices, confidence)")
-    p.add_argument("--hub", default=None, help="a template in a neutral pose (mesh), not MODEL: the hub's second "
-                   "opinion (pgse label --hub), its disagreement printed and written")
+    p.add_argument("--hub", action="append", default=None, help="a template in a neutral pose (mesh), not MODEL: "
+                   "the hub's second opinion (pgse label --hub), its disagreement printed and written; repeat for "
+                   "more hubs, asked where the routes so far disagree (two hubs agreeing outvote the direct answer)")
     _add_matcher_options(p)
     d = sub.add_parser("demo", help="match a built-in synthetic pair and print its error against the truth")
     d.add_argument("-o", "--output", default=None, help="optional .npz of the result")
@@ -274,9 +280,11 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--ray-address", default=None,
                     help="Ray cluster to connect to ('auto', 'ray://HOST:10001'); default: start a local Ray for the run")
     lp.add_argument("--vts", action="store_true", help="also write .vts files (1-based template indices)")
-    lp.add_argument("--hub", default=None,
+    lp.add_argument("--hub", action="append", default=None,
                     help="a template in a neutral pose (mesh or .pt), not the template itself: every mesh also matched "
-                         "onto it and carried to the template, flagged where the two routes disagree (one more match per mesh)")
+                         "onto it and carried to the template, flagged where the two routes disagree (one more match per "
+                         "mesh); repeat for more hubs, asked only where the routes so far disagree: two hubs that agree "
+                         "against the direct answer give the labels")
     lp.add_argument("--no-progress", action="store_true")
     _add_matcher_options(lp)
     rp = sub.add_parser("render", help="picture of a match result: model and data side by side, regions coloured alike")

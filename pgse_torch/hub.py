@@ -27,13 +27,14 @@ BENCHMARKS.md, "The hub's second opinion"): 20 of the 21 wrong direct answers fl
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
 from .markers import DataPrep
 from .mesh import Mesh, as_mesh
+from .refine import zoomout
 from .result import MatchResult
 
 __all__ = ["HubCheck", "HubOpinion", "HUB_FLAG", "nearest_preimage", "working_ids"]
@@ -47,21 +48,61 @@ HUB_FLAG = 0.1
 
 @dataclass
 class HubOpinion:
-    """The hub's second opinion on one answer.
+    """The hubs' opinion on one answer.
 
     Attributes:
         labels: ``(N_Z,) int64`` target vertex (original ids) for every original data vertex, through
-            the hub.
+            the first hub.
         disagreement: mean target geodesic distance (normalized by the target's diameter) between the
-            direct answer's and the hub route's images of the data's markers.
-        flagged: ``disagreement`` over :data:`HUB_FLAG`: one of the two routes is wrong.
-        hub_result: the data's own match onto the hub.
+            direct answer's and the first hub's images of the data's markers.
+        flagged: not every hub asked agrees with the answer given: every verdict but ``"agrees"``,
+            and ``"corrected"`` by the first two hubs (a correction by a later hub is flagged: a hub
+            asked before it disagreed with both answers).
+        hub_result: the data's own match onto the first hub.
+        verdict: ``"agrees"`` (the first hub agrees with the direct answer), ``"disagrees"`` (it does
+            not, and there is no other hub), ``"corrected"`` (two hubs agree with each other and not
+            with the direct answer: the answer is theirs), ``"confirmed"`` (two later hubs agree with
+            the direct answer: it is given), ``"kept"`` (the hubs are spent, one of them agreed with
+            the direct answer: it is given), ``"split"`` (no two routes agree: the direct answer is
+            given).
+        answer: ``(N_Z,) int64`` the labels to use (original ids at both ends): the direct answer's, or
+            where the hubs outvote it (``"corrected"``) their route's map refined by ZoomOut on the
+            data and the target (the matcher's schedule).
+        answer_confidence: ``(N_Z,) float32`` the confidence of :attr:`answer` where it is the hubs'
+            (their route's data match onto its hub, :attr:`MatchResult.dense_confidence`), else None
+            (the direct answer's own).
+        disagreements: the mean distance between every two routes' images of the markers that were
+            compared, keyed ``"direct/<hub>"`` and ``"<hub>/<hub>"`` (hubs by their order, from 0).
     """
 
     labels: np.ndarray
     disagreement: float
     flagged: bool
     hub_result: MatchResult
+    verdict: str = "agrees"
+    answer: np.ndarray | None = None
+    answer_confidence: np.ndarray | None = None
+    disagreements: dict = field(default_factory=dict)
+
+    @property
+    def corrected(self) -> bool:
+        """The hubs outvoted the direct answer: :attr:`answer` is theirs."""
+        return self.verdict == "corrected"
+
+    def outputs(self, result: MatchResult) -> dict:
+        """The arrays a labelling run writes for ``result`` (the direct answer) with this opinion:
+        ``labels`` and ``confidence`` (the answer's), ``flagged`` (the opinion's; where the direct
+        answer is given, also its own orientation flag), ``hub_disagreement``, ``hub_labels``,
+        ``hub_verdict``, and where corrected ``direct_labels``."""
+        out = {"labels": np.asarray(self.answer, np.int64),
+               "confidence": np.asarray(result.dense_confidence if self.answer_confidence is None
+                                        else self.answer_confidence, np.float32),
+               "flagged": np.bool_(self.flagged or (not self.corrected and result.flagged)),
+               "hub_disagreement": np.float32(self.disagreement), "hub_labels": self.labels.astype(np.int64),
+               "hub_verdict": np.str_(self.verdict)}
+        if self.corrected:
+            out["direct_labels"] = result.dense.astype(np.int64)
+        return out
 
 
 def working_ids(model_index: np.ndarray, original: np.ndarray) -> np.ndarray:
@@ -85,52 +126,147 @@ def nearest_preimage(hub_geodesics: torch.Tensor, images: np.ndarray) -> np.ndar
     return first[d.argmin(dim=1).numpy()]
 
 
-class HubCheck:
-    """The second opinion of a hub on a matcher's answers (module docstring).
+def _mesh_of(prep: DataPrep) -> Mesh:
+    raise ValueError(f"{prep.name}: a hub prepares data otherwise than the matcher: pass the mesh, not its DataPrep")
 
-    Args:
-        matcher: the target's :class:`~pgse_torch.PGSEMatcher`.
-        hub: a :class:`~pgse_torch.PGSEMatcher` of a template in a neutral pose, not the target itself.
-    """
+
+class _Route:
+    """data -> hub -> target: the target's working mesh matched onto the hub once (on first use)."""
 
     def __init__(self, matcher, hub):
         self.matcher, self.hub = matcher, hub
-        target = Mesh(matcher.model_vertices.double().numpy(), matcher.model_faces.numpy(), "<target working mesh>")
-        self.target_result = hub(target)
-        images = working_ids(hub.model_index.numpy(), self.target_result.dense)  # (N_X,) hub working
-        self.preimage = nearest_preimage(hub.geodesics, images)  # (N_H,) target working
+        self._preimage = None
+
+    @property
+    def preimage(self) -> np.ndarray:
+        """``(N_H,) int64`` target working vertex for each hub working vertex."""
+        if self._preimage is None:
+            m = self.matcher
+            target = Mesh(m.model_vertices.double().numpy(), m.model_faces.numpy(), "<target working mesh>")
+            self.target_result = self.hub(target)
+            images = working_ids(self.hub.model_index.numpy(), self.target_result.dense)  # (N_X,) hub working
+            self._preimage = nearest_preimage(self.hub.geodesics, images)
+        return self._preimage
 
     def carry(self, hub_result: MatchResult) -> np.ndarray:
         """``(N_Z,) int64`` target working vertex for every original data vertex of ``hub_result``."""
         return self.preimage[working_ids(self.hub.model_index.numpy(), hub_result.dense)]
 
+
+_PREP_KEYS = ("num_markers", "target_vertices", "geodesic_backend", "seed", "descriptor", "fill_holes",
+              "hole_fill", "orientation", "zoomout", "dense")
+
+
+class HubCheck:
+    """The second opinion of one hub, or the vote of several, on a matcher's answers (module docstring).
+
+    Args:
+        matcher: the target's :class:`~pgse_torch.PGSEMatcher`.
+        hub: a :class:`~pgse_torch.PGSEMatcher` of a template in a neutral pose, not the target itself.
+        *more: further hubs, asked in turn only where the first disagrees with the direct answer,
+            until two hubs agree with each other against it (they outvote it: ``"corrected"``), or
+            two agree with it (``"confirmed"``), or all are asked (``"kept"`` where one agreed with it,
+            else ``"split"``). The answer is flagged unless every hub asked agrees with it.
+    """
+
+    def __init__(self, matcher, hub, *more):
+        self.matcher = matcher
+        self.routes = [_Route(matcher, h) for h in (hub, *more)]
+
+    @property
+    def hub(self):
+        """The first hub."""
+        return self.routes[0].hub
+
+    @property
+    def preimage(self) -> np.ndarray:
+        """The first hub's: ``(N_H,) int64`` target working vertex for each of its working vertices."""
+        return self.routes[0].preimage
+
+    def carry(self, hub_result: MatchResult) -> np.ndarray:
+        """``(N_Z,) int64`` target working vertex for every original data vertex of ``hub_result`` (the first hub's)."""
+        return self.routes[0].carry(hub_result)
+
+    def shares_preparation_with(self, hub) -> bool:
+        """Whether ``hub`` prepares a data mesh as the matcher does, so that one :class:`DataPrep` serves both."""
+        sa, sb = self.matcher.settings(), hub.settings()
+        return all(sa.get(k) == sb.get(k) for k in _PREP_KEYS)
+
     @property
     def shares_preparation(self) -> bool:
-        """Whether the two matchers prepare a data mesh alike, so that one :class:`DataPrep` serves both."""
-        keys = ("num_markers", "target_vertices", "geodesic_backend", "seed", "descriptor", "fill_holes",
-                "hole_fill", "orientation", "zoomout", "dense")
-        sa, sb = self.matcher.settings(), self.hub.settings()
-        return all(sa.get(k) == sb.get(k) for k in keys)
+        """Whether every hub prepares a data mesh as the matcher does, so that one :class:`DataPrep` serves all."""
+        return all(self.shares_preparation_with(r.hub) for r in self.routes)
 
     def match(self, data) -> tuple[MatchResult, HubOpinion]:
-        """The matcher's answer for ``data`` and the hub's opinion on it (the data prepared once
-        where :attr:`shares_preparation`)."""
+        """The matcher's answer for ``data`` and the hubs' opinion on it (the data prepared once for
+        the hubs that prepare data alike)."""
         mesh = as_mesh(data)
         prep = self.matcher.prepare(mesh)
         result = self.matcher(prep)
-        return result, self(prep if self.shares_preparation else mesh, result)
+        return result, self._opinion(mesh, prep, result)
 
     def __call__(self, data, result: MatchResult) -> HubOpinion:
-        """The hub's opinion on ``result``, the matcher's answer for ``data``: a mesh, or the
+        """The hubs' opinion on ``result``, the matcher's answer for ``data``: a mesh, or the
         :class:`~pgse_torch.DataPrep` the matcher prepared (only where :attr:`shares_preparation`)."""
-        if isinstance(data, DataPrep) and not self.shares_preparation:
-            raise ValueError("the hub prepares data otherwise than the matcher: pass the mesh, not its DataPrep")
-        hub_result = self.hub(data)
-        via = self.carry(hub_result)
-        direct = working_ids(self.matcher.model_index.numpy(), result.dense)
-        m = np.asarray(result.markers, np.int64)
-        G = self.matcher.geodesics
-        disagreement = float(G[torch.from_numpy(direct[m]), torch.from_numpy(via[m])].double().mean())
-        labels = self.matcher.model_index.numpy()[via].astype(np.int64)
-        return HubOpinion(labels, disagreement, not disagreement <= HUB_FLAG, hub_result)
+        if isinstance(data, DataPrep):
+            if not self.shares_preparation:
+                raise ValueError("a hub prepares data otherwise than the matcher: pass the mesh, not its DataPrep")
+            return self._opinion(None, data, result)
+        return self._opinion(as_mesh(data), None, result)
 
+    def _opinion(self, mesh, prep, result: MatchResult) -> HubOpinion:
+        m = torch.from_numpy(np.asarray(result.markers, np.int64))
+        G = self.matcher.geodesics
+        index = self.matcher.model_index.numpy()
+
+        def apart(a: np.ndarray, b: np.ndarray) -> float:
+            return float(G[torch.from_numpy(a)[m], torch.from_numpy(b)[m]].double().mean())
+
+        def route_map(route: _Route) -> tuple[np.ndarray, MatchResult]:
+            shared = prep is not None and self.shares_preparation_with(route.hub)
+            hub_result = route.hub(prep if shared else (mesh if mesh is not None else _mesh_of(prep)))
+            return route.carry(hub_result), hub_result
+
+        direct = working_ids(index, result.dense)
+        via, hub_result = route_map(self.routes[0])
+        disagreement = apart(direct, via)
+        opinion = HubOpinion(index[via].astype(np.int64), disagreement, not disagreement <= HUB_FLAG, hub_result,
+                             verdict="agrees" if disagreement <= HUB_FLAG else "disagrees", answer=result.dense,
+                             disagreements={"direct/0": disagreement})
+        if not opinion.flagged or len(self.routes) == 1:
+            return opinion
+        maps = [(via, hub_result)]  # the hubs' routes that disagree with the direct answer
+        support = 0  # later hubs that agree with the direct answer
+        for k, route in enumerate(self.routes[1:], start=1):
+            other, other_result = route_map(route)
+            d = opinion.disagreements[f"direct/{k}"] = apart(direct, other)
+            if d <= HUB_FLAG:
+                support += 1
+                if support == 2:  # two later hubs for the direct answer: given (flagged: the first is against)
+                    opinion.verdict = "confirmed"
+                    return opinion
+                continue
+            for j, (earlier, earlier_result) in enumerate(maps):
+                dj = opinion.disagreements[f"{j}/{k}"] = apart(earlier, other)
+                if dj <= HUB_FLAG:  # flagged where a hub asked between them disagreed with both
+                    opinion.verdict, opinion.flagged = "corrected", k > 1
+                    opinion.answer = self._refined(mesh, prep, earlier)
+                    opinion.answer_confidence = earlier_result.dense_confidence
+                    return opinion
+            maps.append((other, other_result))
+        opinion.verdict = "kept" if support else "split"  # the direct answer given, flagged
+        return opinion
+
+    def _refined(self, mesh, prep, carried: np.ndarray) -> np.ndarray:
+        """The carried map (target working vertex per original data vertex) refined by ZoomOut on the
+        data and the target with the matcher's schedule, on original ids (unrefined where the matcher
+        does not refine)."""
+        schedule = self.matcher.config.zoomout
+        if prep is None:
+            prep = self.matcher.prepare(mesh)
+        index = self.matcher.model_index.numpy()
+        if not schedule or prep.spectrum is None:
+            return index[carried].astype(np.int64)
+        labels = torch.from_numpy(carried[prep.prepared.index])  # per data working vertex
+        refined = zoomout(prep.spectrum, self.matcher.template.spectrum(), labels, *schedule)
+        return index[refined.numpy()[prep.prepared.to_working]].astype(np.int64)

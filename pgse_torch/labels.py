@@ -8,9 +8,13 @@ Label format (one ``.npz`` per mesh, what loaders of this field consume):
   PGSE markers and their matches; ``orientation ()`` float32: the handedness score;
   ``flagged ()`` bool: the score is under :data:`~pgse_torch.result.MIRRORED_FLAG`, the labels may
   be mirrored (left/right swapped), or, labelled with a hub (:class:`~pgse_torch.hub.HubCheck`),
-  the route through the hub disagrees: check them before training on them;
-* with a hub: ``hub_disagreement ()`` float32 (:attr:`~pgse_torch.hub.HubOpinion.disagreement`) and
-  ``hub_labels (N,) int64``, the labels through the hub.
+  the route through the hub disagrees (and no two hubs outvoted the direct answer): check them
+  before training on them;
+* with hubs: ``hub_disagreement ()`` float32 (:attr:`~pgse_torch.hub.HubOpinion.disagreement`),
+  ``hub_labels (N,) int64``, the labels through the first hub, ``hub_verdict ()`` str
+  (:attr:`~pgse_torch.hub.HubOpinion.verdict`); where two hubs outvoted the direct answer
+  ("corrected"), ``labels`` and ``confidence`` are the hubs' and ``direct_labels (N,) int64`` the
+  direct answer's.
 
 Optionally the ``.vts`` convention of remeshed correspondence datasets (FAUST_r,
 SCAPE_r): one template vertex index per line, 1-based (:func:`write_vts`).
@@ -60,8 +64,9 @@ def _atomic_write(path: Path, write) -> None:
 
 
 def save_labels(path, result: MatchResult, opinion=None) -> None:
-    """Write a result's labels as ``.npz`` (atomically); with the hub's ``opinion`` on it
-    (:class:`~pgse_torch.hub.HubOpinion`), its disagreement and labels too, and the flag raised where it disagrees."""
+    """Write a result's labels as ``.npz`` (atomically); with the hubs' ``opinion`` on it
+    (:class:`~pgse_torch.hub.HubOpinion`), the answer it gives (the direct one, or the hubs' where
+    they outvote it), its flag and :meth:`~pgse_torch.hub.HubOpinion.outputs`' other arrays."""
     arrays = {
         "labels": result.dense.astype(np.int64),
         "confidence": result.dense_confidence.astype(np.float32),
@@ -72,8 +77,7 @@ def save_labels(path, result: MatchResult, opinion=None) -> None:
         "flagged": np.bool_(result.flagged),
     }
     if opinion is not None:
-        arrays.update(flagged=np.bool_(result.flagged or opinion.flagged),
-                      hub_disagreement=np.float32(opinion.disagreement), hub_labels=opinion.labels.astype(np.int64))
+        arrays.update(opinion.outputs(result))
 
     def write(tmp):
         with open(tmp, "wb") as fh:
@@ -119,41 +123,47 @@ class CorrespondenceLabeller:
         matcher: the template's :class:`PGSEMatcher`.
         cache_dir: folder of cached labels (None: no cache).
         threshold: confidence at or above which a label is valid.
-        hub: a :class:`PGSEMatcher` of a template in a neutral pose (not the target): every answer
-            also gets the hub's second opinion (:class:`~pgse_torch.hub.HubCheck`; one more match
-            per mesh), and is flagged where the two routes disagree.
+        hub: a :class:`PGSEMatcher` of a template in a neutral pose (not the target), or a list of
+            them: every answer also gets the first hub's second opinion (:class:`~pgse_torch.hub.HubCheck`;
+            one more match per mesh), and is flagged where the two routes disagree; the later hubs
+            are asked only there, and where two hubs agree against the direct answer, the labels
+            are theirs (``hub_verdict`` "corrected").
 
     Calling it with a mesh (path, :class:`~pgse_torch.Mesh`, trimesh, ``(vertices, faces)``)
     returns ``{"labels": (N,) int64, "confidence": (N,) float32, "valid": (N,) bool}`` as torch
     tensors, plus ``"orientation": float`` and ``"flagged": bool`` (possibly mirrored, or the hub
-    disagrees) and with a hub ``"hub_disagreement": float``.
+    disagrees) and with a hub ``"hub_disagreement": float`` and ``"hub_verdict": str``.
     """
 
-    def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5, hub: PGSEMatcher | None = None):
+    def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5, hub=None):
         self.matcher = matcher
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self.threshold = float(threshold)
-        self.hub = hub
-        self._key = template_key(matcher) + ("" if hub is None else "+hub" + template_key(hub))
+        self.hubs = _hub_list(hub)
+        self._key = template_key(matcher) + "".join("+hub" + template_key(h) for h in self.hubs)
         self._check = None
 
     @property
-    def check(self):
-        """The hub's :class:`~pgse_torch.hub.HubCheck` (built on first use: the target onto the hub), or None."""
-        if self._check is None and self.hub is not None:
-            from .hub import HubCheck
+    def hub(self):
+        """The first hub, or None."""
+        return self.hubs[0] if self.hubs else None
 
-            self._check = HubCheck(self.matcher, self.hub)
+    @property
+    def check(self):
+        """The hubs' :class:`~pgse_torch.hub.HubCheck` (built on first use), or None."""
+        if self._check is None and self.hubs:
+            self._check = _hub_check(self.matcher, self.hubs)
         return self._check
 
     def __getstate__(self):
         return {"state": self.matcher.state_dict(), "cache_dir": self.cache_dir, "threshold": self.threshold,
-                "key": self._key, "hub": None if self.hub is None else self.hub.state_dict()}
+                "key": self._key, "hubs": [h.state_dict() for h in self.hubs]}
 
     def __setstate__(self, s):
         self.matcher = PGSEMatcher.from_state_dict(s["state"])
         self.cache_dir, self.threshold, self._key = s["cache_dir"], s["threshold"], s["key"]
-        self.hub = None if s.get("hub") is None else PGSEMatcher.from_state_dict(s["hub"])
+        hubs = s.get("hubs", [s["hub"]] if s.get("hub") is not None else [])  # "hub": pickled before the vote
+        self.hubs = [PGSEMatcher.from_state_dict(h) for h in hubs]
         self._check = None
 
     def cache_path(self, mesh) -> Path | None:
@@ -171,7 +181,7 @@ class CorrespondenceLabeller:
                 return load_labels(path, self.threshold)
             except Exception as exc:  # unreadable cache entry: recompute
                 logger.warning("ignoring unreadable label cache %s (%s)", path, exc)
-        result, opinion = self.check.match(mesh) if self.hub is not None else (self.matcher(mesh), None)
+        result, opinion = self.check.match(mesh) if self.hubs else (self.matcher(mesh), None)
         if path is not None:
             save_labels(path, result, opinion)
         out = {"labels": result.dense, "confidence": result.dense_confidence,
@@ -179,8 +189,8 @@ class CorrespondenceLabeller:
                "model_vertices": result.model_vertices, "marker_confidence": result.confidence,
                "orientation": np.float32(result.orientation), "flagged": np.bool_(result.flagged)}
         if opinion is not None:
-            out.update(flagged=np.bool_(result.flagged or opinion.flagged), hub_disagreement=np.float32(opinion.disagreement),
-                       hub_labels=opinion.labels)
+            out.update(opinion.outputs(result))
+            out["valid"] = out["confidence"] >= self.threshold
         return out
 
     def __call__(self, data) -> dict:
@@ -191,6 +201,7 @@ class CorrespondenceLabeller:
                  "orientation": float(out["orientation"]), "flagged": bool(out["flagged"])}
         if "hub_disagreement" in out:
             items["hub_disagreement"] = float(out["hub_disagreement"])
+            items["hub_verdict"] = str(out["hub_verdict"])
         return items
 
 
@@ -219,17 +230,22 @@ _W_MATCHER: PGSEMatcher | None = None
 _W_CHECK = None  # the worker's HubCheck, with a hub
 
 
-def _hub_check(matcher: PGSEMatcher, hub: PGSEMatcher | None):
+def _hub_list(hub) -> list:
+    """``hub`` as a list: None -> [], a list of hubs -> itself, one hub -> [it]."""
+    return [] if hub is None else list(hub) if isinstance(hub, list) else [hub]
+
+
+def _hub_check(matcher: PGSEMatcher, hubs: list):
     from .hub import HubCheck
 
-    return None if hub is None else HubCheck(matcher, hub)
+    return HubCheck(matcher, *hubs) if hubs else None
 
 
-def _init_label_worker(template_path: str, threads: int, hub_path: str | None = None):
+def _init_label_worker(template_path: str, threads: int, hub_paths: tuple = ()):
     global _W_MATCHER, _W_CHECK
     torch.set_num_threads(threads)
     _W_MATCHER = PGSEMatcher.load(template_path)
-    _W_CHECK = _hub_check(_W_MATCHER, None if hub_path is None else PGSEMatcher.load(hub_path))
+    _W_CHECK = _hub_check(_W_MATCHER, [PGSEMatcher.load(h) for h in hub_paths])
 
 
 def _match(matcher: PGSEMatcher, check, mesh) -> tuple:
@@ -250,10 +266,12 @@ def _write_outputs(src: str, out: str, vts: bool, result, opinion, t0: float) ->
     save_labels(out, result, opinion)
     if vts:
         write_vts(Path(out).with_suffix(".vts"), result.dense)
-    hub = {} if opinion is None else {"hub_disagreement": round(opinion.disagreement, 5), "hub_flagged": opinion.flagged}
+    arrays = {"confidence": result.dense_confidence, "flagged": result.flagged} if opinion is None else opinion.outputs(result)
+    hub = {} if opinion is None else {"hub_disagreement": round(opinion.disagreement, 5), "hub_flagged": opinion.flagged,
+                                      "hub_verdict": opinion.verdict}
     return {"input": src, "output": out, "status": "done", "time_s": round(time.perf_counter() - t0, 3),
-            "mean_confidence": float(result.dense_confidence.mean()), "orientation": result.orientation,
-            "flagged": bool(result.flagged or (opinion is not None and opinion.flagged)), **hub,
+            "mean_confidence": float(arrays["confidence"].mean()), "orientation": result.orientation,
+            "flagged": bool(arrays["flagged"]), **hub,
             **({"turn_ratio": _finite_or_none(result.info["turn_ratio"])} if "turn_ratio" in result.info else {}),
             "vertices": int(result.info["data_vertices"])}
 
@@ -270,10 +288,10 @@ def _failure(src: str, out: str, t0: float, exc: Exception) -> dict:
 class _RayLabeller:
     """Ray actor body: holds one matcher (rebuilt from the template's tensors in the object store)."""
 
-    def __init__(self, state, threads: int, hub_state=None):
+    def __init__(self, state, threads: int, hub_states=()):
         torch.set_num_threads(threads)
         self.matcher = PGSEMatcher.from_state_dict(state)
-        self.check = _hub_check(self.matcher, None if hub_state is None else PGSEMatcher.from_state_dict(hub_state))
+        self.check = _hub_check(self.matcher, [PGSEMatcher.from_state_dict(h) for h in hub_states])
 
     def match(self, vertices, faces, name):
         try:
@@ -282,7 +300,7 @@ class _RayLabeller:
             return exc
 
 
-def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_path: Path | None = None):
+def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_paths: tuple = ()):
     """Label ``todo`` on Ray: the driver reads each mesh and writes each output (atomically, the
     same files as the local backend); ``workers`` actors, one CPU each, match. Workers need no
     shared file system: meshes go to them as arrays, results come back as ``MatchResult``s."""
@@ -296,9 +314,9 @@ def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_
                  **({} if address else {"num_cpus": max(workers, 1)}))
     try:
         state = ray.put(torch.load(template_path, map_location="cpu", weights_only=True))
-        hub = None if hub_path is None else ray.put(torch.load(hub_path, map_location="cpu", weights_only=True))
+        hubs = [ray.put(torch.load(h, map_location="cpu", weights_only=True)) for h in hub_paths]
         actor_cls = ray.remote(num_cpus=1)(_RayLabeller)
-        actors = [actor_cls.remote(state, 1, hub) for _ in range(max(workers, 1))]
+        actors = [actor_cls.remote(state, 1, hubs) for _ in range(max(workers, 1))]
         pending, idle, queue = {}, list(actors), list(todo)
         while queue or pending:
             while queue and idle:
@@ -351,13 +369,17 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
         ray_address: Ray cluster to connect to ("auto", "ray://host:10001", ...); None starts a
             local Ray instance (with ``workers`` CPUs) for this run. An already initialized Ray is used as is.
         hub: a template in a neutral pose (the same kinds as ``template``; a mesh is built with
-            ``matcher_kwargs``): every mesh also gets the hub's second opinion
-            (:class:`~pgse_torch.hub.HubCheck`, one more match per mesh), written into its labels
-            (``hub_disagreement``, ``hub_labels``) and the manifest, and is flagged where the two disagree.
+            ``matcher_kwargs``), or a list of them: every mesh also gets the first hub's second
+            opinion (:class:`~pgse_torch.hub.HubCheck`, one more match per mesh), written into its
+            labels (``hub_disagreement``, ``hub_labels``, ``hub_verdict``) and the manifest, and is
+            flagged where the two disagree; the later hubs are asked only there, and where two of
+            them agree against the direct answer, the labels are theirs (``hub_verdict`` "corrected",
+            the direct ones kept as ``direct_labels``).
 
     Returns:
         Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "flagged": [inputs labelled
-        this run whose answer is flagged as possibly mirrored, or that the hub disagrees with], "time_s", "manifest"}``.
+        this run whose answer is flagged as possibly mirrored, or that the hub disagrees with], "corrected":
+        [inputs whose labels two hubs gave, outvoting the direct answer], "time_s", "manifest"}``.
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
@@ -369,20 +391,22 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
         if stale.is_file():
             stale.unlink()
     template_path = _saved_template(template, out_dir / "template.pt", progress, matcher_kwargs)
-    hub_path = None if hub is None else _saved_template(hub, out_dir / "hub.pt", progress, matcher_kwargs)
+    hub_paths = tuple(_saved_template(h, out_dir / ("hub.pt" if k == 0 else f"hub_{k}.pt"), progress, matcher_kwargs)
+                      for k, h in enumerate(_hub_list(hub)))
     todo, records = _plan(inputs, out_dir)
     manifest = out_dir / manifest_name
     with _Manifest(manifest, records, len(todo) if progress else None) as record:
         if backend == "ray":
-            _run_ray(todo, vts, template_path, workers, ray_address, record, hub_path)
+            _run_ray(todo, vts, template_path, workers, ray_address, record, hub_paths)
         else:
-            _run_local(todo, vts, template_path, workers, record, hub_path)
+            _run_local(todo, vts, template_path, workers, record, hub_paths)
     return {
         "done": sum(r["status"] == "done" for r in records),
         "skipped": sum(r["status"] == "skipped" for r in records),
         "failed": sum(r["status"] == "failed" for r in records),
         "failures": [(r["input"], r["error"]) for r in records if r["status"] == "failed"],
         "flagged": [r["input"] for r in records if r["status"] == "done" and r.get("flagged")],
+        "corrected": [r["input"] for r in records if r["status"] == "done" and r.get("hub_verdict") == "corrected"],
         "time_s": time.perf_counter() - t0,
         "manifest": str(manifest),
     }
@@ -450,10 +474,10 @@ def _plan(inputs, out_dir: Path):
     return todo, records
 
 
-def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_path: Path | None = None) -> None:
+def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_paths: tuple = ()) -> None:
     """Label ``todo`` in this process (one worker) or in ``workers`` spawned processes, each with
     its share of the cores as torch threads."""
-    hub = None if hub_path is None else str(hub_path)
+    hub = tuple(str(h) for h in hub_paths)
     if workers <= 1:
         _init_label_worker(str(template_path), torch.get_num_threads(), hub)
         for s, o in todo:

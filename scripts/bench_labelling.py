@@ -60,6 +60,10 @@ def main(argv=None):
     ap.add_argument("--input-vertices", type=int, default=None,
                     help="simplify the input files to this many vertices beforehand (default: --vertices; 0: the "
                          "files as they are in ../shared, so each labelling job reads and simplifies full scans)")
+    ap.add_argument("--hub", action="append", default=None,
+                    help="a hub's mesh (repeat for more: label_dataset(hub=[...]), built like the template); with "
+                         "--no-hub-baseline unset, every worker count also runs without hubs first, in the same run")
+    ap.add_argument("--no-hub-baseline", action="store_true", help="with --hub: skip the runs without hubs")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="pgse-bench-labelling-"))
     inputs = tmp / "in"
@@ -86,25 +90,34 @@ def main(argv=None):
             b = bend(m, r, finger_radius=0.6 + 0.05 * i)
             write_off(inputs / f"hand{i:03d}.off", b.vertices, b.faces)
     t0 = time.perf_counter()
-    matcher = PGSEMatcher.from_mesh(template, cache_dir=args.cache_dir, model_target_vertices=args.vertices,
-                                    target_vertices=args.data_vertices or args.vertices, geodesic_backend=args.geodesics,
-                                    turn_search=args.turn_search, orientation=args.orientation)
+    kw = dict(cache_dir=args.cache_dir, model_target_vertices=args.vertices, target_vertices=args.data_vertices or args.vertices,
+              geodesic_backend=args.geodesics, turn_search=args.turn_search, orientation=args.orientation)
+    matcher = PGSEMatcher.from_mesh(template, **kw)
     t_template = time.perf_counter() - t0
+    hubs = [PGSEMatcher.from_mesh(load_mesh(h), **kw) for h in args.hub or []]
     package = Path(sys.modules["pgse_torch"].__file__).resolve().parents[1]  # the checkout under test (PYTHONPATH)
     record = {"machine": machine(package), "input": source, "meshes": args.meshes, "template_vertices": matcher.num_model_vertices,
               "data_working_vertices": args.data_vertices or args.vertices, "geodesics": args.geodesics,
-              "template_build_or_cache_s": t_template, "settings": matcher.settings(), "runs": []}
+              "template_build_or_cache_s": t_template, "settings": matcher.settings(), "hubs": args.hub or [], "runs": []}
+    variants = [[]] if not hubs else [hubs] if args.no_hub_baseline else [[], hubs]
     for w in [int(x) for x in args.workers.split(",")]:
-        out = tmp / f"out{w}"
-        t0 = time.perf_counter()
-        s = label_dataset(matcher, inputs, out, workers=w, progress=False)
-        wall = time.perf_counter() - t0
-        per = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
-        run = {"workers": w, "done": s["done"], "failed": s["failed"], "wall_s": wall,
-               "meshes_per_hour": 3600 * s["done"] / wall, "mean_time_per_mesh_s": sum(r.get("time_s", 0) for r in per) / max(len(per), 1)}
-        record["runs"].append(run)
-        print(f"{w} worker(s): {s['done']} meshes in {wall:.1f}s -> {run['meshes_per_hour']:.0f} meshes/hour "
-              f"(mean {run['mean_time_per_mesh_s']:.1f}s per mesh in a worker)", flush=True)
+        for with_hubs in variants:
+            out = tmp / f"out{w}{'_hubs' if with_hubs else ''}"
+            t0 = time.perf_counter()
+            s = label_dataset(matcher, inputs, out, workers=w, progress=False, hub=with_hubs or None)
+            wall = time.perf_counter() - t0
+            per = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
+            run = {"workers": w, "hubs": len(with_hubs), "done": s["done"], "failed": s["failed"], "wall_s": wall,
+                   "meshes_per_hour": 3600 * s["done"] / wall,
+                   "mean_time_per_mesh_s": sum(r.get("time_s", 0) for r in per) / max(len(per), 1)}
+            if with_hubs:
+                run["verdicts"] = {v: sum(r.get("hub_verdict") == v for r in per) for v in
+                                   ("agrees", "disagrees", "corrected", "confirmed", "kept", "split")}
+                run["flagged"] = len(s["flagged"])
+            record["runs"].append(run)
+            print(f"{w} worker(s), {len(with_hubs)} hub(s): {s['done']} meshes in {wall:.1f}s -> "
+                  f"{run['meshes_per_hour']:.0f} meshes/hour (mean {run['mean_time_per_mesh_s']:.1f}s per mesh in a worker)"
+                  + (f", verdicts {run['verdicts']}" if with_hubs else ""), flush=True)
     Path(args.out).write_text(json.dumps(record, indent=1))
 
 

@@ -7,9 +7,9 @@ them is wrong? (A probe for issue 21.)
 Every row is matched directly with the default settings of the protocol runs (2,000 working
 vertices, templates cached in results/cache) and through the hub: the data onto the hub, carried
 to the target by the target's own map onto the hub (the check's, computed once per target). The
-hub is a template in a neutral pose: SCAPE mesh000 for SCAPE and E6's TOSCA michael0 targets, TOSCA
-michael0 where the target is mesh000 itself (E4, E8), the class's mesh 0 on TOSCA (its mesh 1 where
-the target is mesh 0). Recorded per row: both routes' errors at the feature points (no flip, flip
+hub is a template in a neutral pose: SCAPE mesh000 for SCAPE targets, TOSCA michael0 where the target
+is mesh000 itself (E4, E8), the class's mesh 0 on TOSCA (its mesh 1 where the target is mesh 0: so
+michael1 for E6's michael0). Recorded per row: both routes' errors at the feature points (no flip, flip
 allowed, mirrored; the protocol's, on the full-resolution target), their disagreement and the flag
 (:data:`pgse_torch.hub.HUB_FLAG`), and the times. E5's rows cut their holes as the protocol runs do.
 """
@@ -116,7 +116,7 @@ def main() -> None:
         t0 = time.perf_counter()
         result, opinion = state["check"].match(Z)
         dt = time.perf_counter() - t0
-        row = {"source": src, "target": tgt, "holes": holes, "hub": state["hub"], "disagreement": opinion.disagreement,
+        row = {"source": src, "target": tgt, "holes": holes, "hub_name": state["hub"], "disagreement": opinion.disagreement,
                "flagged": opinion.flagged, "time_s": dt, "direct_s": float(sum(result.timings.values())),
                "check_build_s": state["check_s"], "orientation": result.orientation}
         for name, labels in (("direct", result.dense), ("hub", opinion.labels)):

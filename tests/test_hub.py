@@ -73,3 +73,71 @@ def test_a_hub_that_prepares_otherwise_needs_the_mesh(hand_pair, hand_matcher, h
     with pytest.raises(ValueError, match="pass the mesh"):
         other(prep, result)
     assert other(data, result).labels.shape == result.dense.shape
+
+
+@pytest.fixture(scope="module")
+def two_hubs(hand_matcher, hub_check):
+    """A second hub: another flat hand (spacing 0.1, jittered otherwise)."""
+    second, _ = hand(0.1, jitter=0.25, seed=4, name="second hub")
+    return HubCheck(hand_matcher, hub_check.hub, PGSEMatcher.from_mesh(second, num_model_samples=80, num_markers=40,
+                                                                      workers=1))
+
+
+def _far(matcher, labels: np.ndarray) -> np.ndarray:
+    """Every label sent to the template vertex farthest from it (a wrong answer no hub shares)."""
+    w = working_ids(matcher.model_index.numpy(), labels)
+    return matcher.model_index.numpy()[matcher.geodesics[torch.from_numpy(w)].argmax(dim=1).numpy()]
+
+
+def test_two_hubs_outvote_a_wrong_answer(hand_pair, hand_matcher, two_hubs):
+    """Where both hubs agree against the direct answer, the answer is theirs (refined), not flagged,
+    and near the truth; the direct labels are kept beside it."""
+    model, data, truth = hand_pair
+    prep = hand_matcher.prepare(data)
+    result = hand_matcher(prep)
+    wrong = dataclasses.replace(result, dense=_far(hand_matcher, result.dense))
+    opinion = two_hubs(prep, wrong)
+    assert opinion.verdict == "corrected" and opinion.corrected and not opinion.flagged
+    assert opinion.disagreements["direct/0"] > HUB_FLAG and opinion.disagreements["0/1"] <= HUB_FLAG
+    m = result.markers
+    err = geodesic_errors(GeodesicSolver(model.vertices, model.faces), opinion.answer[m], truth[m])
+    assert err.mean() < CARRIED_BOUND, err
+    out = opinion.outputs(wrong)
+    assert np.array_equal(out["labels"], opinion.answer) and np.array_equal(out["direct_labels"], wrong.dense)
+    assert not out["flagged"] and str(out["hub_verdict"]) == "corrected"
+    assert np.array_equal(out["confidence"], opinion.answer_confidence)
+
+
+def test_a_right_answer_is_not_asked_again_and_a_split_vote_is_flagged(hand_pair, hand_matcher, two_hubs):
+    """The second hub is asked only where the first disagrees: an answer both hubs' routes would
+    confirm is given as it is; where the first hub's route is broken, the second keeps the direct
+    answer (still flagged), and two more confirm it (flagged: the first hub is against); where both
+    are broken otherwise, the vote is split (flagged, direct)."""
+    _, data, _ = hand_pair
+    prep = hand_matcher.prepare(data)
+    result = hand_matcher(prep)
+    opinion = two_hubs(prep, result)
+    assert opinion.verdict == "agrees" and set(opinion.disagreements) == {"direct/0"}
+    assert np.array_equal(opinion.answer, result.dense) and opinion.answer_confidence is None
+    broken = HubCheck(hand_matcher, two_hubs.routes[0].hub, two_hubs.routes[1].hub)
+    for k, route in enumerate(two_hubs.routes):
+        broken.routes[k]._preimage = route.preimage.copy()
+    n = len(hand_matcher.model_index)
+    far_ids = working_ids(hand_matcher.model_index.numpy(), _far(hand_matcher, hand_matcher.model_index.numpy()))
+    broken.routes[0]._preimage = far_ids[broken.routes[0]._preimage]  # the first route sent far away
+    kept = broken(prep, result)
+    assert kept.verdict == "kept" and kept.flagged and np.array_equal(kept.answer, result.dense)
+    assert kept.outputs(result)["flagged"] and "direct_labels" not in kept.outputs(result)
+    third = HubCheck(hand_matcher, *(r.hub for r in two_hubs.routes), two_hubs.routes[1].hub)
+    for k, pre in enumerate((broken.routes[0]._preimage, two_hubs.routes[1].preimage, two_hubs.routes[1].preimage)):
+        third.routes[k]._preimage = pre.copy()
+    confirmed = third(prep, result)  # two later hubs for the direct answer, the first against
+    assert confirmed.verdict == "confirmed" and confirmed.flagged and np.array_equal(confirmed.answer, result.dense)
+    assert set(confirmed.disagreements) == {"direct/0", "direct/1", "direct/2"}
+    shift = np.roll(np.arange(n), n // 2)  # the second route sent elsewhere: no two routes agree
+    broken.routes[1]._preimage = shift[broken.routes[1]._preimage]
+    split = broken(prep, result)
+    if split.disagreements["0/1"] > HUB_FLAG:
+        assert split.verdict == "split" and split.flagged and np.array_equal(split.answer, result.dense)
+    else:  # the two broken routes happen to agree: they outvote the direct answer
+        assert split.verdict == "corrected"

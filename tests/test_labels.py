@@ -250,6 +250,27 @@ def test_labelling_with_a_hub(tmp_path, small_matcher):
     assert lab._key != CorrespondenceLabeller(small_matcher)._key  # labels cached with a hub are not reused without
 
 
+def test_labelling_with_two_hubs(tmp_path, small_matcher):
+    """``hub=[a, b]``: both hubs saved for the workers, every mesh's verdict in its labels and the
+    manifest, the labels those of the verdict's answer; the labeller pickles its hubs."""
+    hubs = [PGSEMatcher.from_mesh(hand(s, jitter=0.2, seed=k, name=f"hub{k}")[0], **SMALL)
+            for s, k in ((0.18, 7), (0.17, 8))]
+    src = make_folder(tmp_path / "in", 2, bad=False)
+    s = label_dataset(small_matcher, src, tmp_path / "o", progress=False, hub=hubs)
+    assert s["done"] == 2 and (tmp_path / "o" / "hub.pt").exists() and (tmp_path / "o" / "hub_1.pt").exists()
+    lines = [json.loads(x) for x in (tmp_path / "o" / "manifest.jsonl").read_text().splitlines()]
+    verdicts = ("agrees", "corrected", "confirmed", "kept", "split")
+    assert all(x["hub_verdict"] in verdicts for x in lines)
+    assert sorted(s["corrected"]) == sorted(x["input"] for x in lines if x["hub_verdict"] == "corrected")
+    lab = load_labels(tmp_path / "o" / "a" / "m01.npz")
+    assert str(lab["hub_verdict"]) in verdicts
+    assert ("direct_labels" in lab) == (str(lab["hub_verdict"]) == "corrected")
+    labeller = pickle.loads(pickle.dumps(CorrespondenceLabeller(small_matcher, hub=hubs)))
+    assert len(labeller.hubs) == 2 and labeller._key != CorrespondenceLabeller(small_matcher, hub=hubs[0])._key
+    m, r = hand(0.15, jitter=0.2, seed=5)
+    assert labeller(bend(m, r))["hub_verdict"] in verdicts
+
+
 def test_pgse_label_with_a_hub(tmp_path, capsys):
     """``pgse label --hub``: the command line labels a folder with the hub's second opinion and
     says how many meshes are flagged."""
