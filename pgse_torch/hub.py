@@ -163,15 +163,27 @@ class HubCheck:
     Args:
         matcher: the target's :class:`~pgse_torch.PGSEMatcher`.
         hub: a :class:`~pgse_torch.PGSEMatcher` of a template in a neutral pose, not the target itself.
+        maps: :meth:`maps` of a check of the same matcher and hubs (else each is computed on first use).
         *more: further hubs, asked in turn only where the first disagrees with the direct answer,
             until two hubs agree with each other against it (they outvote it: ``"corrected"``), or
             two agree with it (``"confirmed"``), or all are asked (``"kept"`` where one agreed with it,
             else ``"split"``). The answer is flagged unless every hub asked agrees with it.
     """
 
-    def __init__(self, matcher, hub, *more):
+    def __init__(self, matcher, hub, *more, maps: list | None = None):
         self.matcher = matcher
         self.routes = [_Route(matcher, h) for h in (hub, *more)]
+        if maps is not None:
+            if len(maps) != len(self.routes):
+                raise ValueError(f"{len(maps)} maps of the template onto its hubs for {len(self.routes)} hubs")
+            for route, pre in zip(self.routes, maps):
+                route._preimage = np.asarray(pre, np.int64)
+
+    def maps(self) -> list[np.ndarray]:
+        """The template's map onto every hub (each hub working vertex's target working vertex),
+        computed now where not yet: pass them as ``maps=`` to a check of the same matcher and hubs
+        (a labelling run's workers) so that none computes them again."""
+        return [route.preimage for route in self.routes]
 
     @property
     def hub(self):

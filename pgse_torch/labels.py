@@ -156,15 +156,17 @@ class CorrespondenceLabeller:
         return self._check
 
     def __getstate__(self):
+        # the template's maps onto the hubs go along, computed once here, not in every DataLoader worker
         return {"state": self.matcher.state_dict(), "cache_dir": self.cache_dir, "threshold": self.threshold,
-                "key": self._key, "hubs": [h.state_dict() for h in self.hubs]}
+                "key": self._key, "hubs": [h.state_dict() for h in self.hubs],
+                "hub_maps": self.check.maps() if self.hubs else None}
 
     def __setstate__(self, s):
         self.matcher = PGSEMatcher.from_state_dict(s["state"])
         self.cache_dir, self.threshold, self._key = s["cache_dir"], s["threshold"], s["key"]
         hubs = s.get("hubs", [s["hub"]] if s.get("hub") is not None else [])  # "hub": pickled before the vote
         self.hubs = [PGSEMatcher.from_state_dict(h) for h in hubs]
-        self._check = None
+        self._check = _hub_check(self.matcher, self.hubs, s["hub_maps"]) if s.get("hub_maps") is not None else None
 
     def cache_path(self, mesh) -> Path | None:
         if self.cache_dir is None:
@@ -235,17 +237,40 @@ def _hub_list(hub) -> list:
     return [] if hub is None else list(hub) if isinstance(hub, list) else [hub]
 
 
-def _hub_check(matcher: PGSEMatcher, hubs: list):
+def _hub_check(matcher: PGSEMatcher, hubs: list, maps: list | None = None):
     from .hub import HubCheck
 
-    return HubCheck(matcher, *hubs) if hubs else None
+    return HubCheck(matcher, *hubs, maps=maps) if hubs else None
 
 
-def _init_label_worker(template_path: str, threads: int, hub_paths: tuple = ()):
+def _saved_hub_maps(template_path: Path, hub_paths: tuple, path: Path) -> Path | None:
+    """The template's maps onto its hubs (:meth:`~pgse_torch.hub.HubCheck.maps`), computed once here
+    for every worker and saved at ``path`` (kept while the template's and hubs' keys are the same)."""
+    if not hub_paths:
+        return None
+    matcher = PGSEMatcher.load(template_path)
+    hubs = [PGSEMatcher.load(h) for h in hub_paths]
+    key = [template_key(matcher)] + [template_key(h) for h in hubs]
+    if path.exists():
+        try:
+            if torch.load(path, map_location="cpu", weights_only=True)["key"] == key:
+                return path
+        except Exception as exc:  # unreadable: computed again
+            logger.warning("ignoring unreadable %s (%s)", path, exc)
+    maps = _hub_check(matcher, hubs).maps()
+    _atomic_write(path, lambda tmp: torch.save({"key": key, "maps": [torch.from_numpy(m) for m in maps]}, tmp))
+    return path
+
+
+def _load_hub_maps(path) -> list | None:
+    return None if path is None else [m.numpy() for m in torch.load(path, map_location="cpu", weights_only=True)["maps"]]
+
+
+def _init_label_worker(template_path: str, threads: int, hub_paths: tuple = (), maps_path: str | None = None):
     global _W_MATCHER, _W_CHECK
     torch.set_num_threads(threads)
     _W_MATCHER = PGSEMatcher.load(template_path)
-    _W_CHECK = _hub_check(_W_MATCHER, [PGSEMatcher.load(h) for h in hub_paths])
+    _W_CHECK = _hub_check(_W_MATCHER, [PGSEMatcher.load(h) for h in hub_paths], _load_hub_maps(maps_path))
 
 
 def _match(matcher: PGSEMatcher, check, mesh) -> tuple:
@@ -288,10 +313,10 @@ def _failure(src: str, out: str, t0: float, exc: Exception) -> dict:
 class _RayLabeller:
     """Ray actor body: holds one matcher (rebuilt from the template's tensors in the object store)."""
 
-    def __init__(self, state, threads: int, hub_states=()):
+    def __init__(self, state, threads: int, hub_states=(), maps=None):
         torch.set_num_threads(threads)
         self.matcher = PGSEMatcher.from_state_dict(state)
-        self.check = _hub_check(self.matcher, [PGSEMatcher.from_state_dict(h) for h in hub_states])
+        self.check = _hub_check(self.matcher, [PGSEMatcher.from_state_dict(h) for h in hub_states], maps)
 
     def match(self, vertices, faces, name):
         try:
@@ -300,7 +325,8 @@ class _RayLabeller:
             return exc
 
 
-def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_paths: tuple = ()):
+def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_paths: tuple = (),
+             maps_path: Path | None = None):
     """Label ``todo`` on Ray: the driver reads each mesh and writes each output (atomically, the
     same files as the local backend); ``workers`` actors, one CPU each, match. Workers need no
     shared file system: meshes go to them as arrays, results come back as ``MatchResult``s."""
@@ -314,9 +340,11 @@ def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_
                  **({} if address else {"num_cpus": max(workers, 1)}))
     try:
         state = ray.put(torch.load(template_path, map_location="cpu", weights_only=True))
-        hubs = [ray.put(torch.load(h, map_location="cpu", weights_only=True)) for h in hub_paths]
+        hubs = ray.put([torch.load(h, map_location="cpu", weights_only=True) for h in hub_paths])  # one object: refs
+        # are resolved only as top-level arguments
+        maps = None if maps_path is None else ray.put(_load_hub_maps(maps_path))
         actor_cls = ray.remote(num_cpus=1)(_RayLabeller)
-        actors = [actor_cls.remote(state, 1, hubs) for _ in range(max(workers, 1))]
+        actors = [actor_cls.remote(state, 1, hubs, maps) for _ in range(max(workers, 1))]
         pending, idle, queue = {}, list(actors), list(todo)
         while queue or pending:
             while queue and idle:
@@ -393,13 +421,14 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
     template_path = _saved_template(template, out_dir / "template.pt", progress, matcher_kwargs)
     hub_paths = tuple(_saved_template(h, out_dir / ("hub.pt" if k == 0 else f"hub_{k}.pt"), progress, matcher_kwargs)
                       for k, h in enumerate(_hub_list(hub)))
+    maps_path = _saved_hub_maps(template_path, hub_paths, out_dir / "hub_maps.pt")
     todo, records = _plan(inputs, out_dir)
     manifest = out_dir / manifest_name
     with _Manifest(manifest, records, len(todo) if progress else None) as record:
         if backend == "ray":
-            _run_ray(todo, vts, template_path, workers, ray_address, record, hub_paths)
+            _run_ray(todo, vts, template_path, workers, ray_address, record, hub_paths, maps_path)
         else:
-            _run_local(todo, vts, template_path, workers, record, hub_paths)
+            _run_local(todo, vts, template_path, workers, record, hub_paths, maps_path)
     return {
         "done": sum(r["status"] == "done" for r in records),
         "skipped": sum(r["status"] == "skipped" for r in records),
@@ -474,12 +503,14 @@ def _plan(inputs, out_dir: Path):
     return todo, records
 
 
-def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_paths: tuple = ()) -> None:
+def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_paths: tuple = (),
+               maps_path: Path | None = None) -> None:
     """Label ``todo`` in this process (one worker) or in ``workers`` spawned processes, each with
     its share of the cores as torch threads."""
     hub = tuple(str(h) for h in hub_paths)
+    maps = None if maps_path is None else str(maps_path)
     if workers <= 1:
-        _init_label_worker(str(template_path), torch.get_num_threads(), hub)
+        _init_label_worker(str(template_path), torch.get_num_threads(), hub, maps)
         for s, o in todo:
             record(_label_one(s, o, vts))
         return
@@ -487,7 +518,7 @@ def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_p
 
     threads = max(1, (os.cpu_count() or 1) // workers)
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_label_worker,
-                             initargs=(str(template_path), threads, hub)) as pool:
+                             initargs=(str(template_path), threads, hub, maps)) as pool:
         futures = [pool.submit(_label_one, s, o, vts) for s, o in todo]
         for fut in as_completed(futures):
             record(fut.result())

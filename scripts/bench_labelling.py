@@ -12,7 +12,14 @@ simplifies the full scan; ``--dataset michael``: TOSCA michael1.. onto michael0,
 absent. The template (SCAPE mesh000 or a hand, 3,000 vertices) is built and cached first, so
 the timed runs are what a labelling job costs once its template exists. Each worker count
 labels the same meshes into a fresh output folder with ``label_dataset`` (the code behind
-``pgse label``). Run on a quiet machine: it records wall time.
+``pgse label``). Run on a quiet machine: it records wall time. With ``--hub`` (repeatable), each
+worker count also labels with those hubs (``label_dataset(hub=[...])``), after the same run without
+them, and records the hubs' verdicts. On shared meshes every run also records the labels'
+feature-point errors (the protocol's, each feature point read at its nearest vertex of the
+simplified input), so a run with hubs shows what their corrections did.
+
+    python scripts/bench_labelling.py --meshes 24 --hub ../shared/data/tosca/michael0.off \
+        --hub ../shared/data/scape/mesh001.off --hub ../shared/data/scape/mesh002.off --out results/x.json
 """
 
 from __future__ import annotations
@@ -25,7 +32,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import SHARED, machine
+import numpy as np
+from benchmarks import SHARED, FeatureTruth, corrs, machine
+from scipy.spatial import cKDTree
 
 from pgse_torch import PGSEMatcher, load_mesh
 from pgse_torch.labels import label_dataset
@@ -41,6 +50,31 @@ def write_off(path: Path, v, f):
         fh.write(f"OFF\n{len(v)} {len(f)} 0\n")
         fh.writelines(f"{a:.6f} {b:.6f} {c:.6f}\n" for a, b, c in v)
         fh.writelines(f"3 {a} {b} {c}\n" for a, b, c in f)
+
+
+def accuracy(out: Path, inputs: Path, dataset: str, template: str) -> dict:
+    """The feature-point errors (the protocol's) of every labelled shared mesh of ``out``: each
+    feature point read at its nearest vertex of the simplified input; ``direct`` where the hubs
+    corrected the labels."""
+    dset = "scape" if dataset == "scape" else "tosca"
+    truth = FeatureTruth(dset, template)
+    _, pid_t, _ = corrs(dset, template)
+    rows = {}
+    for npz in sorted(out.glob("*.npz")):
+        orig = load_mesh(SHARED / "data" / dset / f"{npz.stem}.off")
+        _, pid_s, sym = corrs(dset, npz.stem)
+        near = cKDTree(load_mesh(inputs / f"{npz.stem}.off").vertices).query(orig.vertices[pid_s])[1]
+        with np.load(npz) as z:
+            row = {}
+            for key, name in (("labels", "labels"), ("direct_labels", "direct")):
+                if key in z.files:
+                    lab = np.zeros(len(orig.vertices), np.int64)
+                    lab[pid_s] = z[key][near]
+                    row[name] = truth.errors(lab, pid_s, pid_t, sym, np.ones(len(pid_s), bool))
+            rows[npz.stem] = row
+    wrong = [k for k, r in rows.items() if r["labels"]["flipped"] or r["labels"]["no_flip"] > 0.15]
+    return {"no_flip": float(np.mean([r["labels"]["no_flip"] for r in rows.values()])), "wrong": wrong,
+            "mirrored": [k for k, r in rows.items() if r["labels"]["flipped"]], "meshes": rows}
 
 
 def main(argv=None):
@@ -70,7 +104,9 @@ def main(argv=None):
     inputs.mkdir()
     folder = SHARED / "data" / ("scape" if args.dataset == "scape" else "tosca")
     pre = args.vertices if args.input_vertices is None else args.input_vertices
+    source_set = None
     if folder.is_dir():
+        source_set = folder.name
         first, pattern = ("mesh000", "mesh*.off") if args.dataset == "scape" else ("michael0", "michael*.off")
         name = "SCAPE meshes" if args.dataset == "scape" else "TOSCA michael meshes"
         source = f"{name} simplified to ~{pre} vertices" if pre else f"{name} as they are (full resolution)"
@@ -110,6 +146,8 @@ def main(argv=None):
             run = {"workers": w, "hubs": len(with_hubs), "done": s["done"], "failed": s["failed"], "wall_s": wall,
                    "meshes_per_hour": 3600 * s["done"] / wall,
                    "mean_time_per_mesh_s": sum(r.get("time_s", 0) for r in per) / max(len(per), 1)}
+            if source_set is not None:
+                run["accuracy"] = accuracy(out, inputs, args.dataset, first)
             if with_hubs:
                 run["verdicts"] = {v: sum(r.get("hub_verdict") == v for r in per) for v in
                                    ("agrees", "disagrees", "corrected", "confirmed", "kept", "split")}
@@ -117,7 +155,9 @@ def main(argv=None):
             record["runs"].append(run)
             print(f"{w} worker(s), {len(with_hubs)} hub(s): {s['done']} meshes in {wall:.1f}s -> "
                   f"{run['meshes_per_hour']:.0f} meshes/hour (mean {run['mean_time_per_mesh_s']:.1f}s per mesh in a worker)"
-                  + (f", verdicts {run['verdicts']}" if with_hubs else ""), flush=True)
+                  + (f", verdicts {run['verdicts']}" if with_hubs else "")
+                  + (f"; feature points no flip {run['accuracy']['no_flip']:.4f}, wrong {run['accuracy']['wrong']}"
+                     if "accuracy" in run else ""), flush=True)
     Path(args.out).write_text(json.dumps(record, indent=1))
 
 

@@ -49,6 +49,10 @@ def test_the_hub_carries_the_data_to_the_target_and_agrees(hand_pair, hand_match
     assert 0 <= opinion.disagreement <= HUB_FLAG and not opinion.flagged
     again = hub_check(data, result)  # from the mesh, prepared again by the hub: the same opinion
     assert np.array_equal(again.labels, opinion.labels) and again.disagreement == pytest.approx(opinion.disagreement)
+    given = HubCheck(hand_matcher, hub_check.hub, maps=hub_check.maps())  # the template's map given, not computed
+    assert np.array_equal(given(data, result).labels, opinion.labels)
+    with pytest.raises(ValueError, match="1 maps of the template onto its hubs for 2 hubs"):
+        HubCheck(hand_matcher, hub_check.hub, hub_check.hub, maps=hub_check.maps())
 
 
 def test_the_hub_flags_an_answer_it_disagrees_with(hand_pair, hand_matcher, hub_check):

@@ -258,6 +258,12 @@ def test_labelling_with_two_hubs(tmp_path, small_matcher):
     src = make_folder(tmp_path / "in", 2, bad=False)
     s = label_dataset(small_matcher, src, tmp_path / "o", progress=False, hub=hubs)
     assert s["done"] == 2 and (tmp_path / "o" / "hub.pt").exists() and (tmp_path / "o" / "hub_1.pt").exists()
+    assert (tmp_path / "o" / "hub_maps.pt").exists()  # the template's maps onto the hubs, once for every worker
+    s2 = label_dataset(small_matcher, src, tmp_path / "o2", progress=False, hub=hubs, workers=2)
+    assert s2["done"] == 2
+    for name in ("a/m01.npz", "b/m00.npz"):
+        a, b = load_labels(tmp_path / "o" / name), load_labels(tmp_path / "o2" / name)
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
     lines = [json.loads(x) for x in (tmp_path / "o" / "manifest.jsonl").read_text().splitlines()]
     verdicts = ("agrees", "corrected", "confirmed", "kept", "split")
     assert all(x["hub_verdict"] in verdicts for x in lines)
@@ -266,9 +272,24 @@ def test_labelling_with_two_hubs(tmp_path, small_matcher):
     assert str(lab["hub_verdict"]) in verdicts
     assert ("direct_labels" in lab) == (str(lab["hub_verdict"]) == "corrected")
     labeller = pickle.loads(pickle.dumps(CorrespondenceLabeller(small_matcher, hub=hubs)))
+    assert all(r._preimage is not None for r in labeller.check.routes)  # the maps came along
     assert len(labeller.hubs) == 2 and labeller._key != CorrespondenceLabeller(small_matcher, hub=hubs[0])._key
     m, r = hand(0.15, jitter=0.2, seed=5)
     assert labeller(bend(m, r))["hub_verdict"] in verdicts
+
+
+def test_ray_backend_with_hubs_same_outputs_as_local(tmp_path, small_matcher):
+    """Hubs on the Ray backend (their matchers and the template's maps onto them in the object
+    store): the same label files as the local backend."""
+    pytest.importorskip("ray", reason="Ray not installed (pip install 'pgse_torch[ray]')")
+    hubs = [PGSEMatcher.from_mesh(hand(s, jitter=0.2, seed=k, name=f"hub{k}")[0], **SMALL)
+            for s, k in ((0.18, 7), (0.17, 8))]
+    src = make_folder(tmp_path / "in", 2, bad=False)
+    label_dataset(small_matcher, src, tmp_path / "local", progress=False, hub=hubs)
+    remote = label_dataset(small_matcher, src, tmp_path / "ray", progress=False, hub=hubs, backend="ray", workers=2)
+    assert remote["done"] == 2
+    for rel in ("a/m01.npz", "b/m00.npz"):
+        assert (tmp_path / "local" / rel).read_bytes() == (tmp_path / "ray" / rel).read_bytes(), rel
 
 
 def test_pgse_label_with_a_hub(tmp_path, capsys):
