@@ -213,14 +213,17 @@ def _cmd_label(args) -> int:
     summary = label_dataset(args.template, args.input, args.output, workers=args.workers, vts=args.vts,
                             progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": _cache_dir(args)},
                             backend=args.backend, ray_address=args.ray_address, hub=args.hub)
+    hubs = len(args.hub or [])
     print(f"done {summary['done']}, skipped {summary['skipped']}, failed {summary['failed']}, "
-          f"flagged {len(summary['flagged'])}, {summary['time_s']:.1f}s; manifest {summary['manifest']}")
+          f"flagged {len(summary['flagged'])}" + (f", corrected {len(summary['corrected'])}" if hubs > 1 else "")
+          + f", {summary['time_s']:.1f}s; manifest {summary['manifest']}")
     for src, why in summary["failures"]:
         print(f"failed: {src}: {why}")
-    why = f"orientation score under {MIRRORED_FLAG}" + (" or the hub disagrees" if args.hub else "")
-    corrected = summary.get("corrected", [])
-    if corrected:
-        print(f"corrected {len(corrected)}: two hubs agreed against the direct answer, the labels are theirs")
+    why = f"orientation score under {MIRRORED_FLAG}" + (
+        "" if not hubs else " or the hub disagrees" if hubs == 1 else " or not every hub asked agrees with the labels")
+    for src in summary["corrected"]:
+        print(f"corrected (two hubs agreed against the direct answer: the labels are theirs, the direct ones "
+              f"kept as direct_labels): {src}")
     for src in summary["flagged"]:
         print(f"flagged ({why}: the labels may be mirrored or turned, check them): {src}")
     return 0

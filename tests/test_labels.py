@@ -294,7 +294,7 @@ def test_ray_backend_with_hubs_same_outputs_as_local(tmp_path, small_matcher):
 
 def test_pgse_label_with_a_hub(tmp_path, capsys):
     """``pgse label --hub``: the command line labels a folder with the hub's second opinion and
-    says how many meshes are flagged."""
+    says how many meshes are flagged; with ``--hub`` twice, how many the hubs corrected."""
     from pgse_torch.cli import main
 
     src = make_folder(tmp_path / "in", 2, bad=False)
@@ -309,3 +309,10 @@ def test_pgse_label_with_a_hub(tmp_path, capsys):
     assert "done 2, skipped 0, failed 0, flagged" in said
     lines = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
     assert len(lines) == 2 and all("hub_disagreement" in x for x in lines) and (out / "hub.pt").exists()
+    m = hand(0.17, jitter=0.2, seed=8)[0]  # a second hub: --hub repeated, the summary counts the corrected
+    trimesh.Trimesh(m.vertices, m.faces, process=False).export(tmp_path / "hub2.ply")
+    argv[argv.index(str(out))] = str(tmp_path / "out2")
+    assert main(argv + ["--hub", str(tmp_path / "hub2.ply")]) == 0
+    said = capsys.readouterr().out
+    assert "done 2, skipped 0, failed 0, flagged" in said and ", corrected " in said
+    assert (tmp_path / "out2" / "hub_1.pt").exists()
