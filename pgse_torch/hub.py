@@ -1,5 +1,5 @@
-"""A second opinion through a hub: the data matched onto a template in a neutral pose (the hub) and
-carried to the target by the target's own map onto the hub.
+"""A second opinion through a hub, and a vote of several: the data matched onto a template in a
+neutral pose (the hub) and carried to the target by the target's own map onto the hub.
 
 The answers PGSE gets wrong (turned or mixed front/back) come with some *templates* in unusual
 poses (kneeling, squatting, arms over the head), and every mesh is matched right, or nearly,
@@ -7,22 +7,27 @@ onto a template in a neutral pose (BENCHMARKS.md: E8, 0 mirrored of 69 SCAPE mes
 mesh000; "Probe: do the wrong answers follow the template's pose?"). So a second route from the
 data to the target, data -> hub -> target, fails on other pairs than the direct one: where the
 two disagree, one of them is wrong (cycle consistency, as in Nguyen et al. 2011 and Huang &
-Guibas 2013 on collections of shape maps). The hub's map of the target is computed once, when the
-check is built; each data mesh then costs one more match (stages 2-5 only, its preparation shared
-when the two matchers prepare data alike).
+Guibas 2013 on collections of shape maps). A third route breaks the tie without a judge: where
+the first hub disagrees, later hubs are asked, and two hubs that agree with each other against the
+direct answer outvote it. The target's map onto each hub is computed once (on first use, or given
+as ``maps``); each data mesh then costs one more match for the first hub (stages 2-5 only, its
+preparation shared when the matchers prepare data alike) and one more per later hub asked.
 
-    hub = PGSEMatcher.from_mesh(load_mesh("neutral.off"))   # e.g. SCAPE mesh000
-    check = HubCheck(matcher, hub)                           # the target's working mesh onto the hub
-    result = matcher(data)
-    opinion = check(data, result)                            # labels via the hub, disagreement, flagged
+    hubs = [PGSEMatcher.from_mesh(load_mesh(p)) for p in ("neutral.off", "other.off", "third.off")]
+    check = HubCheck(matcher, *hubs)                         # one hub: the flag only
+    result, opinion = check.match(data)
+    opinion.answer, opinion.flagged, opinion.verdict         # the labels to use, the flag, why
 
 The carried map is the hub's answer for each data vertex, taken to the target working vertex whose
-own image on the hub is nearest (hub geodesics): its resolution is the hub's working resolution.
+own image on the hub is nearest (hub geodesics): its resolution is the hub's working resolution;
+where the hubs outvote the direct answer it is refined by ZoomOut on the data and the target.
 
-Measured on every row of E2, E4, E5, E6 and E8 (``scripts/probe_hub.py``, results/probe_hub/;
-BENCHMARKS.md, "The hub's second opinion"): 20 of the 21 wrong direct answers flagged, 10 of the
-468 right ones. A wrong answer escapes where the data is one the hub maps wrong in the same way
-(E5 mesh035 -> mesh047); a hub that is the target itself says nothing.
+Measured on every row of E2, E4 and E5-E8 (569; ``scripts/probe_hub.py``,
+``scripts/probe_hub_vote.py``; BENCHMARKS.md, "The hub's second opinion", "The hubs' vote"): the
+direct answers are wrong on 22 (12 mirrored); one hub flags 21 of them at 1.6% of the right ones;
+three hubs leave 4 wrong (all mirrored, 3 flagged) at 2.7% of the right ones flagged. What escapes
+is data that every neutral hub maps wrong alike (SCAPE mesh035, mesh070); a hub that is the target
+itself says nothing.
 """
 
 from __future__ import annotations

@@ -59,7 +59,8 @@ def e7_rows() -> tuple[list, str, str]:
 
 
 WRONG = 0.15  # an answer is wrong: mirrored, or over this no flip (as in probe_hub.py)
-NAMES = {"scape": "E2 SCAPE", "tosca": "E2 TOSCA", "e4": "E4", "e5": "E5", "e6": "E6", "e7": "E7", "e8": "E8"}
+NAMES = {"scape": "E2 SCAPE", "tosca": "E2 TOSCA", "e3": "E3", "e4": "E4", "e5": "E5", "e6": "E6", "e7": "E7",
+         "e8": "E8"}
 
 
 def pooled(folder: Path, experiment: str) -> list[dict]:
@@ -68,7 +69,7 @@ def pooled(folder: Path, experiment: str) -> list[dict]:
     first hub agreed (not run again: the vote cannot change them), results/probe_hub's, answer = direct."""
     every = sorted((folder / f"{experiment}_all").glob("*.json"))
     mine = [r for f in (every or sorted(folder.glob(f"{experiment}_*.json"))) for r in json.loads(f.read_text())]
-    if every or experiment == "e7":
+    if every or experiment in ("e3", "e7"):
         return mine
     first = [r for f in sorted((ROOT / "results" / "probe_hub").glob(f"{experiment}_*.json")) for r in json.loads(f.read_text())]
     voted = {(r["source"], r["target"], r["holes"]): r for r in mine}
@@ -91,7 +92,7 @@ def summary(folder: Path, over: Path | None = None) -> list[str]:
            "| --- | --- | --- | --- | --- | --- | --- |"]
     for e, label in NAMES.items():
         try:
-            rows = pooled(over or folder, e)
+            rows = pooled(over or folder, e) or (pooled(folder, e) if over is not None else [])
         except KeyError:
             continue
         if over is not None:
@@ -122,12 +123,20 @@ def summary(folder: Path, over: Path | None = None) -> list[str]:
     return out
 
 
+def e3_rows() -> tuple[list, str, str]:
+    """E3's rows (E2 SCAPE's pairs, the data at each of ``benchmark.py``'s default --resolutions), as
+    :func:`e7_rows` gives them."""
+    pairs, src_set, tgt_set = protocol_rows("scape")
+    return [(src, tgt, 0.0, 0, n) for src, tgt, _, _ in pairs for n in (4000, 2000, 1000)], src_set, tgt_set
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out")
-    ap.add_argument("--experiment", choices=["scape", "e4", "e5", "e6", "e7", "e8"], default="scape",
+    ap.add_argument("--experiment", choices=["scape", "e3", "e4", "e5", "e6", "e7", "e8"], default="scape",
                     help="e7: E4's pairs with the data at 4,000 / 2,000 / 1,000 working vertices and with 3%% holes, "
-                         "as benchmark.py --dataset e7 cuts them (no results/probe_hub rows: use --rows all)")
+                         "as benchmark.py --dataset e7 cuts them; e3: E2 SCAPE's pairs with the data at 4,000 / "
+                         "2,000 / 1,000 (neither has results/probe_hub rows: use --rows all)")
     ap.add_argument("--rows", choices=["flagged", "all", "unsettled"], default="flagged",
                     help="flagged: only the rows where results/probe_hub/ has the first hub disagreeing; unsettled: "
                          "only those two hubs left kept or split (results/probe_hub_vote/, for --hubs 3)")
@@ -140,7 +149,8 @@ def main() -> None:
         print("\n".join(summary(Path(args.out), args.over and Path(args.over))))
         return
     torch.set_num_threads(1)
-    todo, src_set, tgt_set = e7_rows() if args.experiment == "e7" else protocol_rows(args.experiment)
+    todo, src_set, tgt_set = (e7_rows() if args.experiment == "e7" else e3_rows() if args.experiment == "e3"
+                              else protocol_rows(args.experiment))
     todo = [j if len(j) == 5 else (*j, None) for j in todo]  # (source, target, holes, hole seed, data vertices)
     if args.rows == "flagged":
         first = [r for f in sorted((ROOT / "results" / "probe_hub").glob(f"{args.experiment}_*.json"))
