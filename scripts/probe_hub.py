@@ -23,9 +23,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, FeatureTruth, corrs, cut_holes, protocol_rows, protocol_template
+from benchmarks import SHARED, FeatureTruth, protocol_rows, protocol_template, row_data
 
-from pgse_torch import load_mesh
 from pgse_torch.hub import HubCheck
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -106,13 +105,7 @@ def main() -> None:
             check = HubCheck(matcher, hub)
             state = {"target": tgt, "check": check, "hub": hub_name, "check_s": time.perf_counter() - t0,
                      "truth": FeatureTruth(tgt_set, tgt)}
-        Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
-        kept = np.ones(len(Z.vertices), bool)
-        if holes:
-            Z, kept = cut_holes(Z, holes, seed=hole_seed)
-        _, pid_s, sym = corrs(src_set, src)
-        _, pid_t, _ = corrs(tgt_set, tgt)
-        keep = kept[pid_s]
+        Z, pid_s, pid_t, sym, keep = row_data(src_set, src, tgt_set, tgt, holes, hole_seed)
         t0 = time.perf_counter()
         result, opinion = state["check"].match(Z)
         dt = time.perf_counter() - t0

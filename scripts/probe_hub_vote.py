@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, FeatureTruth, corrs, cut_holes, protocol_rows, protocol_template
+from benchmarks import FeatureTruth, protocol_rows, protocol_template, row_data
 
-from pgse_torch import PGSEMatcher, load_mesh
+from pgse_torch import PGSEMatcher
 from pgse_torch.hub import HubCheck
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -155,12 +155,12 @@ def main() -> None:
     if args.rows == "flagged":
         first = [r for f in sorted((ROOT / "results" / "probe_hub").glob(f"{args.experiment}_*.json"))
                  for r in json.loads(f.read_text())]
-        keep = {(r["source"], r["target"], r["holes"]) for r in first if r["flagged"]}
-        todo = [j for j in todo if (j[0], j[1], j[2]) in keep]
+        wanted = {(r["source"], r["target"], r["holes"]) for r in first if r["flagged"]}
+        todo = [j for j in todo if (j[0], j[1], j[2]) in wanted]
     elif args.rows == "unsettled":
-        keep = {(r["source"], r["target"], r["holes"], r.get("data_vertices"))
+        wanted = {(r["source"], r["target"], r["holes"], r.get("data_vertices"))
                 for r in pooled(ROOT / "results" / "probe_hub_vote", args.experiment) if r["verdict"] in ("kept", "split")}
-        todo = [j for j in todo if (j[0], j[1], j[2], j[4]) in keep]
+        todo = [j for j in todo if (j[0], j[1], j[2], j[4]) in wanted]
     shard, shards = (int(x) for x in args.shard.split("/"))
     targets = list(dict.fromkeys(j[1] for j in todo))
     mine = set(targets[shard::shards]) if len(targets) > 1 else None  # one target: every n-th row
@@ -175,12 +175,7 @@ def main() -> None:
             hubs = [protocol_template(s, n, cache)[0] for s, n in names]
             state = {"target": tgt, "check": HubCheck(matcher, *hubs), "hubs": [n for _, n in names],
                      "truth": FeatureTruth(tgt_set, tgt)}
-        Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
-        kept = np.ones(len(Z.vertices), bool)
-        if holes:
-            Z, kept = cut_holes(Z, holes, seed=hole_seed)
-        _, pid_s, sym = corrs(src_set, src)
-        _, pid_t, _ = corrs(tgt_set, tgt)
+        Z, pid_s, pid_t, sym, keep = row_data(src_set, src, tgt_set, tgt, holes, hole_seed)
         check = state["check"]
         if data_vertices is not None:  # the data at another working resolution (the hubs prepare their own)
             check = HubCheck(PGSEMatcher.from_state_dict(check.matcher.state_dict(), target_vertices=data_vertices),
@@ -194,7 +189,7 @@ def main() -> None:
                "verdict": opinion.verdict,
                "flagged": opinion.flagged, "disagreements": opinion.disagreements, "time_s": dt}
         for name, labels in (("direct", result.dense), ("hub", opinion.labels), ("answer", opinion.answer)):
-            row[name] = state["truth"].errors(labels, pid_s, pid_t, sym, kept[pid_s])
+            row[name] = state["truth"].errors(labels, pid_s, pid_t, sym, keep)
         rows.append(row)
         Path(args.out).write_text(json.dumps(rows, indent=1))
         print(src, tgt, holes, opinion.verdict, " ".join(

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, FeatureTruth, corrs, cut_holes, protocol_rows, protocol_template
+from benchmarks import FeatureTruth, protocol_rows, protocol_template, row_data
 
-from pgse_torch import PGSEMatcher, load_mesh
+from pgse_torch import PGSEMatcher
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -50,13 +50,7 @@ def main() -> None:
             matcher, nearest = protocol_template(tgt_set, tgt, str(ROOT / "results" / "cache"))
             state = {"target": tgt, "matcher": matcher, "nearest": nearest,
                      "other": PGSEMatcher.from_state_dict(matcher.state_dict(), seed=args.seed), "truth": FeatureTruth(tgt_set, tgt)}
-        Z = load_mesh(SHARED / "data" / src_set / f"{src}.off")
-        kept = np.ones(len(Z.vertices), bool)
-        if holes:
-            Z, kept = cut_holes(Z, holes, seed=hole_seed)
-        _, pid_s, sym = corrs(src_set, src)
-        _, pid_t, _ = corrs(tgt_set, tgt)
-        keep = kept[pid_s]
+        Z, pid_s, pid_t, sym, keep = row_data(src_set, src, tgt_set, tgt, holes, hole_seed)
         row = {"source": src, "target": tgt, "holes": holes}
         images = []
         for name, m in (("first", state["matcher"]), ("second", state["other"])):

@@ -19,11 +19,13 @@ from .protocol import (
                        protocol_pairs,
                        protocol_rows,
                        protocol_template,
+                       row_data,
                        shared_available,
                        truth_markers,
 )
 from .runs import row_key, run_rows
 
 __all__ = ["DATA", "E5_HOLES", "SHARED", "FeatureTruth", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine",
-           "protocol_pairs", "protocol_rows", "protocol_template", "random_lbp_problem", "row_key", "rss_mb", "run_rows",
+           "protocol_pairs", "protocol_rows", "protocol_template", "random_lbp_problem", "row_data", "row_key", "rss_mb",
+           "run_rows",
            "shared_available", "truth_markers"]

@@ -169,6 +169,22 @@ def protocol_rows(experiment: str) -> tuple[list, str, str]:
     return [(p["source"], p["target"], 0.0, 0) for p in pairs], src_set, tgt_set
 
 
+def row_data(src_set: str, src: str, tgt_set: str, tgt: str, holes: float = 0.0, hole_seed: int = 0):
+    """One row's data mesh and feature points, as the protocol runs cut them: ``(Z, pid_s, pid_t, sym,
+    keep)``, the data mesh with its holes (``holes`` of its area, seeded by ``hole_seed``), the source's
+    and the target's feature point ids and the source's symmetry (:func:`corrs`), and which feature
+    points the holes left (``(len(pid_s),) bool``)."""
+    from pgse_torch import load_mesh
+
+    Z = load_mesh(DATA / src_set / f"{src}.off")
+    kept = np.ones(len(Z.vertices), bool)
+    if holes:
+        Z, kept = cut_holes(Z, holes, seed=hole_seed)
+    _, pid_s, sym = corrs(src_set, src)
+    _, pid_t, _ = corrs(tgt_set, tgt)
+    return Z, pid_s, pid_t, sym, kept[pid_s]
+
+
 class FeatureTruth:
     """The protocol's feature-point errors on one full-resolution target (``dataset``, ``name``):
     its cleaned mesh, exact geodesics and the truth's distance fields, cached for every map onto it."""
