@@ -1,6 +1,6 @@
 """pgse_torch: shape- and pose-invariant correspondences (Tsoli & Black 2011) in PyTorch."""
 
-from .errors import MeshError, PGSEError, ResourceError, ShapeError
+from .errors import MeshError, PGSEError, ResourceError, SettingsError, ShapeError
 from .hub import HubCheck, HubOpinion
 from .lbp import max_product_lbp
 from .markers import DataPrep
@@ -24,6 +24,7 @@ __all__ = [
     "PGSEMatcher",
     "PreparedMesh",
     "ResourceError",
+    "SettingsError",
     "ShapeError",
     "__version__",
     "load_mesh",

@@ -6,7 +6,7 @@ the problem, so a labelling run can log it and go on.
 
 from __future__ import annotations
 
-__all__ = ["PGSEError", "MeshError", "ShapeError", "ResourceError"]
+__all__ = ["PGSEError", "MeshError", "ShapeError", "SettingsError", "ResourceError"]
 
 
 class PGSEError(Exception):
@@ -31,6 +31,10 @@ class MeshError(PGSEError, ValueError):
 
 class ShapeError(PGSEError, ValueError):
     """An array argument with the wrong shape, dtype or range."""
+
+
+class SettingsError(PGSEError, ValueError):
+    """Arguments that cannot work together (a hub that is the template itself, ...)."""
 
 
 class ResourceError(PGSEError, MemoryError):

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from .errors import SettingsError
 from .markers import DataPrep
 from .mesh import Mesh, as_mesh
 from .refine import zoomout
@@ -177,10 +178,15 @@ class HubCheck:
 
     def __init__(self, matcher, hub, *more, maps: list | None = None):
         self.matcher = matcher
+        for h in (hub, *more):
+            if h.model_vertices.shape == matcher.model_vertices.shape and torch.equal(h.model_vertices,
+                                                                                     matcher.model_vertices):
+                raise SettingsError("a hub is the template itself: its route is the direct one and says nothing "
+                                 "(choose another template in a neutral pose)")
         self.routes = [_Route(matcher, h) for h in (hub, *more)]
         if maps is not None:
             if len(maps) != len(self.routes):
-                raise ValueError(f"{len(maps)} maps of the template onto its hubs for {len(self.routes)} hubs")
+                raise SettingsError(f"{len(maps)} maps of the template onto its hubs for {len(self.routes)} hubs")
             for route, pre in zip(self.routes, maps):
                 route._preimage = np.asarray(pre, np.int64)
 

@@ -53,6 +53,8 @@ def test_the_hub_carries_the_data_to_the_target_and_agrees(hand_pair, hand_match
     assert np.array_equal(given(data, result).labels, opinion.labels)
     with pytest.raises(ValueError, match="1 maps of the template onto its hubs for 2 hubs"):
         HubCheck(hand_matcher, hub_check.hub, hub_check.hub, maps=hub_check.maps())
+    with pytest.raises(ValueError, match="a hub is the template itself"):
+        HubCheck(hand_matcher, PGSEMatcher.from_state_dict(hand_matcher.state_dict(), num_markers=30))
 
 
 def test_the_hub_flags_an_answer_it_disagrees_with(hand_pair, hand_matcher, hub_check):

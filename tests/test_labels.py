@@ -316,3 +316,6 @@ def test_pgse_label_with_a_hub(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "done 2, skipped 0, failed 0, flagged" in said and ", corrected " in said
     assert (tmp_path / "out2" / "hub_1.pt").exists()
+    argv[argv.index(str(tmp_path / "hub.ply"))] = str(tmp_path / "template.ply")  # the template as its own hub
+    assert main(argv) == 2
+    assert "a hub is the template itself" in capsys.readouterr().err
