@@ -63,7 +63,7 @@ class HubOpinion:
             direct answer's and the first hub's images of the data's markers.
         flagged: not every hub asked agrees with the answer given: every verdict but ``"agrees"``,
             and ``"corrected"`` by the first two hubs (a correction by a later hub is flagged: a hub
-            asked before it disagreed with both answers).
+            asked before it disagreed with the answer).
         hub_result: the data's own match onto the first hub.
         verdict: ``"agrees"`` (the first hub agrees with the direct answer), ``"disagrees"`` (it does
             not, and there is no other hub), ``"corrected"`` (two hubs agree with each other and not
@@ -258,7 +258,7 @@ class HubCheck:
                              disagreements={"direct/0": disagreement})
         if not opinion.flagged or len(self.routes) == 1:
             return opinion
-        maps = [(via, hub_result)]  # the hubs' routes that disagree with the direct answer
+        maps = [(0, via, hub_result)]  # (hub, its route, its match) of the hubs that disagree with the direct answer
         support = 0  # later hubs that agree with the direct answer
         for k, route in enumerate(self.routes[1:], start=1):
             other, other_result = route_map(route)
@@ -269,14 +269,14 @@ class HubCheck:
                     opinion.verdict = "confirmed"
                     return opinion
                 continue
-            for j, (earlier, earlier_result) in enumerate(maps):
+            for j, earlier, earlier_result in maps:
                 dj = opinion.disagreements[f"{j}/{k}"] = apart(earlier, other)
-                if dj <= HUB_FLAG:  # flagged where a hub asked between them disagreed with both
+                if dj <= HUB_FLAG:  # flagged where another hub was asked: it disagreed with this answer
                     opinion.verdict, opinion.flagged = "corrected", k > 1
                     opinion.answer = self._refined(mesh, prep, earlier)
                     opinion.answer_confidence = earlier_result.dense_confidence
                     return opinion
-            maps.append((other, other_result))
+            maps.append((k, other, other_result))
         opinion.verdict = "kept" if support else "split"  # the direct answer given, flagged
         return opinion
 

@@ -140,6 +140,15 @@ def test_a_right_answer_is_not_asked_again_and_a_split_vote_is_flagged(hand_pair
     confirmed = third(prep, result)  # two later hubs for the direct answer, the first against
     assert confirmed.verdict == "confirmed" and confirmed.flagged and np.array_equal(confirmed.answer, result.dense)
     assert set(confirmed.disagreements) == {"direct/0", "direct/1", "direct/2"}
+    # four hubs: the first broken, the second for the direct answer, the last two broken alike: they
+    # outvote it, flagged (the second disagreed with them), their pair keyed by their own indices
+    four = HubCheck(hand_matcher, *(two_hubs.routes[min(k, 1)].hub for k in range(4)))
+    rolled = np.roll(np.arange(n), n // 3)[two_hubs.routes[1].preimage]
+    for k, pre in enumerate((broken.routes[0]._preimage, two_hubs.routes[1].preimage, rolled, rolled)):
+        four.routes[k]._preimage = pre.copy()
+    voted = four(prep, result)
+    assert voted.disagreements["0/2"] > HUB_FLAG and voted.disagreements["direct/2"] > HUB_FLAG
+    assert voted.verdict == "corrected" and voted.flagged and voted.disagreements["2/3"] <= HUB_FLAG
     shift = np.roll(np.arange(n), n // 2)  # the second route sent elsewhere: no two routes agree
     broken.routes[1]._preimage = shift[broken.routes[1]._preimage]
     split = broken(prep, result)
