@@ -132,10 +132,6 @@ def nearest_preimage(hub_geodesics: torch.Tensor, images: np.ndarray) -> np.ndar
     return first[d.argmin(dim=1).numpy()]
 
 
-def _mesh_of(prep: DataPrep) -> Mesh:
-    raise ValueError(f"{prep.name}: a hub prepares data otherwise than the matcher: pass the mesh, not its DataPrep")
-
-
 class _Route:
     """data -> hub -> target: the target's working mesh matched onto the hub once (on first use)."""
 
@@ -201,15 +197,6 @@ class HubCheck:
         """The first hub."""
         return self.routes[0].hub
 
-    @property
-    def preimage(self) -> np.ndarray:
-        """The first hub's: ``(N_H,) int64`` target working vertex for each of its working vertices."""
-        return self.routes[0].preimage
-
-    def carry(self, hub_result: MatchResult) -> np.ndarray:
-        """``(N_Z,) int64`` target working vertex for every original data vertex of ``hub_result`` (the first hub's)."""
-        return self.routes[0].carry(hub_result)
-
     def shares_preparation_with(self, hub) -> bool:
         """Whether ``hub`` prepares a data mesh as the matcher does, so that one :class:`DataPrep` serves both."""
         sa, sb = self.matcher.settings(), hub.settings()
@@ -247,7 +234,7 @@ class HubCheck:
 
         def route_map(route: _Route) -> tuple[np.ndarray, MatchResult]:
             shared = prep is not None and self.shares_preparation_with(route.hub)
-            hub_result = route.hub(prep if shared else (mesh if mesh is not None else _mesh_of(prep)))
+            hub_result = route.hub(prep if shared else mesh)  # mesh is None only where every hub shares
             return route.carry(hub_result), hub_result
 
         direct = working_ids(index, result.dense)

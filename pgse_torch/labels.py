@@ -63,10 +63,10 @@ def _atomic_write(path: Path, write) -> None:
             tmp.unlink()
 
 
-def save_labels(path, result: MatchResult, opinion=None) -> None:
-    """Write a result's labels as ``.npz`` (atomically); with the hubs' ``opinion`` on it
-    (:class:`~pgse_torch.hub.HubOpinion`), the answer it gives (the direct one, or the hubs' where
-    they outvote it), its flag and :meth:`~pgse_torch.hub.HubOpinion.outputs`' other arrays."""
+def label_arrays(result: MatchResult, opinion=None) -> dict:
+    """The arrays of a result's label file (the module docstring's format); with the hubs'
+    ``opinion`` on it (:class:`~pgse_torch.hub.HubOpinion`), the answer it gives (the direct one, or
+    the hubs' where they outvote it), its flag and :meth:`~pgse_torch.hub.HubOpinion.outputs`' other arrays."""
     arrays = {
         "labels": result.dense.astype(np.int64),
         "confidence": result.dense_confidence.astype(np.float32),
@@ -78,6 +78,12 @@ def save_labels(path, result: MatchResult, opinion=None) -> None:
     }
     if opinion is not None:
         arrays.update(opinion.outputs(result))
+    return arrays
+
+
+def save_labels(path, result: MatchResult, opinion=None) -> None:
+    """Write :func:`label_arrays` of a result (and the hubs' ``opinion`` on it) as ``.npz``, atomically."""
+    arrays = label_arrays(result, opinion)
 
     def write(tmp):
         with open(tmp, "wb") as fh:
@@ -186,13 +192,8 @@ class CorrespondenceLabeller:
         result, opinion = self.check.match(mesh) if self.hubs else (self.matcher(mesh), None)
         if path is not None:
             save_labels(path, result, opinion)
-        out = {"labels": result.dense, "confidence": result.dense_confidence,
-               "valid": result.dense_confidence >= self.threshold, "markers": result.markers,
-               "model_vertices": result.model_vertices, "marker_confidence": result.confidence,
-               "orientation": np.float32(result.orientation), "flagged": np.bool_(result.flagged)}
-        if opinion is not None:
-            out.update(opinion.outputs(result))
-            out["valid"] = out["confidence"] >= self.threshold
+        out = label_arrays(result, opinion)  # what the cache entry holds, so both paths give the same
+        out["valid"] = out["confidence"] >= self.threshold
         return out
 
     def __call__(self, data) -> dict:

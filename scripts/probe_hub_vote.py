@@ -178,10 +178,9 @@ def main() -> None:
         Z, pid_s, pid_t, sym, keep = row_data(src_set, src, tgt_set, tgt, holes, hole_seed)
         check = state["check"]
         if data_vertices is not None:  # the data at another working resolution (the hubs prepare their own)
+            # the target's maps onto the hubs do not depend on the data
             check = HubCheck(PGSEMatcher.from_state_dict(check.matcher.state_dict(), target_vertices=data_vertices),
-                             *(r.hub for r in check.routes))
-            for new, old in zip(check.routes, state["check"].routes):
-                new._preimage = old.preimage  # the target's maps onto the hubs do not depend on the data
+                             *(r.hub for r in check.routes), maps=check.maps())
         t0 = time.perf_counter()
         result, opinion = check.match(Z)
         dt = time.perf_counter() - t0
