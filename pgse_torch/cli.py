@@ -148,7 +148,7 @@ def _cmd_match(args) -> int:
 
         hubs = [PGSEMatcher.from_mesh(as_mesh(h), cache_dir=_cache_dir(args), progress=sys.stderr.isatty(), **kw)
                 for h in args.hub]
-        result, opinion = HubCheck(matcher, *hubs).match(args.data)
+        result, opinion = HubCheck(matcher, *hubs, ask=args.hub_ask).match(args.data)
         arrays = opinion.outputs(result)
         arrays["dense"], arrays["dense_confidence"] = arrays.pop("labels"), arrays.pop("confidence")
     else:
@@ -212,7 +212,7 @@ def _cmd_label(args) -> int:
     tk = {k: kw.pop(k) for k in ("num_model_samples", "model_target_vertices", "template_backend")}
     summary = label_dataset(args.template, args.input, args.output, workers=args.workers, vts=args.vts,
                             progress=not args.no_progress, matcher_kwargs={**tk, **kw, "cache_dir": _cache_dir(args)},
-                            backend=args.backend, ray_address=args.ray_address, hub=args.hub)
+                            backend=args.backend, ray_address=args.ray_address, hub=args.hub, hub_ask=args.hub_ask)
     hubs = len(args.hub or [])
     print(f"done {summary['done']}, skipped {summary['skipped']}, failed {summary['failed']}, "
           f"flagged {len(summary['flagged'])}" + (f", corrected {len(summary['corrected'])}" if hubs > 1 else "")
@@ -220,7 +220,9 @@ def _cmd_label(args) -> int:
     for src, why in summary["failures"]:
         print(f"failed: {src}: {why}")
     why = f"orientation score under {MIRRORED_FLAG}" + (
-        "" if not hubs else " or the hub disagrees" if hubs == 1 else " or not every hub asked agrees with the labels")
+        "" if not hubs else " or the hub disagrees" if hubs == 1 else " or most hubs do not agree with the labels"
+        if args.hub_ask == "majority" else " or not every hub agrees with the labels" if args.hub_ask == "all"
+        else " or not every hub asked agrees with the labels")
     for src in summary["corrected"]:
         print(f"corrected (two hubs agreed against the direct answer: the labels are theirs, the direct ones "
               f"kept as direct_labels): {src}")
@@ -254,6 +256,16 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _add_hub_ask(p: argparse.ArgumentParser) -> None:
+    from .hub import ASK
+
+    p.add_argument("--hub-ask", choices=ASK, default="needed",
+                   help="needed: later hubs asked only where the routes so far disagree; majority: also until most "
+                        "hubs agree with the labels, flagged unless they do (a flag for what the first hub gets wrong "
+                        "alike; two matches more per mesh with three hubs); all: every hub on every mesh, flagged "
+                        "unless every one agrees (default %(default)s)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``pgse`` argument parser (its sub-commands and their options)."""
     parser = argparse.ArgumentParser(prog="pgse", description="PGSE correspondences between non-rigid meshes")
@@ -265,6 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hub", action="append", default=None, help="a template in a neutral pose (mesh), not MODEL: "
                    "the hub's second opinion (pgse label --hub), its disagreement printed and written; repeat for "
                    "more hubs, asked where the routes so far disagree (two hubs agreeing outvote the direct answer)")
+    _add_hub_ask(p)
     _add_matcher_options(p)
     d = sub.add_parser("demo", help="match a built-in synthetic pair and print its error against the truth")
     d.add_argument("-o", "--output", default=None, help="optional .npz of the result")
@@ -288,6 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "onto it and carried to the template, flagged where the two routes disagree (one more match per "
                          "mesh); repeat for more hubs, asked only where the routes so far disagree: two hubs that agree "
                          "against the direct answer give the labels")
+    _add_hub_ask(lp)
     lp.add_argument("--no-progress", action="store_true")
     _add_matcher_options(lp)
     rp = sub.add_parser("render", help="picture of a match result: model and data side by side, regions coloured alike")

@@ -43,13 +43,17 @@ from .mesh import Mesh, as_mesh
 from .refine import zoomout
 from .result import MatchResult
 
-__all__ = ["HubCheck", "HubOpinion", "HUB_FLAG", "nearest_preimage", "working_ids"]
+__all__ = ["ASK", "HubCheck", "HubOpinion", "HUB_FLAG", "nearest_preimage", "working_ids"]
 
 #: the answers are flagged where the mean distance between the direct and the hub's images of the
 #: data's markers exceeds this (the target's geodesics, normalized by their maximum): about three
 #: times two right answers' mutual distance (each 0.02-0.04 off), a fifth of a turn's or a mirror's
 #: (chosen a priori; BENCHMARKS.md reports the disagreement of every answer on E2 SCAPE, E5, E6, E8)
 HUB_FLAG = 0.1
+
+#: ``HubCheck(ask=...)``: the hubs asked only as the vote needs them, until most of them agree with
+#: the answer (or cannot), or every hub on every mesh
+ASK = ("needed", "majority", "all")
 
 
 @dataclass
@@ -63,7 +67,8 @@ class HubOpinion:
             direct answer's and the first hub's images of the data's markers.
         flagged: not every hub asked agrees with the answer given: every verdict but ``"agrees"``,
             and ``"corrected"`` by the first two hubs (a correction by a later hub is flagged: a hub
-            asked before it disagreed with the answer).
+            asked before it disagreed with the answer). With ``ask="majority"`` (``"all"``): unless
+            most (every) hub agrees with the answer, whatever the verdict.
         hub_result: the data's own match onto the first hub.
         verdict: ``"agrees"`` (the first hub agrees with the direct answer), ``"disagrees"`` (it does
             not, and there is no other hub), ``"corrected"`` (two hubs agree with each other and not
@@ -78,7 +83,10 @@ class HubOpinion:
             (their route's data match onto its hub, :attr:`MatchResult.dense_confidence`), else None
             (the direct answer's own).
         disagreements: the mean distance between every two routes' images of the markers that were
-            compared, keyed ``"direct/<hub>"`` and ``"<hub>/<hub>"`` (hubs by their order, from 0).
+            compared, keyed ``"direct/<hub>"`` and ``"<hub>/<hub>"`` (hubs by their order, from 0); with
+            ``ask="majority"`` or ``"all"`` every pair asked, and where corrected ``"answer/<hub>"``.
+        route_labels: ``(N_Z,) int64`` labels through each hub (original ids), in the hubs' order; None
+            for a hub not asked.
     """
 
     labels: np.ndarray
@@ -89,6 +97,7 @@ class HubOpinion:
     answer: np.ndarray | None = None
     answer_confidence: np.ndarray | None = None
     disagreements: dict = field(default_factory=dict)
+    route_labels: list = field(default_factory=list)
 
     @property
     def corrected(self) -> bool:
@@ -170,10 +179,18 @@ class HubCheck:
             until two hubs agree with each other against it (they outvote it: ``"corrected"``), or
             two agree with it (``"confirmed"``), or all are asked (``"kept"`` where one agreed with it,
             else ``"split"``). The answer is flagged unless every hub asked agrees with it.
+        ask: ``"needed"`` (as above); ``"majority"``: the same labels (the vote reads the hubs in the
+            same order), but hubs are asked in turn until most of them agree with the answer (or can
+            no longer), and it is flagged unless most do: a flag for the answers the first hub gets
+            wrong alike, at one match per hub until a majority (two of three hubs: two matches per
+            mesh at least); ``"all"``: every hub matched on every mesh, flagged unless every hub
+            agrees (for measuring: every route's labels and disagreements recorded).
     """
 
-    def __init__(self, matcher, hub, *more, maps: list | None = None):
-        self.matcher = matcher
+    def __init__(self, matcher, hub, *more, maps: list | None = None, ask: str = "needed"):
+        if ask not in ASK:
+            raise SettingsError(f"ask={ask!r}: one of {', '.join(map(repr, ASK))}")
+        self.matcher, self.ask = matcher, ask
         for h in (hub, *more):
             if h.model_vertices.shape == matcher.model_vertices.shape and torch.equal(h.model_vertices,
                                                                                      matcher.model_vertices):
@@ -232,13 +249,28 @@ class HubCheck:
         def apart(a: np.ndarray, b: np.ndarray) -> float:
             return float(G[torch.from_numpy(a)[m], torch.from_numpy(b)[m]].double().mean())
 
-        def route_map(route: _Route) -> tuple[np.ndarray, MatchResult]:
-            shared = prep is not None and self.shares_preparation_with(route.hub)
-            hub_result = route.hub(prep if shared else mesh)  # mesh is None only where every hub shares
-            return route.carry(hub_result), hub_result
+        carried: dict[int, tuple[np.ndarray, MatchResult]] = {}
+
+        def route_map(k: int) -> tuple[np.ndarray, MatchResult]:
+            if k not in carried:
+                hub = self.routes[k].hub
+                shared = prep is not None and self.shares_preparation_with(hub)
+                hub_result = hub(prep if shared else mesh)  # mesh is None only where every hub shares
+                carried[k] = self.routes[k].carry(hub_result), hub_result
+            return carried[k]
 
         direct = working_ids(index, result.dense)
-        via, hub_result = route_map(self.routes[0])
+        opinion = self._vote(mesh, prep, result, direct, route_map, apart)
+        if self.ask != "needed":
+            self._ask_the_rest(opinion, direct, route_map, apart)
+        opinion.route_labels = [index[carried[k][0]].astype(np.int64) if k in carried else None
+                                for k in range(len(self.routes))]
+        return opinion
+
+    def _vote(self, mesh, prep, result, direct, route_map, apart) -> HubOpinion:
+        """The hubs asked in turn (the class docstring's rule)."""
+        via, hub_result = route_map(0)
+        index = self.matcher.model_index.numpy()
         disagreement = apart(direct, via)
         opinion = HubOpinion(index[via].astype(np.int64), disagreement, not disagreement <= HUB_FLAG, hub_result,
                              verdict="agrees" if disagreement <= HUB_FLAG else "disagrees", answer=result.dense,
@@ -247,8 +279,8 @@ class HubCheck:
             return opinion
         maps = [(0, via, hub_result)]  # (hub, its route, its match) of the hubs that disagree with the direct answer
         support = 0  # later hubs that agree with the direct answer
-        for k, route in enumerate(self.routes[1:], start=1):
-            other, other_result = route_map(route)
+        for k in range(1, len(self.routes)):
+            other, other_result = route_map(k)
             d = opinion.disagreements[f"direct/{k}"] = apart(direct, other)
             if d <= HUB_FLAG:
                 support += 1
@@ -266,6 +298,26 @@ class HubCheck:
             maps.append((k, other, other_result))
         opinion.verdict = "kept" if support else "split"  # the direct answer given, flagged
         return opinion
+
+    def _ask_the_rest(self, opinion: HubOpinion, direct, route_map, apart) -> None:
+        """``ask="majority"`` or ``"all"``: the hubs matched in order (every one, or until most of them
+        agree with the answer or cannot), every two asked routes' disagreement recorded, and the answer
+        flagged unless most (every) hub agrees with it. The labels are the vote's, as with ``"needed"``."""
+        n = len(self.routes)
+        answer = direct if not opinion.corrected else working_ids(self.matcher.model_index.numpy(), opinion.answer)
+        agree = 0
+        for k in range(n):
+            if self.ask == "majority" and (2 * agree > n or 2 * (agree + n - k) <= n):
+                break
+            via = route_map(k)[0]
+            opinion.disagreements.setdefault(f"direct/{k}", apart(direct, via))
+            for j in range(k):
+                opinion.disagreements.setdefault(f"{j}/{k}", apart(route_map(j)[0], via))
+            d = opinion.disagreements[f"direct/{k}"]
+            if opinion.corrected:
+                d = opinion.disagreements[f"answer/{k}"] = apart(answer, via)
+            agree += d <= HUB_FLAG
+        opinion.flagged = not (agree == n if self.ask == "all" else 2 * agree > n)
 
     def _refined(self, mesh, prep, carried: np.ndarray) -> np.ndarray:
         """The carried map (target working vertex per original data vertex) refined by ZoomOut on the

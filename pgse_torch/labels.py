@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .errors import PGSEError
+from .errors import PGSEError, SettingsError
 from .matcher import PGSEMatcher
 from .mesh import Mesh, as_mesh, load_mesh
 from .result import MatchResult, is_flagged
@@ -134,6 +134,9 @@ class CorrespondenceLabeller:
             one more match per mesh), and is flagged where the two routes disagree; the later hubs
             are asked only there, and where two hubs agree against the direct answer, the labels
             are theirs (``hub_verdict`` "corrected").
+        hub_ask: which hubs are asked (:data:`~pgse_torch.hub.ASK`): ``"needed"`` (as above),
+            ``"majority"`` (also until most hubs agree with the labels: flagged unless they do) or
+            ``"all"`` (:class:`~pgse_torch.hub.HubCheck`'s ``ask``).
 
     Calling it with a mesh (path, :class:`~pgse_torch.Mesh`, trimesh, ``(vertices, faces)``)
     returns ``{"labels": (N,) int64, "confidence": (N,) float32, "valid": (N,) bool}`` as torch
@@ -141,12 +144,15 @@ class CorrespondenceLabeller:
     disagrees) and with a hub ``"hub_disagreement": float`` and ``"hub_verdict": str``.
     """
 
-    def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5, hub=None):
+    def __init__(self, matcher: PGSEMatcher, cache_dir=None, threshold: float = 0.5, hub=None,
+                 hub_ask: str = "needed"):
         self.matcher = matcher
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self.threshold = float(threshold)
         self.hubs = _hub_list(hub)
-        self._key = template_key(matcher) + "".join("+hub" + template_key(h) for h in self.hubs)
+        self.hub_ask = _ask(hub_ask)
+        self._key = (template_key(matcher) + "".join("+hub" + template_key(h) for h in self.hubs)
+                     + ("" if hub_ask == "needed" or not self.hubs else f"+ask={hub_ask}"))
         self._check = None
 
     @property
@@ -158,21 +164,23 @@ class CorrespondenceLabeller:
     def check(self):
         """The hubs' :class:`~pgse_torch.hub.HubCheck` (built on first use), or None."""
         if self._check is None and self.hubs:
-            self._check = _hub_check(self.matcher, self.hubs)
+            self._check = _hub_check(self.matcher, self.hubs, ask=self.hub_ask)
         return self._check
 
     def __getstate__(self):
         # the template's maps onto the hubs go along, computed once here, not in every DataLoader worker
         return {"state": self.matcher.state_dict(), "cache_dir": self.cache_dir, "threshold": self.threshold,
                 "key": self._key, "hubs": [h.state_dict() for h in self.hubs],
-                "hub_maps": self.check.maps() if self.hubs else None}
+                "hub_maps": self.check.maps() if self.hubs else None, "hub_ask": self.hub_ask}
 
     def __setstate__(self, s):
         self.matcher = PGSEMatcher.from_state_dict(s["state"])
         self.cache_dir, self.threshold, self._key = s["cache_dir"], s["threshold"], s["key"]
         hubs = s.get("hubs", [s["hub"]] if s.get("hub") is not None else [])  # "hub": pickled before the vote
         self.hubs = [PGSEMatcher.from_state_dict(h) for h in hubs]
-        self._check = _hub_check(self.matcher, self.hubs, s["hub_maps"]) if s.get("hub_maps") is not None else None
+        self.hub_ask = s.get("hub_ask", "needed")
+        self._check = (_hub_check(self.matcher, self.hubs, s["hub_maps"], self.hub_ask)
+                       if s.get("hub_maps") is not None else None)
 
     def cache_path(self, mesh) -> Path | None:
         if self.cache_dir is None:
@@ -238,10 +246,19 @@ def _hub_list(hub) -> list:
     return [] if hub is None else list(hub) if isinstance(hub, list) else [hub]
 
 
-def _hub_check(matcher: PGSEMatcher, hubs: list, maps: list | None = None):
+def _ask(hub_ask: str) -> str:
+    """``hub_ask`` checked (:data:`~pgse_torch.hub.ASK`) before any work is done."""
+    from .hub import ASK
+
+    if hub_ask not in ASK:
+        raise SettingsError(f"hub_ask={hub_ask!r}: one of {', '.join(map(repr, ASK))}")
+    return hub_ask
+
+
+def _hub_check(matcher: PGSEMatcher, hubs: list, maps: list | None = None, ask: str = "needed"):
     from .hub import HubCheck
 
-    return HubCheck(matcher, *hubs, maps=maps) if hubs else None
+    return HubCheck(matcher, *hubs, maps=maps, ask=ask) if hubs else None
 
 
 def _saved_hub_maps(template_path: Path, hub_paths: tuple, path: Path) -> Path | None:
@@ -267,11 +284,12 @@ def _load_hub_maps(path) -> list | None:
     return None if path is None else [m.numpy() for m in torch.load(path, map_location="cpu", weights_only=True)["maps"]]
 
 
-def _init_label_worker(template_path: str, threads: int, hub_paths: tuple = (), maps_path: str | None = None):
+def _init_label_worker(template_path: str, threads: int, hub_paths: tuple = (), maps_path: str | None = None,
+                       ask: str = "needed"):
     global _W_MATCHER, _W_CHECK
     torch.set_num_threads(threads)
     _W_MATCHER = PGSEMatcher.load(template_path)
-    _W_CHECK = _hub_check(_W_MATCHER, [PGSEMatcher.load(h) for h in hub_paths], _load_hub_maps(maps_path))
+    _W_CHECK = _hub_check(_W_MATCHER, [PGSEMatcher.load(h) for h in hub_paths], _load_hub_maps(maps_path), ask)
 
 
 def _match(matcher: PGSEMatcher, check, mesh) -> tuple:
@@ -314,10 +332,10 @@ def _failure(src: str, out: str, t0: float, exc: Exception) -> dict:
 class _RayLabeller:
     """Ray actor body: holds one matcher (rebuilt from the template's tensors in the object store)."""
 
-    def __init__(self, state, threads: int, hub_states=(), maps=None):
+    def __init__(self, state, threads: int, hub_states=(), maps=None, ask: str = "needed"):
         torch.set_num_threads(threads)
         self.matcher = PGSEMatcher.from_state_dict(state)
-        self.check = _hub_check(self.matcher, [PGSEMatcher.from_state_dict(h) for h in hub_states], maps)
+        self.check = _hub_check(self.matcher, [PGSEMatcher.from_state_dict(h) for h in hub_states], maps, ask)
 
     def match(self, vertices, faces, name):
         try:
@@ -327,7 +345,7 @@ class _RayLabeller:
 
 
 def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_paths: tuple = (),
-             maps_path: Path | None = None):
+             maps_path: Path | None = None, ask: str = "needed"):
     """Label ``todo`` on Ray: the driver reads each mesh and writes each output (atomically, the
     same files as the local backend); ``workers`` actors, one CPU each, match. Workers need no
     shared file system: meshes go to them as arrays, results come back as ``MatchResult``s."""
@@ -345,7 +363,7 @@ def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_
         # are resolved only as top-level arguments
         maps = None if maps_path is None else ray.put(_load_hub_maps(maps_path))
         actor_cls = ray.remote(num_cpus=1)(_RayLabeller)
-        actors = [actor_cls.remote(state, 1, hubs, maps) for _ in range(max(workers, 1))]
+        actors = [actor_cls.remote(state, 1, hubs, maps, ask) for _ in range(max(workers, 1))]
         pending, idle, queue = {}, list(actors), list(todo)
         while queue or pending:
             while queue and idle:
@@ -377,7 +395,7 @@ def _run_ray(todo, vts, template_path: Path, workers: int, address, record, hub_
 
 def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool = False, progress: bool = True,
                   matcher_kwargs: dict | None = None, manifest_name: str = "manifest.jsonl", backend: str = "local",
-                  ray_address: str | None = None, hub=None) -> dict:
+                  ray_address: str | None = None, hub=None, hub_ask: str = "needed") -> dict:
     """Label every mesh of a folder or manifest against one template.
 
     Resumable: meshes whose output exists are skipped. Every output is written
@@ -404,6 +422,8 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
             flagged where the two disagree; the later hubs are asked only there, and where two of
             them agree against the direct answer, the labels are theirs (``hub_verdict`` "corrected",
             the direct ones kept as ``direct_labels``).
+        hub_ask: which hubs are asked (:class:`CorrespondenceLabeller`'s ``hub_ask``): with
+            ``"majority"`` also until most hubs agree with the labels, flagged unless they do.
 
     Returns:
         Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "flagged": [inputs labelled
@@ -412,6 +432,7 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    _ask(hub_ask)
     t0 = time.perf_counter()
     out_dir = Path(output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -427,9 +448,9 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
     manifest = out_dir / manifest_name
     with _Manifest(manifest, records, len(todo) if progress else None) as record:
         if backend == "ray":
-            _run_ray(todo, vts, template_path, workers, ray_address, record, hub_paths, maps_path)
+            _run_ray(todo, vts, template_path, workers, ray_address, record, hub_paths, maps_path, hub_ask)
         else:
-            _run_local(todo, vts, template_path, workers, record, hub_paths, maps_path)
+            _run_local(todo, vts, template_path, workers, record, hub_paths, maps_path, hub_ask)
     return {
         "done": sum(r["status"] == "done" for r in records),
         "skipped": sum(r["status"] == "skipped" for r in records),
@@ -505,13 +526,13 @@ def _plan(inputs, out_dir: Path):
 
 
 def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_paths: tuple = (),
-               maps_path: Path | None = None) -> None:
+               maps_path: Path | None = None, ask: str = "needed") -> None:
     """Label ``todo`` in this process (one worker) or in ``workers`` spawned processes, each with
     its share of the cores as torch threads."""
     hub = tuple(str(h) for h in hub_paths)
     maps = None if maps_path is None else str(maps_path)
     if workers <= 1:
-        _init_label_worker(str(template_path), torch.get_num_threads(), hub, maps)
+        _init_label_worker(str(template_path), torch.get_num_threads(), hub, maps, ask)
         for s, o in todo:
             record(_label_one(s, o, vts))
         return
@@ -519,7 +540,7 @@ def _run_local(todo, vts: bool, template_path: Path, workers: int, record, hub_p
 
     threads = max(1, (os.cpu_count() or 1) // workers)
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_label_worker,
-                             initargs=(str(template_path), threads, hub, maps)) as pool:
+                             initargs=(str(template_path), threads, hub, maps, ask)) as pool:
         futures = [pool.submit(_label_one, s, o, vts) for s, o in todo]
         for fut in as_completed(futures):
             record(fut.result())

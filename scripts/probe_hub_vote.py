@@ -27,7 +27,7 @@ import torch
 from benchmarks import FeatureTruth, protocol_rows, protocol_template, row_data
 
 from pgse_torch import PGSEMatcher
-from pgse_torch.hub import HubCheck
+from pgse_torch.hub import HUB_FLAG, HubCheck
 
 ROOT = Path(__file__).resolve().parents[1]
 NULL_POSES = (("scape", "mesh000"), ("tosca", "michael0"))
@@ -112,6 +112,8 @@ def summary(folder: Path, over: Path | None = None) -> list[str]:
         verdicts = " / ".join(str(sum(r["verdict"] == v for r in rows))
                               for v in ("agrees", "corrected", "confirmed", "kept", "split"))
         for r in rows:  # the opinion's flag, from its verdict (the first runs recorded it by an earlier rule)
+            if r.get("ask") == "all":
+                continue
             asked = sum(k.startswith("direct/") for k in r.get("disagreements", {"direct/0": 0}))
             r["flagged"] = r["verdict"] in ("disagrees", "kept", "split", "confirmed") or (r["verdict"] == "corrected"
                                                                                          and asked > 2)
@@ -120,6 +122,57 @@ def summary(folder: Path, over: Path | None = None) -> list[str]:
         out.append(f"| {label} | {len(rows)} | {route('direct')} | {route('answer')} | {verdicts} | "
                    f"{sum(r['flagged'] for r in wrong)} of {len(wrong)} | {sum(r['flagged'] for r in right)} of "
                    f"{len(right)} ({np.mean([r['flagged'] for r in right]):.1%}) |")
+    return out
+
+
+def asked_flag(r: dict) -> bool:
+    """The flag of ``ask="needed"`` (not every hub asked agrees with the answer), from a row's verdict
+    and the number of hubs the vote asked (the disagreements with the direct answer it recorded
+    before the rest were asked: ``ask="all"`` rows record every hub, so this counts the vote's)."""
+    n = len(r["hubs"])
+    d = r.get("disagreements", {"direct/0": 0})
+    asked = 1
+    if r["verdict"] not in ("agrees", "disagrees"):  # the vote went on until its verdict
+        if r["verdict"] in ("kept", "split"):
+            asked = n
+        elif r["verdict"] == "confirmed":
+            asked = next(k + 1 for k in range(1, n) if sum(d[f"direct/{j}"] <= HUB_FLAG for j in range(1, k + 1)) == 2)
+        else:  # corrected by the first pair of hubs that agree with each other
+            asked = next(k + 1 for k in range(1, n) if any(d[f"{j}/{k}"] <= HUB_FLAG for j in range(k)
+                                                            if d[f"direct/{j}"] > HUB_FLAG and d[f"direct/{k}"] > HUB_FLAG))
+    return r["verdict"] in ("disagrees", "kept", "split", "confirmed") or (r["verdict"] == "corrected" and asked > 2)
+
+
+def agreeing_hubs(r: dict) -> int:
+    """How many hubs agree with the answer given (an ``ask="all"`` row)."""
+    key = "answer" if r["verdict"] == "corrected" else "direct"
+    return sum(r["disagreements"][f"{key}/{k}"] <= HUB_FLAG for k in range(len(r["hubs"])))
+
+
+#: the flags compared on ``ask="all"`` rows: as the vote asks, unless every hub agrees, unless most hubs agree
+FLAG_RULES = {"needed": asked_flag, "all": lambda r: agreeing_hubs(r) < len(r["hubs"]),
+              "majority": lambda r: 2 * agreeing_hubs(r) <= len(r["hubs"])}
+
+
+def flag_table(folder: Path) -> list[str]:
+    """Markdown table of the flag rules (:data:`FLAG_RULES`) on a folder of ``--ask all`` rows, each
+    experiment and all pooled: wrong answers flagged, right answers flagged."""
+    out = ["| experiment | rows | wrong (mirrored) | " + " | ".join(
+        f"{k}: wrong flagged / right flagged" for k in FLAG_RULES) + " |", "| --- | --- | --- |" + " --- |" * len(FLAG_RULES)]
+    pool: list = []
+    for e, label in [*NAMES.items(), ("pooled", "all of the above")]:
+        rows = pool if e == "pooled" else [r for f in sorted(folder.glob(f"{e}_*.json")) + sorted((folder / f"{e}_all").glob("*.json"))
+                                           for r in json.loads(f.read_text())]
+        if not rows:
+            continue
+        if e != "pooled" and e != "e3":  # E3 is held out: not pooled
+            pool.extend(rows)
+        wrong = [r for r in rows if r["answer"]["flipped"] or r["answer"]["no_flip"] > WRONG]
+        right = [r for r in rows if not (r["answer"]["flipped"] or r["answer"]["no_flip"] > WRONG)]
+        cells = [f"{sum(map(rule, wrong))} of {len(wrong)} / {sum(map(rule, right))} ({np.mean([rule(r) for r in right]):.1%})"
+                 for rule in FLAG_RULES.values()]
+        out.append(f"| {label} | {len(rows)} | {len(wrong)} ({sum(r['answer']['flipped'] for r in wrong)}) | "
+                   + " | ".join(cells) + " |")
     return out
 
 
@@ -141,12 +194,18 @@ def main() -> None:
                     help="flagged: only the rows where results/probe_hub/ has the first hub disagreeing; unsettled: "
                          "only those two hubs left kept or split (results/probe_hub_vote/, for --hubs 3)")
     ap.add_argument("--hubs", type=int, default=2, help="how many hubs (hubs_for)")
+    ap.add_argument("--ask", choices=["needed", "all"], default="needed",
+                    help="HubCheck(ask=...): all asks every hub on every row and records every route's errors")
     ap.add_argument("--over", default=None, help="with --summary: the folder of a run this one's rows replace (--rows unsettled)")
     ap.add_argument("--shard", default="0/1", help="i/n: every n-th target's rows from the i-th")
     ap.add_argument("--summary", action="store_true", help="print the table of a folder of this probe's JSONs (OUT)")
+    ap.add_argument("--flags", action="store_true", help="print the flag rules' table of a folder of --ask all JSONs (OUT)")
     args = ap.parse_args()
     if args.summary:
         print("\n".join(summary(Path(args.out), args.over and Path(args.over))))
+        return
+    if args.flags:
+        print("\n".join(flag_table(Path(args.out))))
         return
     torch.set_num_threads(1)
     todo, src_set, tgt_set = (e7_rows() if args.experiment == "e7" else e3_rows() if args.experiment == "e3"
@@ -173,22 +232,24 @@ def main() -> None:
             matcher, _ = protocol_template(tgt_set, tgt, cache)
             names = hubs_for(tgt_set, tgt, args.hubs)
             hubs = [protocol_template(s, n, cache)[0] for s, n in names]
-            state = {"target": tgt, "check": HubCheck(matcher, *hubs), "hubs": [n for _, n in names],
+            state = {"target": tgt, "check": HubCheck(matcher, *hubs, ask=args.ask), "hubs": [n for _, n in names],
                      "truth": FeatureTruth(tgt_set, tgt)}
         Z, pid_s, pid_t, sym, keep = row_data(src_set, src, tgt_set, tgt, holes, hole_seed)
         check = state["check"]
         if data_vertices is not None:  # the data at another working resolution (the hubs prepare their own)
             # the target's maps onto the hubs do not depend on the data
             check = HubCheck(PGSEMatcher.from_state_dict(check.matcher.state_dict(), target_vertices=data_vertices),
-                             *(r.hub for r in check.routes), maps=check.maps())
+                             *(r.hub for r in check.routes), maps=check.maps(), ask=args.ask)
         t0 = time.perf_counter()
         result, opinion = check.match(Z)
         dt = time.perf_counter() - t0
         row = {"source": src, "target": tgt, "holes": holes, "data_vertices": data_vertices, "hubs": state["hubs"],
-               "verdict": opinion.verdict,
+               "ask": args.ask, "verdict": opinion.verdict,
                "flagged": opinion.flagged, "disagreements": opinion.disagreements, "time_s": dt}
         for name, labels in (("direct", result.dense), ("hub", opinion.labels), ("answer", opinion.answer)):
             row[name] = state["truth"].errors(labels, pid_s, pid_t, sym, keep)
+        row["routes"] = [None if labels is None else state["truth"].errors(labels, pid_s, pid_t, sym, keep)
+                         for labels in opinion.route_labels]
         rows.append(row)
         Path(args.out).write_text(json.dumps(rows, indent=1))
         print(src, tgt, holes, opinion.verdict, " ".join(

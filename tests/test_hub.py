@@ -156,3 +156,55 @@ def test_a_right_answer_is_not_asked_again_and_a_split_vote_is_flagged(hand_pair
         assert split.verdict == "split" and split.flagged and np.array_equal(split.answer, result.dense)
     else:  # the two broken routes happen to agree: they outvote the direct answer
         assert split.verdict == "corrected"
+
+
+def test_asking_every_hub_flags_what_the_first_hub_gets_wrong_alike(hand_pair, hand_matcher, two_hubs):
+    """``ask="all"``: every hub matched on every mesh, the vote's labels unchanged, flagged unless
+    every hub agrees with them. Where the first hub agrees with the direct answer and the second
+    does not, the answer is the same, but flagged; a correction by both hubs is not flagged."""
+    _, data, _ = hand_pair
+    prep = hand_matcher.prepare(data)
+    result = hand_matcher(prep)
+    n = len(hand_matcher.model_index)
+    shift = np.roll(np.arange(n), n // 2)
+    hubs = [r.hub for r in two_hubs.routes]
+    pres = (two_hubs.routes[0].preimage, shift[two_hubs.routes[1].preimage])  # the second route sent elsewhere
+    needed, every = HubCheck(hand_matcher, *hubs, maps=pres), HubCheck(hand_matcher, *hubs, maps=pres, ask="all")
+    asked, all_asked = needed(prep, result), every(prep, result)
+    assert asked.verdict == all_asked.verdict == "agrees" and not asked.flagged
+    assert np.array_equal(asked.answer, all_asked.answer) and np.array_equal(asked.labels, all_asked.labels)
+    assert asked.route_labels[1] is None and all_asked.route_labels[1].shape == result.dense.shape
+    assert np.array_equal(all_asked.route_labels[0], asked.labels)
+    assert set(all_asked.disagreements) == {"direct/0", "direct/1", "0/1"}
+    assert all_asked.disagreements["direct/1"] > HUB_FLAG and all_asked.flagged
+    wrong = dataclasses.replace(result, dense=_far(hand_matcher, result.dense))
+    corrected = HubCheck(hand_matcher, *hubs, maps=two_hubs.maps(), ask="all")(prep, wrong)
+    assert corrected.verdict == "corrected" and not corrected.flagged
+    assert max(corrected.disagreements["answer/0"], corrected.disagreements["answer/1"]) <= HUB_FLAG
+    assert np.array_equal(corrected.answer, two_hubs(prep, wrong).answer)
+    with pytest.raises(ValueError, match="ask=.some.: one of .needed., .majority., .all."):
+        HubCheck(hand_matcher, *hubs, ask="some")
+
+
+def test_most_hubs_must_agree_with_a_majority_flag(hand_pair, hand_matcher, two_hubs):
+    """``ask="majority"``: hubs asked in turn until most of them agree with the answer (or cannot);
+    flagged unless they do. The labels are the vote's."""
+    _, data, _ = hand_pair
+    prep = hand_matcher.prepare(data)
+    result = hand_matcher(prep)
+    n = len(hand_matcher.model_index)
+    good = two_hubs.routes[0].preimage
+    bad = np.roll(np.arange(n), n // 2)[good]  # a route sent elsewhere
+    hubs = [two_hubs.routes[0].hub] * 3
+
+    def opinion(*pres, ask="majority"):
+        return HubCheck(hand_matcher, *hubs, maps=list(pres), ask=ask)(prep, result)
+
+    two_agree = opinion(good, good, bad)  # decided after two: the third is not asked
+    assert not two_agree.flagged and two_agree.route_labels[2] is None and two_agree.verdict == "agrees"
+    late = opinion(good, bad, good)  # the first and the third agree: not flagged, but not by every hub
+    assert not late.flagged and all(lab is not None for lab in late.route_labels)
+    assert opinion(good, bad, good, ask="all").flagged
+    alone = opinion(good, bad, bad)  # only the first agrees: flagged (as "needed" does not)
+    assert alone.flagged and alone.verdict == "agrees" and np.array_equal(alone.answer, result.dense)
+    assert not opinion(good, bad, bad, ask="needed").flagged

@@ -12,7 +12,7 @@ import pytest
 import torch
 import trimesh
 
-from pgse_torch import PGSEMatcher
+from pgse_torch import PGSEMatcher, SettingsError
 from pgse_torch.labels import CorrespondenceLabeller, label_dataset, load_labels, read_vts, write_vts
 from pgse_torch.synthetic import bend, hand
 
@@ -276,6 +276,18 @@ def test_labelling_with_two_hubs(tmp_path, small_matcher):
     assert len(labeller.hubs) == 2 and labeller._key != CorrespondenceLabeller(small_matcher, hub=hubs[0])._key
     m, r = hand(0.15, jitter=0.2, seed=5)
     assert labeller(bend(m, r))["hub_verdict"] in verdicts
+    # hub_ask="majority": the same labels, flagged unless both hubs agree with them (most of two: both)
+    s3 = label_dataset(small_matcher, src, tmp_path / "o3", progress=False, hub=hubs, hub_ask="majority", workers=2)
+    assert s3["done"] == 2
+    for name in ("a/m01.npz", "b/m00.npz"):
+        a, c = load_labels(tmp_path / "o" / name), load_labels(tmp_path / "o3" / name)
+        assert np.array_equal(a["labels"], c["labels"]) and str(a["hub_verdict"]) == str(c["hub_verdict"])
+        assert bool(c["flagged"]) >= bool(a["flagged"])  # asking more hubs can only add flags
+    majority = CorrespondenceLabeller(small_matcher, hub=hubs, hub_ask="majority")
+    assert majority._key != labeller._key and pickle.loads(pickle.dumps(majority)).check.ask == "majority"
+    with pytest.raises(SettingsError, match="hub_ask='most'"):
+        label_dataset(small_matcher, src, tmp_path / "o4", progress=False, hub=hubs, hub_ask="most")
+    assert not (tmp_path / "o4").exists()  # refused before any work
 
 
 def test_ray_backend_with_hubs_same_outputs_as_local(tmp_path, small_matcher):
@@ -316,6 +328,11 @@ def test_pgse_label_with_a_hub(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "done 2, skipped 0, failed 0, flagged" in said and ", corrected " in said
     assert (tmp_path / "out2" / "hub_1.pt").exists()
+    argv[argv.index(str(tmp_path / "out2"))] = str(tmp_path / "out3")
+    assert main(argv + ["--hub", str(tmp_path / "hub2.ply"), "--hub-ask", "majority"]) == 0
+    said = capsys.readouterr().out
+    assert "done 2, skipped 0, failed 0, flagged" in said
+    assert all("most hubs do not agree" in ln for ln in said.splitlines() if ln.startswith("flagged ("))
     argv[argv.index(str(tmp_path / "hub.ply"))] = str(tmp_path / "template.ply")  # the template as its own hub
     assert main(argv) == 2
     assert "a hub is the template itself" in capsys.readouterr().err
