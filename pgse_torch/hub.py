@@ -67,8 +67,8 @@ class HubOpinion:
             direct answer's and the first hub's images of the data's markers.
         flagged: not every hub asked agrees with the answer given: every verdict but ``"agrees"``,
             and ``"corrected"`` by the first two hubs (a correction by a later hub is flagged: a hub
-            asked before it disagreed with the answer). With ``ask="majority"`` (``"all"``): unless
-            most (every) hub agrees with the answer, whatever the verdict.
+            asked before it disagreed with the answer). With ``ask="majority"`` also where most hubs
+            do not agree with the answer; with ``"all"``: unless every hub agrees, whatever the verdict.
         hub_result: the data's own match onto the first hub.
         verdict: ``"agrees"`` (the first hub agrees with the direct answer), ``"disagrees"`` (it does
             not, and there is no other hub), ``"corrected"`` (two hubs agree with each other and not
@@ -181,10 +181,10 @@ class HubCheck:
             else ``"split"``). The answer is flagged unless every hub asked agrees with it.
         ask: ``"needed"`` (as above); ``"majority"``: the same labels (the vote reads the hubs in the
             same order), but hubs are asked in turn until most of them agree with the answer (or can
-            no longer), and it is flagged unless most do: a flag for the answers the first hub gets
-            wrong alike, at one match per hub until a majority (two of three hubs: two matches per
-            mesh at least); ``"all"``: every hub matched on every mesh, flagged unless every hub
-            agrees (for measuring: every route's labels and disagreements recorded).
+            no longer), and it is also flagged where most do not: a flag for the answers the first
+            hub gets wrong alike, at one match per hub until a majority (two of three hubs: two
+            matches per mesh at least); ``"all"``: every hub matched on every mesh, flagged unless
+            every hub agrees (for measuring: every route's labels and disagreements recorded).
     """
 
     def __init__(self, matcher, hub, *more, maps: list | None = None, ask: str = "needed"):
@@ -302,7 +302,8 @@ class HubCheck:
     def _ask_the_rest(self, opinion: HubOpinion, direct, route_map, apart) -> None:
         """``ask="majority"`` or ``"all"``: the hubs matched in order (every one, or until most of them
         agree with the answer or cannot), every two asked routes' disagreement recorded, and the answer
-        flagged unless most (every) hub agrees with it. The labels are the vote's, as with ``"needed"``."""
+        flagged where the vote flagged it or most hubs do not agree with it (where not every hub agrees
+        with it). The labels are the vote's, as with ``"needed"``."""
         n = len(self.routes)
         answer = direct if not opinion.corrected else working_ids(self.matcher.model_index.numpy(), opinion.answer)
         agree = 0
@@ -317,7 +318,8 @@ class HubCheck:
             if opinion.corrected:
                 d = opinion.disagreements[f"answer/{k}"] = apart(answer, via)
             agree += d <= HUB_FLAG
-        opinion.flagged = not (agree == n if self.ask == "all" else 2 * agree > n)
+        # "majority": the vote's own doubt (a hub it asked disagrees) stays; "all": every hub must agree
+        opinion.flagged = agree < n if self.ask == "all" else opinion.flagged or 2 * agree <= n
 
     def _refined(self, mesh, prep, carried: np.ndarray) -> np.ndarray:
         """The carried map (target working vertex per original data vertex) refined by ZoomOut on the

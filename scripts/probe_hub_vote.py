@@ -149,9 +149,12 @@ def agreeing_hubs(r: dict) -> int:
     return sum(r["disagreements"][f"{key}/{k}"] <= HUB_FLAG for k in range(len(r["hubs"])))
 
 
-#: the flags compared on ``ask="all"`` rows: as the vote asks, unless every hub agrees, unless most hubs agree
+#: the flags compared on ``ask="all"`` rows: as the vote asks (``ask="needed"``), unless every hub
+#: agrees (``"all"``), unless most hubs agree, and the vote's flag or unless most agree (``"majority"``:
+#: fixed after E5's rows and before E3's, which are held out from it)
 FLAG_RULES = {"needed": asked_flag, "all": lambda r: agreeing_hubs(r) < len(r["hubs"]),
-              "majority": lambda r: 2 * agreeing_hubs(r) <= len(r["hubs"])}
+              "most agree": lambda r: 2 * agreeing_hubs(r) <= len(r["hubs"]),
+              "majority": lambda r: asked_flag(r) or 2 * agreeing_hubs(r) <= len(r["hubs"])}
 
 
 def flag_table(folder: Path) -> list[str]:

@@ -188,7 +188,7 @@ def test_asking_every_hub_flags_what_the_first_hub_gets_wrong_alike(hand_pair, h
 
 def test_most_hubs_must_agree_with_a_majority_flag(hand_pair, hand_matcher, two_hubs):
     """``ask="majority"``: hubs asked in turn until most of them agree with the answer (or cannot);
-    flagged unless they do. The labels are the vote's."""
+    flagged unless they do, and where the vote flagged it. The labels are the vote's."""
     _, data, _ = hand_pair
     prep = hand_matcher.prepare(data)
     result = hand_matcher(prep)
@@ -208,3 +208,5 @@ def test_most_hubs_must_agree_with_a_majority_flag(hand_pair, hand_matcher, two_
     alone = opinion(good, bad, bad)  # only the first agrees: flagged (as "needed" does not)
     assert alone.flagged and alone.verdict == "agrees" and np.array_equal(alone.answer, result.dense)
     assert not opinion(good, bad, bad, ask="needed").flagged
+    doubted = opinion(bad, good, good)  # most agree, but the vote's own first hub did not: still flagged
+    assert doubted.verdict == "confirmed" and doubted.flagged
