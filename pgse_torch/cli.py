@@ -220,7 +220,7 @@ def _cmd_label(args) -> int:
     for src, why in summary["failures"]:
         print(f"failed: {src}: {why}")
     why = f"orientation score under {MIRRORED_FLAG}" + (
-        "" if not hubs else " or the hub disagrees" if hubs == 1 else " or most hubs do not agree with the labels"
+        "" if not hubs else " or the hub disagrees" if hubs == 1 else " or not every hub asked by the vote, or most hubs, agree with the labels"
         if args.hub_ask == "majority" else " or not every hub agrees with the labels" if args.hub_ask == "all"
         else " or not every hub asked agrees with the labels")
     for src in summary["corrected"]:
@@ -261,8 +261,8 @@ def _add_hub_ask(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--hub-ask", choices=ASK, default="needed",
                    help="needed: later hubs asked only where the routes so far disagree; majority: also until most "
-                        "hubs agree with the labels, flagged unless they do (a flag for what the first hub gets wrong "
-                        "alike; two matches more per mesh with three hubs); all: every hub on every mesh, flagged "
+                        "hubs agree with the labels, flagged also where they do not (a flag for what the first hub gets "
+                        "wrong alike; at least two hub matches per mesh with three hubs); all: every hub on every mesh, flagged "
                         "unless every one agrees (default %(default)s)")
 
 

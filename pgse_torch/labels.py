@@ -135,7 +135,7 @@ class CorrespondenceLabeller:
             are asked only there, and where two hubs agree against the direct answer, the labels
             are theirs (``hub_verdict`` "corrected").
         hub_ask: which hubs are asked (:data:`~pgse_torch.hub.ASK`): ``"needed"`` (as above),
-            ``"majority"`` (also until most hubs agree with the labels: flagged unless they do) or
+            ``"majority"`` (also until most hubs agree with the labels: flagged also where they do not) or
             ``"all"`` (:class:`~pgse_torch.hub.HubCheck`'s ``ask``).
 
     Calling it with a mesh (path, :class:`~pgse_torch.Mesh`, trimesh, ``(vertices, faces)``)
@@ -423,7 +423,7 @@ def label_dataset(template, inputs, output_dir, *, workers: int = 1, vts: bool =
             them agree against the direct answer, the labels are theirs (``hub_verdict`` "corrected",
             the direct ones kept as ``direct_labels``).
         hub_ask: which hubs are asked (:class:`CorrespondenceLabeller`'s ``hub_ask``): with
-            ``"majority"`` also until most hubs agree with the labels, flagged unless they do.
+            ``"majority"`` also until most hubs agree with the labels, flagged also where they do not.
 
     Returns:
         Summary ``{"done", "skipped", "failed", "failures": [(input, reason)], "flagged": [inputs labelled

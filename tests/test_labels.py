@@ -332,7 +332,7 @@ def test_pgse_label_with_a_hub(tmp_path, capsys):
     assert main(argv + ["--hub", str(tmp_path / "hub2.ply"), "--hub-ask", "majority"]) == 0
     said = capsys.readouterr().out
     assert "done 2, skipped 0, failed 0, flagged" in said
-    assert all("most hubs do not agree" in ln for ln in said.splitlines() if ln.startswith("flagged ("))
+    assert all("or most hubs, agree with the labels" in ln for ln in said.splitlines() if ln.startswith("flagged ("))
     argv[argv.index(str(tmp_path / "hub.ply"))] = str(tmp_path / "template.ply")  # the template as its own hub
     assert main(argv) == 2
     assert "a hub is the template itself" in capsys.readouterr().err
