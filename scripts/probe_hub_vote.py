@@ -125,22 +125,37 @@ def summary(folder: Path, over: Path | None = None) -> list[str]:
     return out
 
 
-def asked_flag(r: dict) -> bool:
-    """The flag of ``ask="needed"`` (not every hub asked agrees with the answer), from a row's verdict
-    and the number of hubs the vote asked (the disagreements with the direct answer it recorded
-    before the rest were asked: ``ask="all"`` rows record every hub, so this counts the vote's)."""
+def vote_asked(r: dict) -> int:
+    """How many hubs the vote (``ask="needed"``) asked on a row, from its verdict and the disagreements
+    it recorded (``ask="all"`` rows record every hub: this counts the vote's)."""
     n = len(r["hubs"])
     d = r.get("disagreements", {"direct/0": 0})
-    asked = 1
-    if r["verdict"] not in ("agrees", "disagrees"):  # the vote went on until its verdict
-        if r["verdict"] in ("kept", "split"):
-            asked = n
-        elif r["verdict"] == "confirmed":
-            asked = next(k + 1 for k in range(1, n) if sum(d[f"direct/{j}"] <= HUB_FLAG for j in range(1, k + 1)) == 2)
-        else:  # corrected by the first pair of hubs that agree with each other
-            asked = next(k + 1 for k in range(1, n) if any(d[f"{j}/{k}"] <= HUB_FLAG for j in range(k)
-                                                            if d[f"direct/{j}"] > HUB_FLAG and d[f"direct/{k}"] > HUB_FLAG))
-    return r["verdict"] in ("disagrees", "kept", "split", "confirmed") or (r["verdict"] == "corrected" and asked > 2)
+    if r["verdict"] in ("agrees", "disagrees"):
+        return 1
+    if r["verdict"] in ("kept", "split"):
+        return n
+    if r["verdict"] == "confirmed":  # the second later hub for the direct answer
+        return next(k + 1 for k in range(1, n) if sum(d[f"direct/{j}"] <= HUB_FLAG for j in range(1, k + 1)) == 2)
+    # corrected by the first pair of hubs that agree with each other against the direct answer
+    return next(k + 1 for k in range(1, n) if d[f"direct/{k}"] > HUB_FLAG and any(
+        d[f"{j}/{k}"] <= HUB_FLAG for j in range(k) if d[f"direct/{j}"] > HUB_FLAG))
+
+
+def asked_flag(r: dict) -> bool:
+    """The flag of ``ask="needed"``: not every hub the vote asked agrees with the answer."""
+    return r["verdict"] in ("disagrees", "kept", "split", "confirmed") or (r["verdict"] == "corrected"
+                                                                         and vote_asked(r) > 2)
+
+
+def majority_asked(r: dict) -> int:
+    """How many hubs ``ask="majority"`` matches on an ``ask="all"`` row: in order until most agree
+    with the answer or can no longer, and at least those the vote asked."""
+    n, key = len(r["hubs"]), "answer" if r["verdict"] == "corrected" else "direct"
+    agree = k = 0
+    while k < n and not (2 * agree > n or 2 * (agree + n - k) <= n):
+        agree += r["disagreements"][f"{key}/{k}"] <= HUB_FLAG
+        k += 1
+    return max(k, vote_asked(r))
 
 
 def agreeing_hubs(r: dict) -> int:
@@ -160,10 +175,12 @@ FLAG_RULES = {"needed": asked_flag, "all": lambda r: agreeing_hubs(r) < len(r["h
 def flag_table(folder: Path) -> list[str]:
     """Markdown table of the flag rules (:data:`FLAG_RULES`) on a folder of ``--ask all`` rows, each
     experiment and all pooled: wrong answers flagged, right answers flagged."""
-    out = ["| experiment | rows | wrong (mirrored) | " + " | ".join(
-        f"{k}: wrong flagged / right flagged" for k in FLAG_RULES) + " |", "| --- | --- | --- |" + " --- |" * len(FLAG_RULES)]
+    out = ["| experiment | rows | wrong (mirrored) | hub matches per row: needed / majority | " + " | ".join(
+        f"{k}: wrong flagged / right flagged" for k in FLAG_RULES) + " |",
+           "| --- | --- | --- | --- |" + " --- |" * len(FLAG_RULES)]
     pool: list = []
-    for e, label in [*NAMES.items(), ("pooled", "all of the above")]:
+    counts: list = []
+    for e, label in [*NAMES.items(), ("pooled", "pooled (E3 not)")]:
         rows = pool if e == "pooled" else [r for f in sorted(folder.glob(f"{e}_*.json")) + sorted((folder / f"{e}_all").glob("*.json"))
                                            for r in json.loads(f.read_text())]
         if not rows:
@@ -175,7 +192,15 @@ def flag_table(folder: Path) -> list[str]:
         cells = [f"{sum(map(rule, wrong))} of {len(wrong)} / {sum(map(rule, right))} ({np.mean([rule(r) for r in right]):.1%})"
                  for rule in FLAG_RULES.values()]
         out.append(f"| {label} | {len(rows)} | {len(wrong)} ({sum(r['answer']['flipped'] for r in wrong)}) | "
+                   f"{np.mean([vote_asked(r) for r in rows]):.2f} / {np.mean([majority_asked(r) for r in rows]):.2f} | "
                    + " | ".join(cells) + " |")
+        counts.append((label, wrong, right))
+    n = max(len(r["hubs"]) for _, w, ok in counts for r in w + ok)
+    out += ["", "How many hubs agree with the answer given, wrong answers / right answers:", "",
+            "| experiment | " + " | ".join(f"{k} agree" for k in range(n + 1)) + " |", "| --- |" + " --- |" * (n + 1)]
+    for label, wrong, right in counts:
+        out.append(f"| {label} | " + " | ".join(f"{sum(agreeing_hubs(r) == k for r in wrong)} / "
+                                             f"{sum(agreeing_hubs(r) == k for r in right)}" for k in range(n + 1)) + " |")
     return out
 
 
