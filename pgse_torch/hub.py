@@ -26,8 +26,10 @@ Measured on every row of E2, E4 and E5-E8 (569; ``scripts/probe_hub.py``,
 ``scripts/probe_hub_vote.py``; BENCHMARKS.md, "The hub's second opinion", "The hubs' vote"): the
 direct answers are wrong on 22 (12 mirrored); one hub flags 21 of them at 1.6% of the right ones;
 three hubs leave 4 wrong (all mirrored, 3 flagged) at 2.7% of the right ones flagged. What escapes
-is data that every neutral hub maps wrong alike (SCAPE mesh035, mesh070); a hub that is the target
-itself says nothing.
+the vote is data that every neutral hub maps wrong alike (SCAPE mesh035, mesh070); asked until most
+of them agree (``ask="majority"``), the three hubs flag all 4 at 3.1% of the right answers of E2
+SCAPE and E4-E8, and on E3, held out, 1 of 1 at 4.9% (``results/probe_hub_all/``). A hub that is
+the target itself says nothing.
 """
 
 from __future__ import annotations
