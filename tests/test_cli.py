@@ -51,6 +51,12 @@ def test_match_with_a_hub(tmp_path, capsys):
     assert r["hub_labels"].shape == r["dense"].shape and r["hub_labels"].max() < model.num_vertices
     assert bool(r["flagged"]) == (float(r["hub_disagreement"]) > 0.1 or float(r["orientation"]) < 0.5)
     assert "hub " in capsys.readouterr().out
+    # every hub asked (the same hub twice: its two routes agree with each other)
+    assert main(["match", mp, dp, "-o", str(out), "-k", "10", "-l", "20", "--hub", hp, "--hub", hp,
+                 "--hub-ask", "all", "--no-cache"]) == 0
+    again = np.load(out)
+    assert str(again["hub_verdict"]) in ("agrees", "corrected")  # two routes that agree: never split or kept
+    assert np.array_equal(again["hub_labels"], r["hub_labels"])
 
 
 def test_match_caches_the_template_by_default(tmp_path, monkeypatch, caplog):
