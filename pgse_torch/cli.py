@@ -219,10 +219,10 @@ def _cmd_label(args) -> int:
           + f", {summary['time_s']:.1f}s; manifest {summary['manifest']}")
     for src, why in summary["failures"]:
         print(f"failed: {src}: {why}")
+    several = {"needed": "not every hub asked agrees", "all": "not every hub agrees",
+               "majority": "not every hub asked by the vote, or most hubs, agree"}[args.hub_ask]
     why = f"orientation score under {MIRRORED_FLAG}" + (
-        "" if not hubs else " or the hub disagrees" if hubs == 1 else " or not every hub asked by the vote, or most hubs, agree with the labels"
-        if args.hub_ask == "majority" else " or not every hub agrees with the labels" if args.hub_ask == "all"
-        else " or not every hub asked agrees with the labels")
+        "" if not hubs else " or the hub disagrees" if hubs == 1 else f" or {several} with the labels")
     for src in summary["corrected"]:
         print(f"corrected (two hubs agreed against the direct answer: the labels are theirs, the direct ones "
               f"kept as direct_labels): {src}")

@@ -58,6 +58,13 @@ HUB_FLAG = 0.1
 ASK = ("needed", "majority", "all")
 
 
+def checked_ask(ask: str, name: str = "ask") -> str:
+    """``ask`` if it is one of :data:`ASK`, else a :class:`~pgse_torch.SettingsError` naming ``name``."""
+    if ask not in ASK:
+        raise SettingsError(f"{name}={ask!r}: one of {', '.join(map(repr, ASK))}")
+    return ask
+
+
 @dataclass
 class HubOpinion:
     """The hubs' opinion on one answer.
@@ -190,9 +197,7 @@ class HubCheck:
     """
 
     def __init__(self, matcher, hub, *more, maps: list | None = None, ask: str = "needed"):
-        if ask not in ASK:
-            raise SettingsError(f"ask={ask!r}: one of {', '.join(map(repr, ASK))}")
-        self.matcher, self.ask = matcher, ask
+        self.matcher, self.ask = matcher, checked_ask(ask)
         for h in (hub, *more):
             if h.model_vertices.shape == matcher.model_vertices.shape and torch.equal(h.model_vertices,
                                                                                      matcher.model_vertices):

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .errors import PGSEError, SettingsError
+from .errors import PGSEError
 from .matcher import PGSEMatcher
 from .mesh import Mesh, as_mesh, load_mesh
 from .result import MatchResult, is_flagged
@@ -248,11 +248,9 @@ def _hub_list(hub) -> list:
 
 def _ask(hub_ask: str) -> str:
     """``hub_ask`` checked (:data:`~pgse_torch.hub.ASK`) before any work is done."""
-    from .hub import ASK
+    from .hub import checked_ask
 
-    if hub_ask not in ASK:
-        raise SettingsError(f"hub_ask={hub_ask!r}: one of {', '.join(map(repr, ASK))}")
-    return hub_ask
+    return checked_ask(hub_ask, "hub_ask")
 
 
 def _hub_check(matcher: PGSEMatcher, hubs: list, maps: list | None = None, ask: str = "needed"):

@@ -112,11 +112,8 @@ def summary(folder: Path, over: Path | None = None) -> list[str]:
         verdicts = " / ".join(str(sum(r["verdict"] == v for r in rows))
                               for v in ("agrees", "corrected", "confirmed", "kept", "split"))
         for r in rows:  # the opinion's flag, from its verdict (the first runs recorded it by an earlier rule)
-            if r.get("ask") == "all":
-                continue
-            asked = sum(k.startswith("direct/") for k in r.get("disagreements", {"direct/0": 0}))
-            r["flagged"] = r["verdict"] in ("disagrees", "kept", "split", "confirmed") or (r["verdict"] == "corrected"
-                                                                                         and asked > 2)
+            if r.get("ask") != "all":
+                r["flagged"] = asked_flag(r)
         wrong = [r for r in rows if bad(r, "answer")]
         right = [r for r in rows if not bad(r, "answer")]
         out.append(f"| {label} | {len(rows)} | {route('direct')} | {route('answer')} | {verdicts} | "
