@@ -7,6 +7,7 @@ K geodesic farthest-point markers with their distance fields (:mod:`pgse_torch.s
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -16,7 +17,7 @@ from .descriptors import Spectrum, unit_area_spectrum, wave_kernel_signature
 from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.score import vertex_normals
-from .mesh import Mesh, PreparedMesh, prepare_mesh
+from .mesh import Mesh, PreparedMesh, face_areas, prepare_mesh
 from .mesh.holes import boundary_loops
 from .mesh.holes import fill_holes as close_holes
 from .sampling import DATA_TIE
@@ -42,6 +43,12 @@ class DataPrep:
         spectrum: the working mesh's Laplace-Beltrami eigenpairs (the WKS's; the spectral
             refinement's basis), or None (neither is used).
         timings: seconds per stage.
+        unit: the length (in the mesh's coordinates) of one unit of ``fields``, ``dz`` and ``gz``:
+            as prepared, the largest distance from a marker (the diameter, near enough);
+            :meth:`in_units` gives them in another.
+        area: the area of the mesh the geodesics were computed on (its holes closed where
+            ``fill_holes`` closed them).
+        own: where this is :meth:`in_units`'s copy, the preparation in its own unit; else None.
         open (property): the working mesh has a boundary (holes, filled for the geodesics or not,
             or a border); computed on first use.
     """
@@ -54,6 +61,19 @@ class DataPrep:
     timings: dict = field(default_factory=dict)
     wz: np.ndarray | None = None
     spectrum: Spectrum | None = None
+    unit: float = 1.0
+    area: float = float("nan")
+    own: DataPrep | None = None
+
+    def in_units(self, unit: float) -> DataPrep:
+        """The preparation with its geodesics (``fields``, ``dz``, ``gz``) in ``unit``: the one in
+        its own unit where that is it (unchanged, bit for bit), else a copy scaled from it."""
+        base = self.own if self.own is not None else self
+        if unit == base.unit:
+            return base
+        f = base.unit / float(unit)
+        return dataclasses.replace(base, fields=base.fields * np.float32(f), dz=base.dz * f, gz=base.gz * f,
+                                   unit=float(unit), own=base)
 
     @property
     def open(self) -> bool:
@@ -134,5 +154,5 @@ def prepare_data(mesh: Mesh, num_markers: int, target_vertices: int | None = 300
         spec = Spectrum(spec.values, np.ascontiguousarray(spec.vectors[:n]), np.ascontiguousarray(spec.mass[:n]))
     t3 = time.perf_counter()
     return DataPrep(prepared=prepared, markers=markers, fields=fields.astype(np.float32), dz=dz, gz=gz, wz=wz,
-                    spectrum=spec,
+                    spectrum=spec, unit=norm, area=float(face_areas(vertices, faces).sum()),
                     timings={"prepare": t1 - t0, "geodesics": t2 - t1, "descriptor": t3 - t2})

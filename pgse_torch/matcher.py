@@ -350,9 +350,22 @@ class PGSEMatcher(nn.Module):
         return Context(self.template, self.rounds(), settings, symmetry, modes, self.config.dense_tau, refinement)
 
     def crf_batch(self, preps: list[DataPrep]) -> CRFBatch:
-        """The CRF of prepared data meshes against this template."""
+        """The CRF of prepared data meshes against this template (their geodesics in :meth:`in_units`)."""
         c = self.config
-        return CRFBatch.from_preps(preps, self.unary_terms(), self.geodesics, c.sigma_ratio, c.sigma_floor)
+        return CRFBatch.from_preps([self.in_units(p) for p in preps], self.unary_terms(), self.geodesics,
+                                   c.sigma_ratio, c.sigma_floor)
+
+    def in_units(self, prep: DataPrep) -> DataPrep:
+        """``prep`` with its geodesics in the unit this matcher compares with its template's
+        (``geodesic_units``): its own (the preparation as made, bit for bit) or, with "area", a
+        copy scaled to the template's area. Any preparation of the data mesh will do: one another
+        matcher scaled is taken back to its own first."""
+        if self.config.geodesic_units == "diameter":
+            return prep.in_units((prep.own or prep).unit)
+        if not np.isfinite(prep.area):
+            raise ValueError(f"{prep.name}: geodesic_units='area' needs the area of the data mesh, "
+                             "but the DataPrep has none (made by hand, not by prepare_data)")
+        return prep.in_units(float(np.sqrt(prep.area)) * self.template.unit_ratio())
 
     @torch.no_grad()
     def find_modes(self) -> torch.Tensor:
@@ -411,6 +424,7 @@ class PGSEMatcher(nn.Module):
         for p in preps:
             if len(p.markers) != K:
                 raise ValueError(f"{p.name}: prepared with {len(p.markers)} markers, matcher expects {K}")
+        preps = [self.in_units(p) for p in preps]
         batch = self.crf_batch(preps)
         ctx = self.handedness_context()
         t0 = time.perf_counter()

@@ -16,7 +16,8 @@ from .geodesics import BACKENDS
 from .lbp import KERNELS, parse_memory
 from .mesh.holes import FILL_METHODS
 
-__all__ = ["MatcherSettings", "DESCRIPTORS", "ORIENTATION_MODES", "SETTING_NAMES", "TWIN_JUDGES", "TURN_JUDGES", "FAST"]
+__all__ = ["MatcherSettings", "DESCRIPTORS", "GEODESIC_UNITS", "ORIENTATION_MODES", "SETTING_NAMES", "TWIN_JUDGES",
+           "TURN_JUDGES", "FAST"]
 
 DESCRIPTORS = ("wks", "none")
 ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "report")
@@ -24,6 +25,8 @@ ORIENTATION_MODES = ("hybrid", "isometry", "modes", "search", "symmetry", "repor
 TWIN_JUDGES = ("residual", "curvature", "trimmed", "median", "rigid")
 #: what the turn search judges its orientation-keeping candidates by (``turn_judge``)
 TURN_JUDGES = ("curvature", "rigid")
+#: the unit of the data's geodesics (``geodesic_units``)
+GEODESIC_UNITS = ("diameter", "area")
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,15 @@ class MatcherSettings:
         sigma_d: sigma of the descriptor term (RMS log-ratio units).
         descriptor_cap: the descriptor difference is truncated here, so local shape the model
             lacks cannot outvote the geodesic terms (None: not truncated).
+        geodesic_units: the unit of the data's geodesics, which the CRF compares with the
+            template's (each over its own largest distance): "diameter" (default, the paper's),
+            the data's over its own largest too; "area", the data's scaled to the template's area
+            (``data_unit = sqrt(data area) * template diameter / sqrt(template area)``, areas of
+            the meshes the geodesics ran on, holes closed). The diameter follows the extremities
+            (on SCAPE it varies by 15% between poses of one subject, the area by 2%, and on a
+            mesh with holes by where the holes fall); the answers move with the unit on the
+            pairs where the CRF nearly ties. "area" is an option, and the second opinion of
+            :class:`~pgse_torch.crosscheck.UnitsCheck` (BENCHMARKS.md).
 
     LBP (:mod:`pgse_torch.lbp`):
         damping, tol, max_iter, patience, schedule: the message schedule.
@@ -166,6 +178,7 @@ class MatcherSettings:
     twin_judge: str = "residual"
     polish_twin: bool = False
     hole_fill: str = "fan"
+    geodesic_units: str = "diameter"
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
@@ -210,6 +223,8 @@ class MatcherSettings:
             raise ValueError(f"twin_judge must be one of {TWIN_JUDGES}, got {self.twin_judge!r}")
         if self.judge_vertices < 0:
             raise ValueError(f"judge_vertices must be 0 or more, got {self.judge_vertices!r}")
+        if self.geodesic_units not in GEODESIC_UNITS:
+            raise ValueError(f"geodesic_units must be one of {GEODESIC_UNITS}, got {self.geodesic_units!r}")
         if not 0 <= self.turn_margin < 1:
             raise ValueError(f"turn_margin must be in [0, 1), got {self.turn_margin!r}")
 

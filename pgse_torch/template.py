@@ -20,7 +20,7 @@ from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
 from .handedness.curvature import curvature_range, mean_curvature
 from .handedness.score import vertex_normals
-from .mesh import Mesh, prepare_mesh
+from .mesh import Mesh, face_areas, prepare_mesh, unique_edges
 from .mesh.holes import fill_holes as close_holes
 from .sampling import farthest_point_sampling
 
@@ -119,6 +119,7 @@ class Template:
         self._normals: np.ndarray | None = None
         self._curvature: dict = {}
         self._curvature_range: dict = {}
+        self._unit_ratio: float | None = None
 
     @property
     def num_samples(self) -> int:
@@ -133,14 +134,31 @@ class Template:
         of the mesh the geodesics were computed on: the working mesh, or where :attr:`holes_filled`
         the working mesh with its holes closed (its fill vertices' rows last)."""
         if self._full is None:
-            v, f = self.vertices, self.faces
-            if self.holes_filled:
-                v, f, filled = close_holes(v, f, method=self.fill_method)
-                if filled != self.holes_filled:
-                    raise ValueError(f"template: {filled} holes to fill, but its geodesics were computed with "
-                                     f"{self.holes_filled}")
-            self._full = unit_area_spectrum(v, f, name="template")
+            self._full = unit_area_spectrum(*self.geodesic_mesh(), name="template")
         return self._full
+
+    def geodesic_mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(vertices, faces)`` of the mesh the geodesics were computed on: the working mesh, or
+        where :attr:`holes_filled` the working mesh with its holes closed (its fill vertices last)."""
+        v, f = self.vertices, self.faces
+        if self.holes_filled:
+            v, f, filled = close_holes(v, f, method=self.fill_method)
+            if filled != self.holes_filled:
+                raise ValueError(f"template: {filled} holes to fill, but its geodesics were computed with "
+                                 f"{self.holes_filled}")
+        return v, f
+
+    def unit_ratio(self) -> float:
+        """The length of one unit of :attr:`geodesics` (their largest distance, in the mesh's
+        coordinates) over the square root of the area of :meth:`geodesic_mesh`. The unit is read
+        off the edges: an edge is its own geodesic, so ``|edge| / geodesics[edge]`` is the unit on
+        every edge up to float rounding (their median is taken)."""
+        if self._unit_ratio is None:
+            e = unique_edges(self.faces, len(self.vertices))[0]
+            g = self.geodesics[torch.from_numpy(e[:, 0]), torch.from_numpy(e[:, 1])].double().numpy()
+            length = np.linalg.norm(self.vertices[e[:, 0]] - self.vertices[e[:, 1]], axis=1)
+            self._unit_ratio = float(np.median(length / g) / np.sqrt(face_areas(*self.geodesic_mesh()).sum()))
+        return self._unit_ratio
 
     def spectrum(self) -> Spectrum:
         """:meth:`full_spectrum` at the working mesh's own vertices (the refinement's basis)."""

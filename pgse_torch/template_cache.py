@@ -97,5 +97,7 @@ def label_key(matcher) -> str:
         settings.pop("hole_fill", None)
     if settings.get("turn_judge") == "curvature":  # likewise
         settings.pop("turn_judge", None)
+    if settings.get("geodesic_units") == "diameter":  # likewise
+        settings.pop("geodesic_units", None)
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     return h.hexdigest()

@@ -100,6 +100,11 @@ def main(argv=None):
     ap.add_argument("--fill-holes", action=argparse.BooleanOptionalAction, default=True,
                     help="the matcher's fill_holes (holes of data and template closed for their geodesics and spectrum; default on)")
     ap.add_argument("--hole-fill", choices=["fan", "faired"], default="fan", help="the matcher's hole_fill")
+    ap.add_argument("--geodesic-units", choices=["diameter", "area"], default="diameter",
+                    help="the matcher's geodesic_units (the data's geodesics over its diameter, or scaled to the template's area)")
+    ap.add_argument("--units-check", action="store_true",
+                    help="also match each row in the other geodesic unit (pgse_torch.crosscheck.UnitsCheck): its errors, "
+                         "the disagreement and the flag in the row's 'units' (the row's own answer unchanged)")
     ap.add_argument("--fast", action="store_true",
                     help="the fast mode (pgse_torch.FAST: --geodesics dijkstra --judge-vertices 1000 --polish 2 --zoomout 20:100:8)")
     args = ap.parse_args(argv)
@@ -151,6 +156,8 @@ def main(argv=None):
         settings["hole_fill"] = args.hole_fill
     if args.turn_judge != "curvature":  # likewise
         settings["turn_judge"] = args.turn_judge
+    if args.geodesic_units != "diameter":  # likewise
+        settings["geodesic_units"] = args.geodesic_units
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}
@@ -256,6 +263,18 @@ def main(argv=None):
                 + (f" (unrefined {ev['unrefined']['feature_flip_allowed']['mean']:.4f})"
                    if "flipped" in ev and "unrefined" in ev else "")
                 + (f" T_e {ev['T_e']:.3f}" if "T_e" in ev else "") + f"; match {t2 - t1:.1f}s")
+        if args.units_check:
+            from pgse_torch.crosscheck import UnitsCheck
+
+            tu = time.perf_counter()
+            op = UnitsCheck(matcher)(prep, res)
+            u_time = time.perf_counter() - tu
+            row["units"] = {**{k: v for k, v in evaluate(None, op.labels).items() if k != "errors_flip_allowed"},
+                            "units": op.units, "disagreement": op.disagreement, "flagged": op.flagged,
+                            "time_match_s": u_time, "orientation": op.result.orientation}
+            line += (f" | {op.units}: " + (f"no-flip {row['units']['feature_no_flip']['mean']:.4f}"
+                                           f"{' M' if row['units']['flipped'] else ''} " if "flipped" in row["units"] else "")
+                     + f"disagreement {op.disagreement:.3f}{' FLAGGED' if op.flagged else ''} {u_time:.1f}s")
         if args.gmds:
             tg = time.perf_counter()
             gres = GMDSMatcher(matcher)(prep)
