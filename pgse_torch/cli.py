@@ -64,6 +64,12 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--hole-fill", choices=["fan", "faired"], default="fan",
                    help="how --fill-holes closes a hole: a fan around its centroid (default) or a patch sampled like "
                         "the mesh around it and faired (an option under study)")
+    p.add_argument("--geodesic-units", choices=["diameter", "area"], default="diameter",
+                   help="the unit of the data's geodesics: its own diameter (default, the paper's) or scaled to the "
+                        "template's area (an option)")
+    p.add_argument("--units-check", action="store_true",
+                   help="also match in the other geodesic unit and flag the answer where the two disagree (a second "
+                        "opinion without a second template, about 2/3 of a match more; the labels stay this unit's)")
     p.add_argument("--descriptor", choices=["wks", "none"], default="wks",
                    help="local shape descriptor in the unary: wave kernel signature, or none (the paper's unary; default %(default)s)")
     p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
@@ -85,8 +91,8 @@ def _matcher_kwargs(args) -> dict:
         geodesic_backend=args.geodesics, kernel=args.kernel, seed=args.seed, orientation=args.orientation,
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
         judge_vertices=args.judge_vertices, twin_judge=args.twin_judge, polish_twin=args.polish_twin,
-        turn_judge=args.turn_judge, hole_fill=args.hole_fill,
-        fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
+        turn_judge=args.turn_judge, hole_fill=args.hole_fill, geodesic_units=args.geodesic_units,
+        units_check=args.units_check, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)
         kw.update({k: v for k, v in FAST.items() if args.refine or k != "zoomout"})
@@ -105,6 +111,8 @@ def _cache_dir(args):
 
 
 def _summary(result, template_s: float, total_s: float) -> str:
+    from .result import is_flagged
+
     t = result.timings
     i = result.info
     lines = [
@@ -118,7 +126,8 @@ def _summary(result, template_s: float, total_s: float) -> str:
         f"dense {t['dense']:.2f}s, refine {t.get('refine', 0.0):.2f}s, total {total_s:.2f}s",
         f"memory: peak RSS {_peak_rss_mb():.0f} MB, LBP working set {i['lbp_work_bytes'] / 2**20:.0f} MB",
         f"mean confidence {float(result.confidence.mean()):.3f}, orientation score {result.orientation:.2f} "
-        "(1: orientation kept, 0: mirrored)" + (" FLAGGED: the labels may be mirrored, check them" if result.flagged else ""),
+        "(1: orientation kept, 0: mirrored)" + (" FLAGGED: the labels may be mirrored, check them"
+                                                if is_flagged(result.orientation) else ""),
     ]
     if "handedness_candidates" in i:
         n = i["handedness_candidates"] - 1
@@ -161,6 +170,10 @@ def _cmd_match(args) -> int:
 
     os.replace(tmp, out)
     print(_summary(result, t1 - t0, t2 - t0))
+    if "units_disagreement" in result.info:
+        print(f"{result.info['units']} units: disagreement {result.info['units_disagreement']:.3f}"
+              + (" FLAGGED: the two units' answers disagree, one is wrong; check the labels"
+                 if result.info["units_flagged"] else ""))
     if opinion is not None:
         print(f"hub {args.hub[0]}: disagreement {opinion.disagreement:.3f}, verdict {opinion.verdict}"
               + (" FLAGGED: the routes disagree, one is wrong; check the labels" if opinion.flagged else "")
@@ -221,7 +234,8 @@ def _cmd_label(args) -> int:
         print(f"failed: {src}: {why}")
     several = {"needed": "not every hub asked agrees", "all": "not every hub agrees",
                "majority": "not every hub asked by the vote, or most hubs, agree"}[args.hub_ask]
-    why = f"orientation score under {MIRRORED_FLAG}" + (
+    why = f"orientation score under {MIRRORED_FLAG}" + (" or the other geodesic unit's answer disagrees"
+                                                         if args.units_check else "") + (
         "" if not hubs else " or the hub disagrees" if hubs == 1 else f" or {several} with the labels")
     for src in summary["corrected"]:
         print(f"corrected (two hubs agreed against the direct answer: the labels are theirs, the direct ones "

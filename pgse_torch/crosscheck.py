@@ -69,7 +69,8 @@ class UnitsCheck:
 
     Args:
         matcher: a :class:`~pgse_torch.PGSEMatcher`; the check's second matcher shares its tensors
-            and settings but ``geodesic_units``.
+            and settings but ``geodesic_units`` (and ``units_check``, off: the setting that runs
+            this check inside every match).
     """
 
     def __init__(self, matcher):
@@ -78,7 +79,7 @@ class UnitsCheck:
         self.matcher = matcher
         self.units = "area" if matcher.config.geodesic_units == "diameter" else "diameter"
         self.other = PGSEMatcher.from_state_dict(matcher.state_dict(), **{**matcher.settings(),
-                                                                         "geodesic_units": self.units})
+                                                                         "geodesic_units": self.units, "units_check": False})
 
     def match(self, data) -> tuple[MatchResult, UnitsOpinion]:
         """The matcher's answer for ``data`` and the other unit's opinion on it (one preparation)."""

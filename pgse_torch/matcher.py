@@ -455,7 +455,26 @@ class PGSEMatcher(nn.Module):
             orientation = dense[i][1].get("refined_orientation", scores[i])
             out.append(make_result(p, model_index, sol.v1[i], sol.v2[i], sol.conf[i], orientation, info, timings,
                                    dense[i][0]))
+        if c.units_check and c.dense:
+            self._check_units(preps, out)
         return out
+
+    def _check_units(self, preps: list[DataPrep], results: list[MatchResult]) -> None:
+        """``units_check``: each answer compared with the match in the other geodesic unit
+        (:class:`~pgse_torch.crosscheck.UnitsCheck`), its disagreement and flag in the info
+        (``units``, ``units_disagreement``, ``units_flagged``; ``result.flagged``)."""
+        from .crosscheck import UnitsCheck
+
+        key = (self.geodesics.data_ptr(), self.modes.data_ptr(), tuple(self.settings().items()))
+        check = getattr(self, "_units_check", None)
+        if check is None or check[0] != key:  # built once, again only where the tensors or settings changed
+            check = self._units_check = (key, UnitsCheck(self))
+        check = check[1]
+        for p, r in zip(preps, results):
+            t0 = time.perf_counter()
+            op = check(p, r)
+            r.info.update(units=op.units, units_disagreement=round(op.disagreement, 5), units_flagged=op.flagged)
+            r.timings["units_check"] = time.perf_counter() - t0
 
     def dense_map(self, prep: DataPrep, v: torch.Tensor, orientation: float, refined: torch.Tensor | None = None):
         """Stage 5: the dense map of the solution ``v (K,)`` (trilaterated, then refined by ZoomOut

@@ -47,8 +47,9 @@ class MatchResult:
             ZoomOut-refined dense map at the markers where stage 5 refines (whether or not its guard
             took that map), else of the PGSE answer (``info["orientation_markers"]``, always the
             answer's own).
-        flagged (property): ``orientation`` under :data:`MIRRORED_FLAG` (or not computable):
-            check these labels before training on them.
+        flagged (property): ``orientation`` under :data:`MIRRORED_FLAG` (or not computable), or
+            with ``units_check`` the match in the other geodesic unit disagrees
+            (``info["units_flagged"]``): check these labels before training on them.
     """
 
     markers: np.ndarray
@@ -64,8 +65,9 @@ class MatchResult:
 
     @property
     def flagged(self) -> bool:
-        """Whether the answer may be mirrored (orientation score under :data:`MIRRORED_FLAG`, or NaN)."""
-        return is_flagged(self.orientation)
+        """Whether the answer may be wrong: its orientation score under :data:`MIRRORED_FLAG` (or
+        NaN), or the units' second opinion disagrees (``units_check``)."""
+        return is_flagged(self.orientation) or bool(self.info.get("units_flagged", False))
 
     def to_npz_dict(self) -> dict:
         out = {
@@ -75,6 +77,8 @@ class MatchResult:
             "orientation": np.float32(self.orientation),
             "flagged": np.bool_(self.flagged),
         }
+        if "units_disagreement" in self.info:
+            out["units_disagreement"] = np.float32(self.info["units_disagreement"])
         if self.dense is not None:
             out["dense"] = self.dense.astype(np.int64)
             out["dense_confidence"] = self.dense_confidence.astype(np.float32)

@@ -117,6 +117,10 @@ class MatcherSettings:
             refined map is from a proper rotation patch by patch
             (:func:`~pgse_torch.handedness.rigidity.patch_misfit`: chirality). Options under study
             (docs/notes.md, BENCHMARKS.md).
+        units_check: also match every data mesh in the other ``geodesic_units`` and flag the answer
+            where the two disagree (:class:`~pgse_torch.crosscheck.UnitsCheck`; ``info["units_disagreement"]``,
+            ``result.flagged``): a second opinion that needs no second template, at about two thirds
+            of a match more. The labels stay this unit's. Off by default.
         polish_twin: where the isometry decision takes a twin (a mode image) over the first answer,
             polish it as the first answer was (``polish``) and refine it again; the polished map
             is kept unless it scores mirrored. Off by default (an option under study: the mode
@@ -179,6 +183,7 @@ class MatcherSettings:
     polish_twin: bool = False
     hole_fill: str = "fan"
     geodesic_units: str = "diameter"
+    units_check: bool = False
 
     def __post_init__(self):
         conv = {"num_markers": int, "sigma_ratio": float, "sigma_floor": float, "sigma_k": float, "damping": float,
@@ -186,7 +191,7 @@ class MatcherSettings:
                 "radius_factor": float, "dense": bool, "dense_tau": float, "orientation_margin": float,
                 "orientation_min": float, "orientation_starts": int, "sigma_d": float, "turn_search": bool,
                 "turn_margin": float, "isometry_fallback": bool, "judge_vertices": int, "fill_holes": bool,
-                "polish_twin": bool}
+                "polish_twin": bool, "units_check": bool}
         for name, kind in conv.items():
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))

@@ -99,5 +99,7 @@ def label_key(matcher) -> str:
         settings.pop("turn_judge", None)
     if settings.get("geodesic_units") == "diameter":  # likewise
         settings.pop("geodesic_units", None)
+    if not settings.get("units_check"):  # likewise
+        settings.pop("units_check", None)
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     return h.hexdigest()
