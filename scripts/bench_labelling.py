@@ -15,7 +15,8 @@ labels the same meshes into a fresh output folder with ``label_dataset`` (the co
 ``pgse label``). Run on a quiet machine: it records wall time. With ``--hub`` (repeatable), each
 worker count also labels with those hubs (``label_dataset(hub=[...])``), after the same run without
 them, and records the hubs' verdicts and flags (``--hub-ask needed,majority``: once for each way
-of asking the hubs, ``label_dataset(hub_ask=...)``). On shared meshes every run also records the labels'
+of asking the hubs, ``label_dataset(hub_ask=...)``; ``--units-check``: also with the units' second
+opinion, ``units_check=True``). On shared meshes every run also records the labels'
 feature-point errors (the protocol's, each feature point read at its nearest vertex of the
 simplified input), so a run with hubs shows what their corrections did.
 
@@ -103,6 +104,9 @@ def main(argv=None):
     ap.add_argument("--hub-ask", default="needed",
                     help="with --hub: label_dataset(hub_ask=...) for each of these, comma-separated (needed,majority: "
                          "both, one after the other, in the same run)")
+    ap.add_argument("--units-check", action="store_true",
+                    help="every worker count also labels with units_check=True (the match again in the other geodesic "
+                         "unit, pgse label --units-check), after the run without it")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="pgse-bench-labelling-"))
     inputs = tmp / "in"
@@ -141,15 +145,22 @@ def main(argv=None):
               "data_working_vertices": args.data_vertices or args.vertices, "geodesics": args.geodesics,
               "template_build_or_cache_s": t_template, "settings": matcher.settings(), "hubs": args.hub or [], "runs": []}
     asks = args.hub_ask.split(",")
-    variants = ([([], "needed")] if not hubs or not args.no_hub_baseline else []) + [(hubs, a) for a in asks if hubs]
+    variants = ([([], "needed", False)] if not hubs or not args.no_hub_baseline else []) + [(hubs, a, False) for a in asks
+                                                                                              if hubs]
+    if args.units_check:
+        variants.append(([], "needed", True))
+        checked = PGSEMatcher.from_state_dict(matcher.state_dict(), units_check=True)
     for w in [int(x) for x in args.workers.split(",")]:
-        for with_hubs, ask in variants:
-            out = tmp / f"out{w}{'_hubs_' + ask if with_hubs else ''}"
+        for with_hubs, ask, units in variants:
+            out = tmp / f"out{w}{'_hubs_' + ask if with_hubs else ''}{'_units' if units else ''}"
             t0 = time.perf_counter()
-            s = label_dataset(matcher, inputs, out, workers=w, progress=False, hub=with_hubs or None, hub_ask=ask)
+            s = label_dataset(checked if units else matcher, inputs, out, workers=w, progress=False,
+                              hub=with_hubs or None, hub_ask=ask)
             wall = time.perf_counter() - t0
             per = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
-            run = {"workers": w, "hubs": len(with_hubs), **({"hub_ask": ask} if with_hubs else {}), "done": s["done"], "failed": s["failed"], "wall_s": wall,
+            run = {"workers": w, "hubs": len(with_hubs), **({"hub_ask": ask} if with_hubs else {}),
+                   **({"units_check": True, "flagged": len(s["flagged"])} if units else {}),
+                   "done": s["done"], "failed": s["failed"], "wall_s": wall,
                    "meshes_per_hour": 3600 * s["done"] / wall,
                    "mean_time_per_mesh_s": sum(r.get("time_s", 0) for r in per) / max(len(per), 1)}
             if source_set is not None:
@@ -159,7 +170,8 @@ def main(argv=None):
                                    ("agrees", "disagrees", "corrected", "confirmed", "kept", "split")}
                 run["flagged"] = len(s["flagged"])
             record["runs"].append(run)
-            print(f"{w} worker(s), {len(with_hubs)} hub(s){' asked ' + ask if with_hubs else ''}: {s['done']} meshes in {wall:.1f}s -> "
+            print(f"{w} worker(s), {len(with_hubs)} hub(s){' asked ' + ask if with_hubs else ''}"
+                  f"{', units check' if units else ''}: {s['done']} meshes in {wall:.1f}s -> "
                   f"{run['meshes_per_hour']:.0f} meshes/hour (mean {run['mean_time_per_mesh_s']:.1f}s per mesh in a worker)"
                   + (f", verdicts {run['verdicts']}" if with_hubs else "")
                   + (f"; feature points no flip {run['accuracy']['no_flip']:.4f}, wrong {run['accuracy']['wrong']}"
