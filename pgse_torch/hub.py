@@ -203,7 +203,10 @@ class HubCheck:
                                                                                      matcher.model_vertices):
                 raise SettingsError("a hub is the template itself: its route is the direct one and says nothing "
                                  "(choose another template in a neutral pose)")
-        self.routes = [_Route(matcher, h) for h in (hub, *more)]
+        # a hub answers once per mesh: the units' second opinion (``units_check``) is for the direct answer
+        hubs = [h if not h.config.units_check else type(h).from_state_dict(h.state_dict(), units_check=False)
+                for h in (hub, *more)]
+        self.routes = [_Route(matcher, h) for h in hubs]
         if maps is not None:
             if len(maps) != len(self.routes):
                 raise SettingsError(f"{len(maps)} maps of the template onto its hubs for {len(self.routes)} hubs")

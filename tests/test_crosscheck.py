@@ -162,3 +162,15 @@ def test_pgse_match_with_the_units_check(tmp_path, capsys):
     assert main(["match", mp, dp, "-o", str(out), "-k", "10", "-l", "20", "--geodesic-units", "area",
                  "--no-cache"]) == 0
     assert "units_disagreement" not in np.load(out)
+
+
+def test_hubs_answer_without_the_units_check(hand_matcher):
+    """A hub built with ``units_check`` (as ``pgse label --hub ... --units-check`` builds it) answers once per mesh."""
+    from pgse_torch.hub import HubCheck
+    from pgse_torch.synthetic import hand
+
+    hub_mesh, _ = hand(0.12, jitter=0.25, seed=3, name="hub")
+    hub = PGSEMatcher.from_mesh(hub_mesh, num_model_samples=60, num_markers=40, workers=1, units_check=True)
+    check = HubCheck(PGSEMatcher.from_state_dict(hand_matcher.state_dict(), units_check=True), hub)
+    assert check.matcher.config.units_check and not check.hub.config.units_check
+    assert check.hub.geodesics.data_ptr() == hub.geodesics.data_ptr()
