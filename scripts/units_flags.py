@@ -5,7 +5,7 @@ wrong answer, how often it flags a right one, and the other unit's own figures.
     python scripts/units_flags.py results/units_e43800a > results/units_e43800a/flags.md
 
 Reads the folder's ``<experiment>.json`` and ``<experiment>_b.json`` (each experiment's halves,
-pooled). A wrong answer: mirrored, or over 0.15 no flip (the protocol runs' count of wrong answers).
+pooled; E2 SCAPE / TOSCA, E3-E8, whichever the folder has). A wrong answer: mirrored, or over 0.15 no flip (the protocol runs' count of wrong answers).
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 WRONG = 0.15
-NAMES = {"e2_scape": "E2 SCAPE", "e2_tosca": "E2 TOSCA", "e4": "E4", "e5": "E5", "e6": "E6", "e7": "E7"}
+NAMES = {"e2_scape": "E2 SCAPE", "e2_tosca": "E2 TOSCA", "e4": "E4", "e5": "E5", "e6": "E6", "e7": "E7", "e3": "E3",
+         "e8": "E8"}
 
 
 def bad(r: dict) -> bool:
