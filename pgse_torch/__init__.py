@@ -1,5 +1,6 @@
 """pgse_torch: shape- and pose-invariant correspondences (Tsoli & Black 2011) in PyTorch."""
 
+from .crosscheck import UnitsCheck, UnitsOpinion
 from .errors import MeshError, PGSEError, ResourceError, SettingsError, ShapeError
 from .hub import HubCheck, HubOpinion
 from .lbp import max_product_lbp
@@ -26,6 +27,8 @@ __all__ = [
     "ResourceError",
     "SettingsError",
     "ShapeError",
+    "UnitsCheck",
+    "UnitsOpinion",
     "__version__",
     "load_mesh",
     "match",

@@ -7,8 +7,7 @@ import pytest
 import torch
 import trimesh
 
-from pgse_torch import PGSEMatcher
-from pgse_torch.crosscheck import UnitsCheck
+from pgse_torch import PGSEMatcher, UnitsCheck
 from pgse_torch.geodesics import GeodesicSolver
 from pgse_torch.hub import HUB_FLAG, working_ids
 from pgse_torch.markers import DataPrep
