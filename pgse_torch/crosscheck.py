@@ -2,7 +2,7 @@
 
 The CRF compares the data's geodesics with the template's, each in a unit of its own: by default
 its largest distance (the paper's "normalized geodesic distances"), which follows the
-extremities. Between two poses of one SCAPE subject the diameter varies by up to 15% and the
+extremities. Between two poses of one SCAPE subject the diameter varies by up to 16% and the
 area by 2% (``settings.MatcherSettings.geodesic_units``), a scale error as large as the pairwise
 term's tolerance (``sigma_ratio`` = 10%). Where the CRF nearly ties between the truth and a turned
 or mixed answer, which of them wins moves with that unit; where it does not tie, both units give
@@ -16,8 +16,8 @@ part) is shared; the second match costs stages 2-5 again (about two thirds of a 
     opinion.flagged, opinion.disagreement, opinion.labels     # the flag, by how much, the other answer
 
 Agreement is :data:`~pgse_torch.hub.HUB_FLAG`, the hubs' line (chosen a priori for them, not
-again here). Measured on every row of E2, E4-E7 (``scripts/probe_units.py``; BENCHMARKS.md, "The
-units' second opinion"). The labels stay the matcher's: the check flags, it does not choose.
+again here). Measured on every row of E2-E8 (``benchmark.py --units-check``, tabled by
+``scripts/units_flags.py``; BENCHMARKS.md, "The units' second opinion"). The labels stay the matcher's: the check flags, it does not choose.
 """
 
 from __future__ import annotations
@@ -25,9 +25,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from .hub import HUB_FLAG, working_ids
+from .hub import HUB_FLAG, images_apart, working_ids
 from .markers import DataPrep
 from .mesh import as_mesh
 from .result import MatchResult
@@ -91,9 +90,7 @@ class UnitsCheck:
         """The other unit's opinion on ``result``, the matcher's answer for the prepared ``prep``."""
         other = self.other(prep)
         index = self.matcher.model_index.numpy()
-        m = torch.from_numpy(np.asarray(result.markers, np.int64))
-        a = torch.from_numpy(working_ids(index, result.dense))[m]
-        b = torch.from_numpy(working_ids(index, other.dense))[m]
-        disagreement = float(self.matcher.geodesics[a, b].double().mean())
+        disagreement = images_apart(self.matcher.geodesics, result.markers, working_ids(index, result.dense),
+                                    working_ids(index, other.dense))
         return UnitsOpinion(other.dense.astype(np.int64), disagreement, not disagreement <= HUB_FLAG, self.units,
                             other)

@@ -45,7 +45,7 @@ from .mesh import Mesh, as_mesh
 from .refine import zoomout
 from .result import MatchResult
 
-__all__ = ["ASK", "HubCheck", "HubOpinion", "HUB_FLAG", "nearest_preimage", "working_ids"]
+__all__ = ["ASK", "HubCheck", "HubOpinion", "HUB_FLAG", "images_apart", "nearest_preimage", "working_ids"]
 
 #: the answers are flagged where the mean distance between the direct and the hub's images of the
 #: data's markers exceeds this (the target's geodesics, normalized by their maximum): about three
@@ -139,6 +139,14 @@ def working_ids(model_index: np.ndarray, original: np.ndarray) -> np.ndarray:
     if (out < 0).any():
         raise ValueError("labels that are not working vertices of this template")
     return out
+
+
+def images_apart(geodesics: torch.Tensor, markers: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Mean distance (``geodesics``: the template's, normalized) between two maps' images of the
+    data's ``markers`` (original data ids); ``a``, ``b``: template working vertex per original data
+    vertex. The measure every second opinion compares with :data:`HUB_FLAG`."""
+    m = torch.from_numpy(np.asarray(markers, np.int64))
+    return float(geodesics[torch.from_numpy(a)[m], torch.from_numpy(b)[m]].double().mean())
 
 
 def nearest_preimage(hub_geodesics: torch.Tensor, images: np.ndarray) -> np.ndarray:
@@ -252,12 +260,10 @@ class HubCheck:
         return self._opinion(as_mesh(data), None, result)
 
     def _opinion(self, mesh, prep, result: MatchResult) -> HubOpinion:
-        m = torch.from_numpy(np.asarray(result.markers, np.int64))
-        G = self.matcher.geodesics
-        index = self.matcher.model_index.numpy()
+        G, index = self.matcher.geodesics, self.matcher.model_index.numpy()
 
         def apart(a: np.ndarray, b: np.ndarray) -> float:
-            return float(G[torch.from_numpy(a)[m], torch.from_numpy(b)[m]].double().mean())
+            return images_apart(G, result.markers, a, b)
 
         carried: dict[int, tuple[np.ndarray, MatchResult]] = {}
 

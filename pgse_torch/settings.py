@@ -51,7 +51,7 @@ class MatcherSettings:
             the data's over its own largest too; "area", the data's scaled to the template's area
             (``data_unit = sqrt(data area) * template diameter / sqrt(template area)``, areas of
             the meshes the geodesics ran on, holes closed). The diameter follows the extremities
-            (on SCAPE it varies by 15% between poses of one subject, the area by 2%, and on a
+            (on SCAPE it varies by 16% between poses of one subject, the area by 2%, and on a
             mesh with holes by where the holes fall); the answers move with the unit on the
             pairs where the CRF nearly ties. "area" is an option, and the second opinion of
             :class:`~pgse_torch.crosscheck.UnitsCheck` (BENCHMARKS.md).
