@@ -111,6 +111,7 @@ def _cache_dir(args):
 
 
 def _summary(result, template_s: float, total_s: float) -> str:
+    from .handedness.chirality import CHIRALITY_FLAG
     from .result import is_flagged
 
     t = result.timings
@@ -129,6 +130,10 @@ def _summary(result, template_s: float, total_s: float) -> str:
         "(1: orientation kept, 0: mirrored)" + (" FLAGGED: the labels may be mirrored, check them"
                                                 if is_flagged(result.orientation) else ""),
     ]
+    if "chirality" in i:
+        lines.append(f"orientation at the template's extremities {i['chirality']:.2f} (1: kept, -1: reversed, as a turned "
+                     "answer's)" + (" FLAGGED: the labels may be turned, check them"
+                                    if i["chirality"] < CHIRALITY_FLAG else ""))
     if "handedness_candidates" in i:
         n = i["handedness_candidates"] - 1
         lines.append(f"handedness: the answer and its images under the template's {n} modes; "
@@ -218,6 +223,7 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_label(args) -> int:
+    from .handedness.chirality import CHIRALITY_FLAG
     from .labels import label_dataset
     from .result import MIRRORED_FLAG
 
@@ -234,9 +240,10 @@ def _cmd_label(args) -> int:
         print(f"failed: {src}: {why}")
     several = {"needed": "not every hub asked agrees", "all": "not every hub agrees",
                "majority": "not every hub asked by the vote, or most hubs, agree"}[args.hub_ask]
-    why = f"orientation score under {MIRRORED_FLAG}" + (" or the other geodesic unit's answer disagrees"
-                                                         if args.units_check else "") + (
-        "" if not hubs else " or the hub disagrees" if hubs == 1 else f" or {several} with the labels")
+    why = (f"orientation score under {MIRRORED_FLAG} or at the extremities under {CHIRALITY_FLAG}"
+           + (" or the other geodesic unit's answer disagrees"
+                 if args.units_check else "") + (
+        "" if not hubs else " or the hub disagrees" if hubs == 1 else f" or {several} with the labels"))
     for src in summary["corrected"]:
         print(f"corrected (two hubs agreed against the direct answer: the labels are theirs, the direct ones "
               f"kept as direct_labels): {src}")

@@ -9,8 +9,10 @@ Label format (one ``.npz`` per mesh, what loaders of this field consume):
   ``flagged ()`` bool: the score is under :data:`~pgse_torch.result.MIRRORED_FLAG`, the labels may
   be mirrored (left/right swapped), or, labelled with a hub (:class:`~pgse_torch.hub.HubCheck`),
   the route through the hub disagrees (and no two hubs outvoted the direct answer): check them
-  before training on them; with ``units_check``, also where the match in the other geodesic unit
-  disagrees (``units_disagreement ()`` float32, :class:`~pgse_torch.crosscheck.UnitsCheck`);
+  before training on them; also where the orientation at the template's extremities is reversed
+  (``chirality ()`` float32 under :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG`: the
+  labels may be turned, front/back and left/right swapped); with ``units_check``, also where the
+  match in the other geodesic unit disagrees (``units_disagreement ()`` float32, :class:`~pgse_torch.crosscheck.UnitsCheck`);
 * with hubs: ``hub_disagreement ()`` float32 (:attr:`~pgse_torch.hub.HubOpinion.disagreement`),
   ``hub_labels (N,) int64``, the labels through the first hub, ``hub_verdict ()`` str
   (:attr:`~pgse_torch.hub.HubOpinion.verdict`); where two hubs outvoted the direct answer
@@ -77,6 +79,8 @@ def label_arrays(result: MatchResult, opinion=None) -> dict:
         "orientation": np.float32(result.orientation),
         "flagged": np.bool_(result.flagged),
     }
+    if "chirality" in result.info:
+        arrays["chirality"] = np.float32(result.info["chirality"])
     if "units_disagreement" in result.info:
         arrays["units_disagreement"] = np.float32(result.info["units_disagreement"])
     if opinion is not None:
@@ -318,6 +322,7 @@ def _write_outputs(src: str, out: str, vts: bool, result, opinion, t0: float) ->
             "mean_confidence": float(arrays["confidence"].mean()), "orientation": result.orientation,
             "flagged": bool(arrays["flagged"]), **hub,
             **({"turn_ratio": _finite_or_none(result.info["turn_ratio"])} if "turn_ratio" in result.info else {}),
+            **({"chirality": _finite_or_none(result.info["chirality"])} if "chirality" in result.info else {}),
             **({"units_disagreement": result.info["units_disagreement"]} if "units_disagreement" in result.info else {}),
             "vertices": int(result.info["data_vertices"])}
 

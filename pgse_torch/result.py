@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from .dense import solution_labels
+from .handedness.chirality import CHIRALITY_FLAG
 from .handedness.settings import HandednessSettings
 
 __all__ = ["MatchResult", "make_result", "dense_on_original", "labels_on_original", "MIRRORED_FLAG", "is_flagged"]
@@ -48,8 +49,10 @@ class MatchResult:
             took that map), else of the PGSE answer (``info["orientation_markers"]``, always the
             answer's own).
         flagged (property): ``orientation`` under :data:`MIRRORED_FLAG` (or not computable), or
-            with ``units_check`` the match in the other geodesic unit disagrees
-            (``info["units_flagged"]``): check these labels before training on them.
+            the orientation at the template's extremities under
+            :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG` (``info["chirality"]``: the
+            answer may be turned), or with ``units_check`` the match in the other geodesic unit
+            disagrees (``info["units_flagged"]``): check these labels before training on them.
     """
 
     markers: np.ndarray
@@ -66,8 +69,10 @@ class MatchResult:
     @property
     def flagged(self) -> bool:
         """Whether the answer may be wrong: its orientation score under :data:`MIRRORED_FLAG` (or
-        NaN), or the units' second opinion disagrees (``units_check``)."""
-        return is_flagged(self.orientation) or bool(self.info.get("units_flagged", False))
+        NaN), its extremities' orientation under :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG`,
+        or the units' second opinion disagrees (``units_check``)."""
+        return (is_flagged(self.orientation) or self.info.get("chirality", float("nan")) < CHIRALITY_FLAG
+                or bool(self.info.get("units_flagged", False)))
 
     def to_npz_dict(self) -> dict:
         out = {
@@ -77,6 +82,8 @@ class MatchResult:
             "orientation": np.float32(self.orientation),
             "flagged": np.bool_(self.flagged),
         }
+        if "chirality" in self.info:
+            out["chirality"] = np.float32(self.info["chirality"])
         if "units_disagreement" in self.info:
             out["units_disagreement"] = np.float32(self.info["units_disagreement"])
         if self.dense is not None:

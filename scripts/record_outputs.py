@@ -71,6 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--compare", help="compare with this record")
     ap.add_argument("--cache-dir", default=str(ROOT / "results" / "cache"))
     ap.add_argument("--only", default="", help="comma-separated substrings of pair names to run")
+    ap.add_argument("--added-info", default="",
+                    help="comma-separated info entries added on purpose since the reference: not compared where it lacks them")
     ap.add_argument("--labels-only", action="store_true",
                     help="with --compare: fail only where the labels differ (other differences are listed)")
     args = ap.parse_args(argv)
@@ -96,10 +98,13 @@ def main(argv=None) -> int:
         for r in ref.values():  # records written before TEMPLATE_KEYS were left out
             if "info" in r:
                 r["info"] = {k: v for k, v in r["info"].items() if k not in TEMPLATE_KEYS}
+        added = {k for k in args.added_info.split(",") if k}
         bad = []
         for n, rec in record["pairs"].items():
             if n not in ref:
                 continue
+            if "info" in rec and "info" in ref[n]:
+                rec = {**rec, "info": {k: v for k, v in rec["info"].items() if k in ref[n]["info"] or k not in added}}
             diff = [k for k in rec if ref[n].get(k) != rec[k]]
             for k in diff:
                 print(f"DIFFERENT {n}: {k}: {ref[n].get(k)} -> {rec[k]}")
