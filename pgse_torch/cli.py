@@ -67,6 +67,9 @@ def _add_matcher_options(p: argparse.ArgumentParser, markers: int = 100, samples
     p.add_argument("--geodesic-units", choices=["diameter", "area"], default="diameter",
                    help="the unit of the data's geodesics: its own diameter (default, the paper's) or scaled to the "
                         "template's area (an option)")
+    p.add_argument("--turn-check", action=argparse.BooleanOptionalAction, default=True,
+                   help="count a candidate whose refined map reverses the orientation at the template's extremities as turned "
+                        "in the handedness decision (default on; --no-turn-check: the whole-body criteria alone)")
     p.add_argument("--units-check", action="store_true",
                    help="also match in the other geodesic unit and flag the answer where the two disagree (a second "
                         "opinion without a second template, about 2/3 of a match more; the labels stay this unit's)")
@@ -92,7 +95,7 @@ def _matcher_kwargs(args) -> dict:
         descriptor=args.descriptor, turn_search=args.turn_search, isometry_fallback=args.isometry_fallback,
         judge_vertices=args.judge_vertices, twin_judge=args.twin_judge, polish_twin=args.polish_twin,
         turn_judge=args.turn_judge, hole_fill=args.hole_fill, geodesic_units=args.geodesic_units,
-        units_check=args.units_check, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
+        units_check=args.units_check, turn_check=args.turn_check, fill_holes=args.fill_holes, **({} if args.refine else {"zoomout": ()}),
     )
     if args.fast:  # the data side only: the template keeps --geodesics (exact by default)
         kw.update({k: v for k, v in FAST.items() if args.refine or k != "zoomout"})

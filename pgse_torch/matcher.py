@@ -37,7 +37,7 @@ from .dense import labels_confidence, solution_labels
 from .descriptors import Spectrum
 from .errors import PGSEError
 from .handedness import Context, HandednessSettings
-from .handedness.chirality import chirality_score, extremities
+from .handedness.chirality import map_chirality
 from .handedness.fallback import isometry_fallback
 from .handedness.modes import MODES_VERSION, find_modes, no_modes, symmetry_of
 from .handedness.polish import polish_mesh
@@ -500,18 +500,8 @@ class PGSEMatcher(nn.Module):
                 conf = labels_confidence(fields, self.geodesics[v], labels, c.dense_tau)
             elif labels is None:
                 labels, conf = solution_labels(fields, self.geodesics, v, c.dense_tau)
-        info["chirality"] = round(self.chirality(prep, labels), 5)
+        info["chirality"] = round(map_chirality(prep, self.template, labels), 5)
         return labels_on_original(prep, self.model_index.numpy(), labels, conf), info, time.perf_counter() - t0
-
-    def chirality(self, prep: DataPrep, labels) -> float:
-        """The orientation at the template's extremities of the dense map ``labels`` (a template
-        working vertex per data working vertex of ``prep``): :func:`~.handedness.chirality.chirality_score`;
-        under :data:`~.handedness.chirality.CHIRALITY_FLAG` the answer is flagged (possibly turned)."""
-        ends = getattr(self, "_extremities", None)
-        if ends is None or ends[0] != self.geodesics.data_ptr():
-            ends = self._extremities = (self.geodesics.data_ptr(), extremities(self.geodesics.numpy()))
-        own = prep.own if prep.own is not None else prep
-        return chirality_score(own, self.template, ends[1], np.asarray(labels), own.unit)
 
     def _solution_info(self, prep: DataPrep, sol, i: int) -> dict:
         """Sizes, LBP iterations and convergence, repairs: the info entries of mesh ``i``."""

@@ -121,6 +121,13 @@ class MatcherSettings:
             where the two disagree (:class:`~pgse_torch.crosscheck.UnitsCheck`; ``info["units_disagreement"]``,
             ``result.flagged``): a second opinion that needs no second template, at about two thirds
             of a match more. The labels stay this unit's. Off by default.
+        turn_check: the orientation at the template's extremities
+            (:mod:`~pgse_torch.handedness.chirality`) in the handedness decision: a candidate's refined map
+            under ``CHIRALITY_FLAG`` there counts as turned; the isometry decision takes, of the
+            candidates that keep the orientation, one that is not turned where there is one, and the
+            hybrid keeps the isometry decision's answer over the search's where only the search's is
+            turned (BENCHMARKS.md, "The extremities' orientation"). On by default (since algorithm 10);
+            off, the whole-body criteria alone decide, as before.
         polish_twin: where the isometry decision takes a twin (a mode image) over the first answer,
             polish it as the first answer was (``polish``) and refine it again; the polished map
             is kept unless it scores mirrored. Off by default (an option under study: the mode
@@ -181,6 +188,7 @@ class MatcherSettings:
     fill_holes: bool = True
     twin_judge: str = "residual"
     polish_twin: bool = False
+    turn_check: bool = True
     hole_fill: str = "fan"
     geodesic_units: str = "diameter"
     units_check: bool = False
@@ -191,7 +199,7 @@ class MatcherSettings:
                 "radius_factor": float, "dense": bool, "dense_tau": float, "orientation_margin": float,
                 "orientation_min": float, "orientation_starts": int, "sigma_d": float, "turn_search": bool,
                 "turn_margin": float, "isometry_fallback": bool, "judge_vertices": int, "fill_holes": bool,
-                "polish_twin": bool, "units_check": bool}
+                "polish_twin": bool, "units_check": bool, "turn_check": bool}
         for name, kind in conv.items():
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "polish", tuple(int(n) for n in self.polish))

@@ -18,6 +18,7 @@ import torch
 from .descriptors import Spectrum, unit_area_spectrum, wave_kernel_signature
 from .errors import MeshError, ResourceError
 from .geodesics import GeodesicSolver
+from .handedness.chirality import extremities
 from .handedness.curvature import curvature_range, mean_curvature
 from .handedness.score import vertex_normals
 from .mesh import Mesh, face_areas, prepare_mesh, unique_edges
@@ -120,6 +121,7 @@ class Template:
         self._curvature: dict = {}
         self._curvature_range: dict = {}
         self._unit_ratio: float | None = None
+        self._extremities: np.ndarray | None = None
 
     @property
     def num_samples(self) -> int:
@@ -181,6 +183,12 @@ class Template:
         if self._normals is None:
             self._normals = vertex_normals(self.vertices, self.faces)
         return self._normals
+
+    def extremities(self) -> np.ndarray:
+        """``(N_X,) bool`` the template's extremities (:func:`~pgse_torch.handedness.chirality.extremities`)."""
+        if self._extremities is None:
+            self._extremities = extremities(self.geodesics.numpy())
+        return self._extremities
 
     def curvature(self, time: float) -> np.ndarray:
         """``(N_X,)`` heat-smoothed signed mean curvature (:func:`~pgse_torch.handedness.curvature.mean_curvature`)."""

@@ -34,7 +34,7 @@ __all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir
 CACHE_VERSION = 2  # 2: templates cached before it were not always what this code builds (docs/notes.md)
 #: raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings, so labels cached by an older version are not reused (:func:`label_key`)
-ALGORITHM_VERSION = 9  # 9: the template modes' search settles its answers (MODES_VERSION 5)
+ALGORITHM_VERSION = 10  # 10: turn_check (a candidate reversed at the template's extremities is turned); 9: settled modes
 #: environment variable that overrides :func:`default_cache_dir`
 CACHE_ENV = "PGSE_CACHE_DIR"
 
@@ -101,5 +101,7 @@ def label_key(matcher) -> str:
         settings.pop("geodesic_units", None)
     if not settings.get("units_check"):  # likewise
         settings.pop("units_check", None)
+    if settings.get("turn_check", True):  # the default since algorithm 10
+        settings.pop("turn_check", None)
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     return h.hexdigest()

@@ -82,6 +82,8 @@ def main(argv=None):
                     help="the data meshes' geodesic backend (the matcher's geodesic_backend; templates stay exact)")
     ap.add_argument("--judge-vertices", type=int, default=0,
                     help="the matcher's judge_vertices (the isometry decision's candidates judged on this many vertices; 0: whole meshes)")
+    ap.add_argument("--turn-check", action=argparse.BooleanOptionalAction, default=True,
+                    help="the matcher's turn_check (default on, as in the matcher)")
     ap.add_argument("--polish-twin", action="store_true", help="the matcher's polish_twin")
     ap.add_argument("--twin-judge", choices=["residual", "curvature", "trimmed", "median", "rigid"], default="residual",
                     help="the matcher's twin_judge (what the isometry decision picks its orientation-keeping twin by)")
@@ -158,6 +160,7 @@ def main(argv=None):
         settings["turn_judge"] = args.turn_judge
     if args.geodesic_units != "diameter":  # likewise
         settings["geodesic_units"] = args.geodesic_units
+    settings["turn_check"] = args.turn_check
     record = {"experiment": experiment, "dataset": args.dataset, "machine": machine(),
               "settings": {**settings, "num_model_samples": args.samples}, "when": time.strftime("%Y-%m-%d %H:%M:%S"),
               "methods": ["pgse"] + (["gmds"] if args.gmds else []) + (["pyfm"] if args.pyfm else []), "pairs": []}

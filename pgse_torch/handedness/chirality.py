@@ -31,7 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 __all__ = ["EXTREMITY", "CHIRALITY_RADIUS", "CHIRALITY_NEIGHBOURS", "CHIRALITY_FLAG", "extremities",
-           "local_orientation", "chirality_score"]
+           "local_orientation", "chirality_score", "map_chirality", "is_turned"]
 
 #: template vertices whose normalized mean geodesic distance is at least this are extremities
 EXTREMITY = 0.7
@@ -122,3 +122,18 @@ def chirality_score(prep, template, ends: np.ndarray, labels: np.ndarray, unit: 
     c = local_orientation(prep.prepared.vertices, prep.normals(), template.vertices, template.normals(), labels,
                           CHIRALITY_RADIUS * unit, at=at)
     return float(np.nanmean(c)) if np.isfinite(c).any() else float("nan")
+
+
+def map_chirality(prep, template, labels) -> float:
+    """:func:`chirality_score` of the dense map ``labels`` (a template working vertex per data working
+    vertex of ``prep``) onto ``template`` (a :class:`~pgse_torch.template.Template`, its
+    :meth:`~pgse_torch.template.Template.extremities`), the radius in the data's own geodesic
+    diameter (whatever unit ``prep``'s geodesics are in)."""
+    own = prep.own if getattr(prep, "own", None) is not None else prep
+    return chirality_score(own, template, template.extremities(), np.asarray(labels), own.unit)
+
+
+def is_turned(chirality: float) -> bool:
+    """Whether a map whose extremities' orientation is ``chirality`` is taken for turned (under
+    :data:`CHIRALITY_FLAG`; NaN, not measurable, is not)."""
+    return bool(chirality < CHIRALITY_FLAG)

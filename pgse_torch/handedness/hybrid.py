@@ -31,6 +31,7 @@ import torch
 
 from ..potentials import CRFBatch
 from ..rounds import Solution
+from .chirality import is_turned, map_chirality
 from .context import Context
 from .isometry import decide_by_isometry
 from .score import solution_orientation
@@ -47,6 +48,9 @@ def isometry_margin(info: dict) -> float:
     res = info.get("handedness_rigidity", info.get("handedness_curvatures", info["handedness_residuals"]))  # what the pick minimized
     if j < 0:
         return float("nan")
+    chir = info.get("handedness_chirality")  # turn_check: a turned candidate does not keep the orientation
+    if chir is not None and not is_turned(chir[j]):
+        ori = [-1.0 if is_turned(x) else o for o, x in zip(ori, chir)]
     others = [r for t, (o, r) in enumerate(zip(ori, res)) if t != j and o >= 0.5 and not np.isnan(r)]
     if not others:
         return float("inf")
@@ -98,6 +102,12 @@ def decide_hybrid(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, sea
         if not answer.orientation >= s.mirrored:  # the search's answer scores mirrored: the isometry's stays
             infos[i]["hybrid_decision"] = "isometry (the search's answer scored mirrored)"
             continue
+        if s.turn_check:  # the search's answer is turned and the isometry's is not: the isometry's stays
+            turned = is_turned(map_chirality(sub_preps[r], ctx.template, answer.labels))
+            if turned and infos[i]["handedness_choice"] >= 0 and not is_turned(map_chirality(preps[i], ctx.template,
+                                                                                           chosen[i].labels)):
+                infos[i]["hybrid_decision"] = "isometry (the search's answer is turned)"
+                continue
         infos[i]["hybrid_decision"] = "search"
         sol.v1[i], sol.v2[i], sol.conf[i] = sub.v1[r], sub.v2[r], sub.conf[r]
         scores[i] = sub_scores[r]

@@ -58,6 +58,7 @@ from ..dense import solution_labels
 from ..potentials import CRFBatch
 from ..refine import map_residual, zoomout, zoomout_on_subsets, zoomout_progress
 from ..rounds import Solution
+from .chirality import is_turned, map_chirality
 from .context import Context
 from .curvature import CurvatureJudge
 from .modes import mode_images
@@ -67,7 +68,7 @@ from .score import solution_orientation
 from .search import orientation_search
 
 __all__ = ["decide_by_isometry", "finish_candidate", "judge_on_subsets", "judgment_subsets",
-           "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate", "twin_keys"]
+           "pick_isometric", "refined_candidate", "refined_candidates", "RefinedCandidate", "turned_out", "twin_keys"]
 
 
 @dataclass
@@ -228,8 +229,8 @@ def _decide(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, scores: n
             ori = [c.orientation for c in refined]
             residual = [c.residual for c in refined]
             extra = {"handedness_refined_to": [c.size for c in refined]}
-            j = pick_isometric(ori, twin_keys(ctx, prep, vs, ori, residual, extra, [c.labels for c in refined]),
-                               s.mirrored)
+            keys = twin_keys(ctx, prep, vs, ori, residual, extra, [c.labels for c in refined])
+            j = pick_isometric(turned_out(ctx, prep, refined, ori, keys, extra), keys, s.mirrored)
             if j < 0 and finish:  # none keeps the orientation: the first answer's map is the one kept, refined to the end
                 refined[0] = finish_candidate(ctx, prep, refined[0], schedule)
                 ori[0], residual[0] = refined[0].orientation, refined[0].residual
@@ -330,6 +331,24 @@ def twin_keys(ctx: Context, prep, vs: list, orientation: list, residual: list, i
             keys.append(float("nan"))
     info["handedness_curvatures"] = [round(k, 5) for k in keys]
     return keys
+
+
+def turned_out(ctx: Context, prep, refined: list, orientation: list, keys: list, info: dict) -> list:
+    """The orientation scores the pick reads (``turn_check``): those of the candidates whose refined
+    map is turned (its extremities' orientation under ``CHIRALITY_FLAG``, :mod:`.chirality`) set
+    to -1 (they do not keep the orientation), where at least one candidate that can be taken is not
+    turned; the extremities' orientation of each candidate that could be taken goes into
+    ``info["handedness_chirality"]`` (NaN for the others). Without ``turn_check``, ``orientation``."""
+    s = ctx.settings
+    if not s.turn_check:
+        return orientation
+    can = [o >= s.mirrored and not np.isnan(k) for o, k in zip(orientation, keys)]
+    chir = [map_chirality(prep, ctx.template, c.labels) if ok else float("nan") for c, ok in zip(refined, can)]
+    info["handedness_chirality"] = [round(x, 4) for x in chir]
+    turned = [ok and is_turned(x) for ok, x in zip(can, chir)]
+    if not any(ok and not t for ok, t in zip(can, turned)):
+        return orientation
+    return [-1.0 if t else o for o, t in zip(orientation, turned)]
 
 
 def pick_isometric(orientation: list, residual: list, mirrored: float) -> int:

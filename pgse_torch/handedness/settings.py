@@ -59,6 +59,9 @@ class HandednessSettings:
     rigid_radius: float = 0.05
     #: (MatcherSettings.polish_twin) polish a twin the isometry decision takes, then refine it again
     polish_twin: bool = False
+    #: (MatcherSettings.turn_check) a refined map whose extremities' orientation is under
+    #: CHIRALITY_FLAG (:mod:`.chirality`) counts as turned in the isometry decision and the hybrid
+    turn_check: bool = True
     #: orientation="hybrid": the isometry decision's answer is taken without the search where its
     #: refined map scores at least ``isometry_accept`` and the next orientation-keeping candidate's
     #: residual is more than ``isometry_margin`` (relative) larger (tuned: E2 + E4 offline, runs at
@@ -132,4 +135,4 @@ class HandednessSettings:
                    polish=config.polish, turn_search=config.turn_search, turn_margin=config.turn_margin,
                    turn_judge=config.turn_judge,
                    judge_vertices=config.judge_vertices, twin_judge=config.twin_judge,
-                   polish_twin=config.polish_twin)
+                   polish_twin=config.polish_twin, turn_check=config.turn_check)
