@@ -588,6 +588,53 @@ def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.3, 0.4, 0.5, 0.6
     return out + [""]
 
 
+def chirality_flag_table(runs: list[tuple[dict, str, str]], thresholds=(-0.4, -0.3, -0.2, -0.1, 0.0, 0.1)) -> list[str]:
+    """The orientation at the template's extremities (``info["chirality"]``) as a flag: its values
+    on mirrored, other wrong (over 0.15 no flip) and right answers over all pairs of ``runs``, and
+    what ``result.flagged`` (orientation under 0.5 or chirality under ``CHIRALITY_FLAG``) and other
+    lines would flag."""
+    from pgse_torch.handedness.chirality import CHIRALITY_FLAG
+
+    rows = [(p, d) for d, _, _ in runs for p in d["pairs"] if "flipped" in p and "chirality" in p.get("info", {})]
+    if not rows:
+        return []
+
+    def tag(p, d):
+        return f"{d['experiment']} {p['source']}->{p['target']}" + "".join(
+            f" {k}={p[k]}" for k in ("data_vertices", "holes") if k in p)
+
+    def chir(p):
+        x = p["info"]["chirality"]
+        return float("nan") if x is None else float(x)
+
+    def orient(p):
+        return float(flag_score(p, "result"))
+
+    mirrored = [(p, d) for p, d in rows if p["flipped"]]
+    other = [(p, d) for p, d in rows if not p["flipped"] and p["feature_no_flip"]["mean"] > 0.15]
+    right = [(p, d) for p, d in rows if not p["flipped"] and p["feature_no_flip"]["mean"] <= 0.15]
+    g = np.array([chir(p) for p, _ in right])
+    g = g[np.isfinite(g)]
+    out = ["### The orientation at the extremities (`info[\"chirality\"]`) as a flag", "",
+           f"Over {len(rows)} answers of the runs above: {len(mirrored)} mirrored, {len(other)} other wrong ones (over 0.15 "
+           f"no flip), {len(right)} right. Right answers' values: min {g.min():.3f}, 1% {np.quantile(g, 0.01):.3f}, "
+           f"5% {np.quantile(g, 0.05):.3f}, median {np.median(g):.3f} ({len(right) - len(g)} not measurable). "
+           "Mirrored: " + (", ".join(f"{tag(p, d)} {chir(p):.3f}" for p, d in sorted(mirrored, key=lambda x: chir(x[0])))
+                           if mirrored else "none") + ". Other wrong: "
+           + (", ".join(f"{tag(p, d)} {chir(p):.3f}" for p, d in sorted(other, key=lambda x: chir(x[0]))) if other else "none")
+           + ".", "",
+           "| flag when orientation < 0.5 or chirality < | mirrored flagged | other wrong flagged | right flagged |",
+           "| --- | --- | --- | --- |"]
+    for th in thresholds:
+        def flagged(p, th=th):
+            return orient(p) < 0.5 or chir(p) < th
+        mark = " (`result.flagged`)" if th == CHIRALITY_FLAG else ""
+        out.append(f"| {th}{mark} | {sum(flagged(p) for p, _ in mirrored)} of {len(mirrored)} | "
+                   f"{sum(flagged(p) for p, _ in other)} of {len(other)} | "
+                   f"{sum(flagged(p) for p, _ in right)} of {len(right)} ({100 * np.mean([flagged(p) for p, _ in right]):.1f}%) |")
+    return out + [""]
+
+
 def decision_flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.7, 0.8, 0.85, 0.9)) -> list[str]:
     """The hybrid's decision as a flag: mirrored and correct answers by how the answer was decided
     (the isometry decision clear, the search, or the isometry answer kept over a mirrored search
@@ -596,7 +643,8 @@ def decision_flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.7,
     if not rows:
         return []
     kinds = [("isometry", "clear: the isometry decision's answer"), ("search", "not clear: the search's answer"),
-             ("isometry (the search's answer scored mirrored)", "not clear: the isometry answer, the search's scoring mirrored")]
+             ("isometry (the search's answer scored mirrored)", "not clear: the isometry answer, the search's scoring mirrored"),
+             ("isometry (the search's answer is turned)", "not clear: the isometry answer, the search's turned (`turn_check`)")]
     out = ["### The hybrid's decision as a flag", "",
            f"Over the {len(rows)} answers above decided by `orientation=\"hybrid\"`, by how each was decided "
            "(`info[\"hybrid_decision\"]`):", "",
@@ -663,6 +711,7 @@ def main(argv=None):
     if args.flags:
         lines += flag_table(runs, which="result")
         lines += flag_table(runs, which="markers")
+        lines += chirality_flag_table(runs)
         lines += decision_flag_table(runs)
     lines += ["## Plots", "", *plots(runs, out.parent / "docs" / "plots"), ""]
     if args.speed and Path(args.speed).exists():

@@ -48,9 +48,6 @@ def isometry_margin(info: dict) -> float:
     res = info.get("handedness_rigidity", info.get("handedness_curvatures", info["handedness_residuals"]))  # what the pick minimized
     if j < 0:
         return float("nan")
-    chir = info.get("handedness_chirality")  # turn_check: a turned candidate does not keep the orientation
-    if chir is not None and not is_turned(chir[j]):
-        ori = [-1.0 if is_turned(x) else o for o, x in zip(ori, chir)]
     others = [r for t, (o, r) in enumerate(zip(ori, res)) if t != j and o >= 0.5 and not np.isnan(r)]
     if not others:
         return float("inf")
