@@ -8,7 +8,8 @@ turn by a residual that differs by a percent or two, and where the template has 
 is then the orientation search's alone). There the default decision, the orientation search and
 the turn search (:mod:`.search`, :mod:`.turn`), decides from the same first answer, and its answer
 is kept unless its refined map scores mirrored (then the isometry decision's answer is taken, as
-``isometry_fallback`` does; it is already made).
+``isometry_fallback`` does; it is already made) or, with ``turn_check`` (the default), its refined
+map is turned (:mod:`.chirality`) where the isometry decision's is not.
 
 An isometry answer is clear where the template has modes, its refined map scores at least
 ``isometry_accept`` and the next orientation-keeping candidate's residual is more than the margin

@@ -18,7 +18,14 @@ images, each solved again in its basin (one LBP batch for all meshes and modes,
    both keep the orientation, but the turn of a body (toes onto heels, the face onto the back
    of the head) is farther from an isometry. The residuals are compared within the pair.
 
-No threshold but the mirrored line (a majority of triples) and the refinement's own schedule.
+3. with ``turn_check`` (the default): the orientation at the template's extremities (:mod:`.chirality`).
+   The turn keeps the orientation on the whole but reverses it at the hands and feet; of the
+   candidates left by 1, those whose refined map reads under ``CHIRALITY_FLAG`` there are out
+   too, where any other is left (:func:`turned_out`). The clear test of the hybrid
+   (:func:`~.hybrid.isometry_margin`) still counts them.
+
+No threshold but the mirrored line (a majority of triples), the extremities' line and the
+refinement's own schedule.
 The option ``twin_judge="curvature"`` takes, of the orientation-keeping candidates, the one whose
 dense map carries the data's signed mean curvature best instead (:class:`~.curvature.CurvatureJudge`,
 extrinsic: a chest is not a back), since the residuals of the truth and its turn often differ by a
