@@ -126,8 +126,9 @@ class MatcherSettings:
             under ``CHIRALITY_FLAG`` there counts as turned; the isometry decision takes, of the
             candidates that keep the orientation, one that is not turned where there is one, and the
             hybrid keeps the isometry decision's answer over the search's where only the search's is
-            turned (BENCHMARKS.md, "The extremities' orientation"). On by default (since algorithm 10);
-            off, the whole-body criteria alone decide, as before.
+            turned (BENCHMARKS.md, "The extremities' orientation"). With ``judge_vertices`` (the
+            candidates judged on subsets, as ``FAST`` does) only the hybrid's part applies. On by
+            default (since algorithm 10); off, the whole-body criteria alone decide, as before.
         polish_twin: where the isometry decision takes a twin (a mode image) over the first answer,
             polish it as the first answer was (``polish``) and refine it again; the polished map
             is kept unless it scores mirrored. Off by default (an option under study: the mode
