@@ -114,7 +114,7 @@ def _cache_dir(args):
 
 
 def _summary(result, template_s: float, total_s: float) -> str:
-    from .handedness.chirality import CHIRALITY_FLAG
+    from .handedness.chirality import chirality_flagged
     from .result import is_flagged
 
     t = result.timings
@@ -135,8 +135,8 @@ def _summary(result, template_s: float, total_s: float) -> str:
     ]
     if "chirality" in i:
         lines.append(f"orientation at the template's extremities {i['chirality']:.2f} (1: kept, -1: reversed, as a turned "
-                     "answer's)" + (" FLAGGED: the labels may be turned, check them"
-                                    if i["chirality"] < CHIRALITY_FLAG else ""))
+                     f"answer's; the best candidate's {i.get('chirality_best', float('nan')):.2f})"
+                     + (" FLAGGED: the labels may be turned, check them" if chirality_flagged(i) else ""))
     if "handedness_candidates" in i:
         n = i["handedness_candidates"] - 1
         lines.append(f"handedness: the answer and its images under the template's {n} modes; "
@@ -226,7 +226,7 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_label(args) -> int:
-    from .handedness.chirality import CHIRALITY_FLAG
+    from .handedness.chirality import CHIRALITY_FLAG, CHIRALITY_GAP
     from .labels import label_dataset
     from .result import MIRRORED_FLAG
 
@@ -243,7 +243,8 @@ def _cmd_label(args) -> int:
         print(f"failed: {src}: {why}")
     several = {"needed": "not every hub asked agrees", "all": "not every hub agrees",
                "majority": "not every hub asked by the vote, or most hubs, agree"}[args.hub_ask]
-    why = (f"orientation score under {MIRRORED_FLAG} or at the extremities under {CHIRALITY_FLAG}"
+    why = (f"orientation score under {MIRRORED_FLAG}, or at the extremities under {CHIRALITY_FLAG} or more than "
+           f"{CHIRALITY_GAP} under another candidate's"
            + (" or the other geodesic unit's answer disagrees"
                  if args.units_check else "") + (
         "" if not hubs else " or the hub disagrees" if hubs == 1 else f" or {several} with the labels"))

@@ -11,7 +11,9 @@ Label format (one ``.npz`` per mesh, what loaders of this field consume):
   the route through the hub disagrees (and no two hubs outvoted the direct answer): check them
   before training on them; also where the orientation at the template's extremities is reversed
   (``chirality ()`` float32 under :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG`: the
-  labels may be turned, front/back and left/right swapped); with ``units_check``, also where the
+  labels may be turned, front/back and left/right swapped) or more than
+  :data:`~pgse_torch.handedness.chirality.CHIRALITY_GAP` under that of another candidate the
+  handedness decision refined (``chirality_best ()`` float32); with ``units_check``, also where the
   match in the other geodesic unit disagrees (``units_disagreement ()`` float32, :class:`~pgse_torch.crosscheck.UnitsCheck`);
 * with hubs: ``hub_disagreement ()`` float32 (:attr:`~pgse_torch.hub.HubOpinion.disagreement`),
   ``hub_labels (N,) int64``, the labels through the first hub, ``hub_verdict ()`` str
@@ -79,10 +81,9 @@ def label_arrays(result: MatchResult, opinion=None) -> dict:
         "orientation": np.float32(result.orientation),
         "flagged": np.bool_(result.flagged),
     }
-    if "chirality" in result.info:
-        arrays["chirality"] = np.float32(result.info["chirality"])
-    if "units_disagreement" in result.info:
-        arrays["units_disagreement"] = np.float32(result.info["units_disagreement"])
+    for key in ("chirality", "chirality_best", "units_disagreement"):
+        if key in result.info:
+            arrays[key] = np.float32(result.info[key])
     if opinion is not None:
         arrays.update(opinion.outputs(result))
     return arrays
@@ -322,7 +323,7 @@ def _write_outputs(src: str, out: str, vts: bool, result, opinion, t0: float) ->
             "mean_confidence": float(arrays["confidence"].mean()), "orientation": result.orientation,
             "flagged": bool(arrays["flagged"]), **hub,
             **({"turn_ratio": _finite_or_none(result.info["turn_ratio"])} if "turn_ratio" in result.info else {}),
-            **({"chirality": _finite_or_none(result.info["chirality"])} if "chirality" in result.info else {}),
+            **{k: _finite_or_none(result.info[k]) for k in ("chirality", "chirality_best") if k in result.info},
             **({"units_disagreement": result.info["units_disagreement"]} if "units_disagreement" in result.info else {}),
             "vertices": int(result.info["data_vertices"])}
 

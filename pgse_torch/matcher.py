@@ -37,7 +37,7 @@ from .dense import labels_confidence, solution_labels
 from .descriptors import Spectrum
 from .errors import PGSEError
 from .handedness import Context, HandednessSettings
-from .handedness.chirality import map_chirality
+from .handedness.chirality import best_chirality, map_chirality
 from .handedness.fallback import isometry_fallback
 from .handedness.modes import MODES_VERSION, find_modes, no_modes, symmetry_of
 from .handedness.polish import polish_mesh
@@ -449,6 +449,8 @@ class PGSEMatcher(nn.Module):
         for i, p in enumerate(preps):
             info = {**self._solution_info(p, sol, i), "polish_moves": int(polished[i]), **infos[i], **dense[i][1],
                     "orientation_markers": float(scores[i])}
+            if "chirality" in info:
+                info["chirality_best"] = best_chirality(info)
             timings = {**p.timings, "lbp": (t1 - t0) / B, "orientation": (t2 - t1) / B,
                        "dense": (t3 - t2) / B - dense[i][2], "refine": dense[i][2]}
             # the flag's score: the refined map's where stage 5 refined (it separates mirrored answers

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from .dense import solution_labels
-from .handedness.chirality import CHIRALITY_FLAG
+from .handedness.chirality import CHIRALITY_GAP, chirality_flagged
 from .handedness.settings import HandednessSettings
 
 __all__ = ["MatchResult", "make_result", "dense_on_original", "labels_on_original", "MIRRORED_FLAG", "is_flagged"]
@@ -51,7 +51,8 @@ class MatchResult:
         flagged (property): ``orientation`` under :data:`MIRRORED_FLAG` (or not computable), or
             the orientation at the template's extremities under
             :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG` (``info["chirality"]``: the
-            answer may be turned), or with ``units_check`` the match in the other geodesic unit
+            answer may be turned) or more than :data:`CHIRALITY_GAP` under that of a candidate the
+            handedness decision refined (``info["chirality_best"]``), or with ``units_check`` the match in the other geodesic unit
             disagrees (``info["units_flagged"]``): check these labels before training on them.
     """
 
@@ -69,9 +70,10 @@ class MatchResult:
     @property
     def flagged(self) -> bool:
         """Whether the answer may be wrong: its orientation score under :data:`MIRRORED_FLAG` (or
-        NaN), its extremities' orientation under :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG`,
-        or the units' second opinion disagrees (``units_check``)."""
-        return (is_flagged(self.orientation) or self.info.get("chirality", float("nan")) < CHIRALITY_FLAG
+        NaN), its extremities' orientation under :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG`
+        or more than :data:`~pgse_torch.handedness.chirality.CHIRALITY_GAP` under a refined candidate's
+        (``info["chirality_best"]``), or the units' second opinion disagrees (``units_check``)."""
+        return (is_flagged(self.orientation) or chirality_flagged(self.info)
                 or bool(self.info.get("units_flagged", False)))
 
     def to_npz_dict(self) -> dict:
@@ -82,10 +84,9 @@ class MatchResult:
             "orientation": np.float32(self.orientation),
             "flagged": np.bool_(self.flagged),
         }
-        if "chirality" in self.info:
-            out["chirality"] = np.float32(self.info["chirality"])
-        if "units_disagreement" in self.info:
-            out["units_disagreement"] = np.float32(self.info["units_disagreement"])
+        for key in ("chirality", "chirality_best", "units_disagreement"):
+            if key in self.info:
+                out[key] = np.float32(self.info[key])
         if self.dense is not None:
             out["dense"] = self.dense.astype(np.int64)
             out["dense_confidence"] = self.dense_confidence.astype(np.float32)

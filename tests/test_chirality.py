@@ -5,7 +5,11 @@ import pytest
 import trimesh
 
 from pgse_torch import PGSEMatcher
-from pgse_torch.handedness.chirality import CHIRALITY_FLAG, extremities, is_turned, local_orientation, map_chirality
+from pgse_torch.handedness import isometry
+from pgse_torch.handedness.chirality import (CHIRALITY_FLAG, CHIRALITY_GAP, CHIRALITY_TIE, best_chirality,
+                                             chirality_flagged, extremities, is_outread, is_turned, local_orientation,
+                                             map_chirality)
+from pgse_torch.handedness.settings import HandednessSettings
 from pgse_torch.handedness.score import vertex_normals
 from pgse_torch.hub import working_ids
 from pgse_torch.labels import label_arrays
@@ -76,6 +80,11 @@ def test_every_match_reports_it_and_the_flag_reads_it(hand_pair, hand_matcher):
     base = dict(markers=result.markers, model_vertices=result.model_vertices, confidence=result.confidence,
                 round1_model_vertices=result.round1_model_vertices, orientation=0.9)
     assert MatchResult(**base, info={"chirality": CHIRALITY_FLAG - 0.1}).flagged  # whole-body score fine, turned
+    assert result.info["chirality_best"] == best_chirality(result.info) >= result.info["chirality"]
+    assert np.float32(result.info["chirality_best"]) == result.to_npz_dict()["chirality_best"]
+    # a candidate the decision refined reads far better at the extremities: the answer may be turned
+    assert MatchResult(**base, info={"chirality": 0.0, "chirality_best": CHIRALITY_GAP + 0.05}).flagged
+    assert not MatchResult(**base, info={"chirality": 0.0, "chirality_best": CHIRALITY_GAP - 0.05}).flagged
     assert not MatchResult(**base, info={"chirality": float("nan")}).flagged  # not measurable: no flag
     assert not MatchResult(**base, info={}).flagged
 
@@ -90,3 +99,39 @@ def test_turn_check_is_the_default_and_can_be_turned_off(hand_pair, hand_matcher
     plain = off(hand_pair[1])
     assert "handedness_chirality" not in plain.info
     assert np.array_equal(result.dense, plain.dense)  # the hand's answer is not turned: the same labels
+
+
+def test_the_best_reading_and_the_flag_from_the_info():
+    assert best_chirality({"chirality": 0.1, "handedness_chirality": [float("nan"), 0.5, -0.3]}) == 0.5
+    assert best_chirality({"chirality": 0.1}) == 0.1
+    assert np.isnan(best_chirality({"chirality": float("nan"), "handedness_chirality": [float("nan")]}))
+    assert is_outread(0.0, CHIRALITY_GAP + 0.01) and not is_outread(0.0, CHIRALITY_GAP - 0.01)
+    assert not is_outread(float("nan"), 1.0) and not is_outread(0.0, float("nan"))
+    assert chirality_flagged({"chirality": CHIRALITY_FLAG - 0.01})
+    assert not chirality_flagged({"chirality": 0.3, "chirality_best": 0.45})
+    assert chirality_flagged({"chirality": 0.1, "chirality_best": 0.45})
+
+
+class _Candidate:
+    def __init__(self, reading: float):
+        self.labels = reading  # turned_out hands the labels to map_chirality, patched to read them back
+
+
+@pytest.mark.parametrize("keys, chir, expected", [
+    # residuals tie: the candidate out-read at the extremities is turned, the other is taken
+    ([1.0, 1.0 + CHIRALITY_TIE / 2], [0.05, 0.05 + CHIRALITY_GAP + 0.05], [-1.0, 0.8]),
+    # the rival's residual is far larger: the isometry tells them apart, the reading does not decide
+    ([1.0, 1.0 + 2 * CHIRALITY_TIE], [0.05, 0.05 + CHIRALITY_GAP + 0.05], [0.9, 0.8]),
+    # a small difference in the reading decides nothing
+    ([1.0, 1.01], [0.05, 0.05 + CHIRALITY_GAP - 0.05], [0.9, 0.8]),
+    # reversed at the extremities: turned whatever the residuals
+    ([1.0, 3.0], [CHIRALITY_FLAG - 0.1, 0.3], [-1.0, 0.8]),
+    # every candidate turned: none is set aside (the pick reads the orientation as it is)
+    ([1.0, 1.01], [CHIRALITY_FLAG - 0.3, CHIRALITY_FLAG - 0.1], [0.9, 0.8]),
+])
+def test_between_candidates_the_isometry_cannot_tell_apart_the_extremities_decide(monkeypatch, keys, chir, expected):
+    monkeypatch.setattr(isometry, "map_chirality", lambda prep, template, labels: labels)
+    ctx = type("Ctx", (), {"settings": HandednessSettings(), "template": None})()
+    info: dict = {}
+    out = isometry.turned_out(ctx, None, [_Candidate(c) for c in chir], [0.9, 0.8], keys, info)
+    assert out == expected and info["handedness_chirality"] == [round(c, 4) for c in chir]

@@ -30,8 +30,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["EXTREMITY", "CHIRALITY_RADIUS", "CHIRALITY_NEIGHBOURS", "CHIRALITY_FLAG", "extremities",
-           "local_orientation", "chirality_score", "map_chirality", "is_turned"]
+__all__ = ["EXTREMITY", "CHIRALITY_RADIUS", "CHIRALITY_NEIGHBOURS", "CHIRALITY_FLAG", "CHIRALITY_GAP", "CHIRALITY_TIE",
+           "extremities", "local_orientation", "chirality_score", "map_chirality", "is_turned", "is_outread",
+           "best_chirality", "chirality_flagged"]
 
 #: template vertices whose normalized mean geodesic distance is at least this are extremities
 EXTREMITY = 0.7
@@ -42,6 +43,16 @@ CHIRALITY_NEIGHBOURS = 128
 #: an answer whose extremities' mean local orientation is under this is flagged as possibly turned
 #: (the lowest right answer of the 108 it was chosen on scored -0.18, the mirrored ones -0.62 to 0.07)
 CHIRALITY_FLAG = -0.2
+#: a candidate that another one out-reads at the extremities by more than this is taken for turned
+#: where their residuals tie (:data:`CHIRALITY_TIE`), and an answer some refined candidate out-reads by
+#: more than this is flagged. Chosen on the rows of E2, E4-E7 at 70646c1 (the run of the line above):
+#: the 4 mirrored answers left there were out-read by 0.215-0.556, the 486 right ones by at most
+#: 0.157 (E5 mesh062 -> mesh026) where their rivals' residuals tie and by 0.328 once (E2 TOSCA
+#: cat4 -> cat1, the rival's residual 62% larger); E1, E3 and E8 held out.
+CHIRALITY_GAP = 0.2
+#: residuals (what the isometry decision's pick minimizes) within this ratio tie: there the
+#: extremities' orientation decides (the mirrored answers' rivals were within 2.2-2.6%, cat4 -> cat1's 62%)
+CHIRALITY_TIE = 0.1
 
 
 def extremities(geodesics: np.ndarray, line: float = EXTREMITY) -> np.ndarray:
@@ -137,3 +148,25 @@ def is_turned(chirality: float) -> bool:
     """Whether a map whose extremities' orientation is ``chirality`` is taken for turned (under
     :data:`CHIRALITY_FLAG`; NaN, not measurable, is not)."""
     return bool(chirality < CHIRALITY_FLAG)
+
+
+def is_outread(chirality: float, rival: float) -> bool:
+    """Whether a rival map reading ``rival`` at the extremities out-reads one reading ``chirality``
+    (by more than :data:`CHIRALITY_GAP`; NaN on either side does not)."""
+    return bool(rival - chirality > CHIRALITY_GAP)
+
+
+def best_chirality(info: dict) -> float:
+    """The highest extremities' orientation of an answer (``info["chirality"]``) and of the candidates
+    the isometry decision refined (``info["handedness_chirality"]``), NaN where none is measured."""
+    values = [x for x in [*info.get("handedness_chirality", ()), info.get("chirality", float("nan"))]
+              if x is not None and np.isfinite(x)]
+    return max(values) if values else float("nan")
+
+
+def chirality_flagged(info: dict) -> bool:
+    """Whether an answer's info says it may be turned: its extremities' orientation
+    (``info["chirality"]``) under :data:`CHIRALITY_FLAG`, or a refined candidate out-reads it
+    (``info["chirality_best"]``, :func:`is_outread`)."""
+    c = info.get("chirality", float("nan"))
+    return is_turned(c) or is_outread(c, info.get("chirality_best", float("nan")))

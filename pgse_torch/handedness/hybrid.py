@@ -9,7 +9,8 @@ is then the orientation search's alone). There the default decision, the orienta
 the turn search (:mod:`.search`, :mod:`.turn`), decides from the same first answer, and its answer
 is kept unless its refined map scores mirrored (then the isometry decision's answer is taken, as
 ``isometry_fallback`` does; it is already made) or, with ``turn_check`` (the default), its refined
-map is turned (:mod:`.chirality`) where the isometry decision's is not.
+map is turned (:mod:`.chirality`), or out-read at the extremities by the isometry decision's
+answer, where the isometry decision's is not turned.
 
 An isometry answer is clear where the template has modes, its refined map scores at least
 ``isometry_accept`` and the next orientation-keeping candidate's residual is more than the margin
@@ -32,7 +33,7 @@ import torch
 
 from ..potentials import CRFBatch
 from ..rounds import Solution
-from .chirality import is_turned, map_chirality
+from .chirality import is_outread, is_turned, map_chirality
 from .context import Context
 from .isometry import decide_by_isometry
 from .score import solution_orientation
@@ -100,10 +101,12 @@ def decide_hybrid(ctx: Context, sol: Solution, batch: CRFBatch, preps: list, sea
         if not answer.orientation >= s.mirrored:  # the search's answer scores mirrored: the isometry's stays
             infos[i]["hybrid_decision"] = "isometry (the search's answer scored mirrored)"
             continue
-        if s.turn_check:  # the search's answer is turned and the isometry's is not: the isometry's stays
-            turned = is_turned(map_chirality(sub_preps[r], ctx.template, answer.labels))
-            if turned and infos[i]["handedness_choice"] >= 0 and not is_turned(map_chirality(preps[i], ctx.template,
-                                                                                           chosen[i].labels)):
+        if s.turn_check and infos[i]["handedness_choice"] >= 0:
+            # the search's answer is turned (or the isometry's out-reads it at the extremities) and the
+            # isometry's is not: the isometry's stays
+            own = map_chirality(sub_preps[r], ctx.template, answer.labels)
+            other = map_chirality(preps[i], ctx.template, chosen[i].labels)
+            if (is_turned(own) or is_outread(own, other)) and not is_turned(other):
                 infos[i]["hybrid_decision"] = "isometry (the search's answer is turned)"
                 continue
         infos[i]["hybrid_decision"] = "search"

@@ -65,7 +65,7 @@ from ..dense import solution_labels
 from ..potentials import CRFBatch
 from ..refine import map_residual, zoomout, zoomout_on_subsets, zoomout_progress
 from ..rounds import Solution
-from .chirality import is_turned, map_chirality
+from .chirality import CHIRALITY_TIE, is_outread, is_turned, map_chirality
 from .context import Context
 from .curvature import CurvatureJudge
 from .modes import mode_images
@@ -342,9 +342,12 @@ def twin_keys(ctx: Context, prep, vs: list, orientation: list, residual: list, i
 
 def turned_out(ctx: Context, prep, refined: list, orientation: list, keys: list, info: dict) -> list:
     """The orientation scores the pick reads (``turn_check``): those of the candidates whose refined
-    map is turned (its extremities' orientation under ``CHIRALITY_FLAG``, :mod:`.chirality`) set
-    to -1 (they do not keep the orientation), where at least one candidate that can be taken is not
-    turned; the extremities' orientation of each candidate that could be taken goes into
+    map is turned set to -1 (they do not keep the orientation), where at least one candidate that
+    can be taken is not turned. A candidate is turned where its extremities' orientation
+    (:mod:`.chirality`) is under ``CHIRALITY_FLAG``, or another candidate that can be taken
+    out-reads it there (``is_outread``) at a residual (``keys``) within ``CHIRALITY_TIE`` of its
+    own: between candidates the isometry cannot tell apart, the extremities decide. The
+    extremities' orientation of each candidate that could be taken goes into
     ``info["handedness_chirality"]`` (NaN for the others). Without ``turn_check``, ``orientation``."""
     s = ctx.settings
     if not s.turn_check:
@@ -352,7 +355,9 @@ def turned_out(ctx: Context, prep, refined: list, orientation: list, keys: list,
     can = [o >= s.mirrored and not np.isnan(k) for o, k in zip(orientation, keys)]
     chir = [map_chirality(prep, ctx.template, c.labels) if ok else float("nan") for c, ok in zip(refined, can)]
     info["handedness_chirality"] = [round(x, 4) for x in chir]
-    turned = [ok and is_turned(x) for ok, x in zip(can, chir)]
+    turned = [ok and (is_turned(x) or any(can[t] and t != j and is_outread(x, chir[t])
+                                          and keys[t] <= keys[j] * (1 + CHIRALITY_TIE) for t in range(len(can))))
+              for j, (ok, x) in enumerate(zip(can, chir))]
     if not any(ok and not t for ok, t in zip(can, turned)):
         return orientation
     return [-1.0 if t else o for o, t in zip(orientation, turned)]
