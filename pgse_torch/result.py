@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from .dense import solution_labels
-from .handedness.chirality import CHIRALITY_GAP, chirality_flagged
+from .handedness.chirality import chirality_flagged
 from .handedness.settings import HandednessSettings
 
 __all__ = ["MatchResult", "make_result", "dense_on_original", "labels_on_original", "MIRRORED_FLAG", "is_flagged"]
@@ -51,7 +51,7 @@ class MatchResult:
         flagged (property): ``orientation`` under :data:`MIRRORED_FLAG` (or not computable), or
             the orientation at the template's extremities under
             :data:`~pgse_torch.handedness.chirality.CHIRALITY_FLAG` (``info["chirality"]``: the
-            answer may be turned) or more than :data:`CHIRALITY_GAP` under that of a candidate the
+            answer may be turned) or more than :data:`~pgse_torch.handedness.chirality.CHIRALITY_GAP` under that of a candidate the
             handedness decision refined (``info["chirality_best"]``), or with ``units_check`` the match in the other geodesic unit
             disagrees (``info["units_flagged"]``): check these labels before training on them.
     """

@@ -34,7 +34,7 @@ __all__ = ["CACHE_VERSION", "CACHE_ENV", "ALGORITHM_VERSION", "default_cache_dir
 CACHE_VERSION = 2  # 2: templates cached before it were not always what this code builds (docs/notes.md)
 #: raised whenever a change of the algorithm changes the labels of the same mesh with the same
 #: settings, so labels cached by an older version are not reused (:func:`label_key`)
-ALGORITHM_VERSION = 11  # 11: a candidate out-read at the extremities where residuals tie is turned; 10: turn_check (a candidate reversed at the template's extremities is turned); 9: settled modes
+ALGORITHM_VERSION = 11  # 11: out-read at the extremities where residuals tie is turned; 10: turn_check; 9: settled modes
 #: environment variable that overrides :func:`default_cache_dir`
 CACHE_ENV = "PGSE_CACHE_DIR"
 

@@ -6,11 +6,20 @@ import trimesh
 
 from pgse_torch import PGSEMatcher
 from pgse_torch.handedness import isometry
-from pgse_torch.handedness.chirality import (CHIRALITY_FLAG, CHIRALITY_GAP, CHIRALITY_TIE, best_chirality,
-                                             chirality_flagged, extremities, is_outread, is_turned, local_orientation,
-                                             map_chirality)
-from pgse_torch.handedness.settings import HandednessSettings
+from pgse_torch.handedness.chirality import (
+    CHIRALITY_FLAG,
+    CHIRALITY_GAP,
+    CHIRALITY_TIE,
+    best_chirality,
+    chirality_flagged,
+    extremities,
+    is_outread,
+    is_turned,
+    local_orientation,
+    map_chirality,
+)
 from pgse_torch.handedness.score import vertex_normals
+from pgse_torch.handedness.settings import HandednessSettings
 from pgse_torch.hub import working_ids
 from pgse_torch.labels import label_arrays
 from pgse_torch.result import MatchResult
