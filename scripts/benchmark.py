@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks import SHARED, corrs, cut_holes, dense_errors, e1_pairs, machine, protocol_pairs
+from benchmarks import SHARED, corrs, cut_holes, dense_errors, e1_pairs, hole_seed, machine, protocol_pairs
 
 from pgse_torch import PGSEMatcher, load_mesh, prepare_mesh
 from pgse_torch.baselines import GMDSMatcher
@@ -192,7 +192,7 @@ def main(argv=None):
             full_area = float(face_areas(Z.vertices, Z.faces).sum())
             # seeded by the row's place in the experiment's full run, so a subset (--every, --pairs)
             # cuts the same holes as the full run
-            Z, kept = cut_holes(Z, vval, seed=position[(src, tgt)] * len(variants) + variants.index((vkind, vval)))
+            Z, kept = cut_holes(Z, vval, seed=hole_seed(position[(src, tgt)], variants.index((vkind, vval)), len(variants)))
             removed_area = 1 - float(face_areas(Z.vertices, Z.faces).sum()) / full_area
         over = {"target_vertices": vval} if vkind == "data_vertices" else {}
         matcher = PGSEMatcher.from_mesh(X, cache_dir=args.cache_dir, num_model_samples=args.samples,

@@ -21,19 +21,20 @@ import time
 from pathlib import Path
 
 import torch
-from benchmarks import FeatureTruth, protocol_rows, protocol_template, row_data, shared_available
+from benchmarks import E7_RESOLUTIONS, FeatureTruth, hole_seed, protocol_rows, protocol_template, row_data, shared_available
 
 from pgse_torch import PGSEMatcher
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def hole_seed(exp: str, todo: list, source: str, target: str, holes: float) -> int:
+def row_seed(exp: str, todo: list, source: str, target: str, holes: float) -> int:
     """The seed the protocol runs cut this row's holes with (its place in the experiment's list)."""
     if exp == "e5":
         return next(sd for a, b, h, sd in todo if a == source and b == target and h == holes)
-    if exp == "e7" and holes:  # variants 1000, 2000, 4000 vertices, then the holes
-        return next(n for n, (a, b, _, _) in enumerate(todo) if a == source and b == target) * 4 + 3
+    if exp == "e7" and holes:  # the resolutions' variants, then the holes
+        n = next(n for n, (a, b, _, _) in enumerate(todo) if a == source and b == target)
+        return hole_seed(n, len(E7_RESOLUTIONS), len(E7_RESOLUTIONS) + 1)
     return 0
 
 
@@ -57,7 +58,7 @@ def main(argv=None):
             if t not in templates:
                 templates[t] = protocol_template(ts, t, args.cache_dir)[0]
                 truths[t] = FeatureTruth(ts, t)
-            Z, pid_s, pid_t, sym, keep = row_data(ss, s, ts, t, holes, hole_seed(exp, todo, s, t, holes))
+            Z, pid_s, pid_t, sym, keep = row_data(ss, s, ts, t, holes, row_seed(exp, todo, s, t, holes))
             rec = dict(r)
             for check in (False, True):
                 m = PGSEMatcher.from_state_dict(templates[t].state_dict(), turn_check=check,

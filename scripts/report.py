@@ -591,9 +591,9 @@ def flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.3, 0.4, 0.5, 0.6
 def chirality_flag_table(runs: list[tuple[dict, str, str]], thresholds=(-0.4, -0.3, -0.2, -0.1, 0.0, 0.1)) -> list[str]:
     """The orientation at the template's extremities (``info["chirality"]``) as a flag: its values
     on mirrored, other wrong (over 0.15 no flip) and right answers over all pairs of ``runs``, and
-    what ``result.flagged`` (orientation under 0.5 or chirality under ``CHIRALITY_FLAG``) and other
-    lines would flag."""
-    from pgse_torch.handedness.chirality import CHIRALITY_FLAG
+    what ``result.flagged`` (orientation under 0.5, chirality under ``CHIRALITY_FLAG`` or more than
+    ``CHIRALITY_GAP`` under a refined candidate's) and other lines would flag."""
+    from pgse_torch.handedness.chirality import CHIRALITY_FLAG, CHIRALITY_GAP, best_chirality
 
     rows = [(p, d) for d, _, _ in runs for p in d["pairs"] if "flipped" in p and "chirality" in p.get("info", {})]
     if not rows:
@@ -610,6 +610,11 @@ def chirality_flag_table(runs: list[tuple[dict, str, str]], thresholds=(-0.4, -0
     def orient(p):
         return float(flag_score(p, "result"))
 
+    def best(p):
+        x = p["info"].get("chirality_best", best_chirality({k: float("nan") if v is None else v
+                                                             for k, v in p["info"].items() if "chirality" in k}))
+        return float("nan") if x is None else float(x)
+
     mirrored = [(p, d) for p, d in rows if p["flipped"]]
     other = [(p, d) for p, d in rows if not p["flipped"] and p["feature_no_flip"]["mean"] > 0.15]
     right = [(p, d) for p, d in rows if not p["flipped"] and p["feature_no_flip"]["mean"] <= 0.15]
@@ -625,13 +630,19 @@ def chirality_flag_table(runs: list[tuple[dict, str, str]], thresholds=(-0.4, -0
            + ".", "",
            "| flag when orientation < 0.5 or chirality < | mirrored flagged | other wrong flagged | right flagged |",
            "| --- | --- | --- | --- |"]
+    def line(what, flagged):
+        return (f"| {what} | {sum(flagged(p) for p, _ in mirrored)} of {len(mirrored)} | "
+                f"{sum(flagged(p) for p, _ in other)} of {len(other)} | "
+                f"{sum(flagged(p) for p, _ in right)} of {len(right)} ({100 * np.mean([flagged(p) for p, _ in right]):.1f}%) |")
+
     for th in thresholds:
-        def flagged(p, th=th):
-            return orient(p) < 0.5 or chir(p) < th
-        mark = " (`result.flagged`)" if th == CHIRALITY_FLAG else ""
-        out.append(f"| {th}{mark} | {sum(flagged(p) for p, _ in mirrored)} of {len(mirrored)} | "
-                   f"{sum(flagged(p) for p, _ in other)} of {len(other)} | "
-                   f"{sum(flagged(p) for p, _ in right)} of {len(right)} ({100 * np.mean([flagged(p) for p, _ in right]):.1f}%) |")
+        out.append(line(f"{th}", lambda p, th=th: orient(p) < 0.5 or chir(p) < th))
+    out += ["", f"| flag when orientation < 0.5, chirality < {CHIRALITY_FLAG} or a refined candidate's is more than "
+                "this above it | mirrored flagged | other wrong flagged | right flagged |", "| --- | --- | --- | --- |"]
+    for gap in sorted({0.1, 0.15, CHIRALITY_GAP, 0.3}):
+        mark = " (`result.flagged`)" if gap == CHIRALITY_GAP else ""
+        out.append(line(f"{gap}{mark}", lambda p, gap=gap: orient(p) < 0.5 or chir(p) < CHIRALITY_FLAG
+                        or best(p) - chir(p) > gap))
     return out + [""]
 
 
@@ -644,7 +655,8 @@ def decision_flag_table(runs: list[tuple[dict, str, str]], thresholds=(0.5, 0.7,
         return []
     kinds = [("isometry", "clear: the isometry decision's answer"), ("search", "not clear: the search's answer"),
              ("isometry (the search's answer scored mirrored)", "not clear: the isometry answer, the search's scoring mirrored"),
-             ("isometry (the search's answer is turned)", "not clear: the isometry answer, the search's turned (`turn_check`)")]
+             ("isometry (the search's answer is turned)",
+              "not clear: the isometry answer, the search's turned or out-read at the extremities (`turn_check`)")]
     out = ["### The hybrid's decision as a flag", "",
            f"Over the {len(rows)} answers above decided by `orientation=\"hybrid\"`, by how each was decided "
            "(`info[\"hybrid_decision\"]`):", "",

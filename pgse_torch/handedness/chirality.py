@@ -17,12 +17,19 @@ geodesic distance to the others is in the top ``1 - EXTREMITY`` of its range (on
 feet); :func:`chirality_score` is the mean local orientation over the data vertices whose images lie
 there (NaN where none is measurable).
 
+The reading is noisy (a right answer reads from about -0.2 to 0.8 on humans), so it decides
+relatively too: between candidates whose residuals tie (within :data:`CHIRALITY_TIE`), the isometry
+cannot tell the truth from the turn, and one out-read by another by more than
+:data:`CHIRALITY_GAP` (:func:`is_outread`) is taken for turned; an answer that a refined
+candidate out-reads is flagged (:func:`chirality_flagged`, ``info["chirality_best"]``).
+
 On the shapes of TOSCA other than humans (cats, dogs, horses, centaurs, wolves) the score stays
 near 0 on right answers (their extremities' local maps are not coherent), so the flag's line is
 below 0. The constants (:data:`EXTREMITY`, :data:`CHIRALITY_RADIUS` and :data:`CHIRALITY_FLAG`)
 were chosen on 108 answers of the protocol: every wrong default answer of E2 SCAPE and E4-E7 (21),
 71 right ones of those experiments and 16 right ones of E2 TOSCA (BENCHMARKS.md, "The
-extremities' orientation"; the other rows and E1, E3, E8 are held out).
+extremities' orientation"; the other rows and E1, E3, E8 are held out); :data:`CHIRALITY_GAP`
+and :data:`CHIRALITY_TIE` on every answer of E2 and E4-E7 of the run at 70646c1 that used them.
 """
 
 from __future__ import annotations

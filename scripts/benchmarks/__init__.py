@@ -10,12 +10,14 @@ from .problems import random_lbp_problem
 from .protocol import (
                        DATA,
                        E5_HOLES,
+                       E7_RESOLUTIONS,
                        SHARED,
                        FeatureTruth,
                        corrs,
                        cut_holes,
                        dense_errors,
                        e1_pairs,
+                       hole_seed,
                        protocol_pairs,
                        protocol_rows,
                        protocol_template,
@@ -25,7 +27,8 @@ from .protocol import (
 )
 from .runs import row_key, run_rows
 
-__all__ = ["DATA", "E5_HOLES", "SHARED", "FeatureTruth", "corrs", "cut_holes", "dense_errors", "e1_pairs", "machine",
+__all__ = ["DATA", "E5_HOLES", "E7_RESOLUTIONS", "SHARED", "FeatureTruth", "corrs", "cut_holes", "dense_errors", "e1_pairs",
+           "hole_seed", "machine",
            "protocol_pairs", "protocol_rows", "protocol_template", "random_lbp_problem", "row_data", "row_key", "rss_mb",
            "run_rows",
            "shared_available", "truth_markers"]

@@ -156,6 +156,16 @@ def protocol_template(dataset: str, name: str, cache_dir):
 
 #: E5's hole sizes in the protocol runs (``benchmark.py --holes 0.01,0.03,0.05``)
 E5_HOLES = (0.01, 0.03, 0.05)
+#: E7's variants in the protocol runs (``benchmark.py --resolutions 1000,2000,4000``, then the holed one)
+E7_RESOLUTIONS = (1000, 2000, 4000)
+
+
+def hole_seed(position: int, variant: int, variants: int) -> int:
+    """The seed ``benchmark.py`` cuts a row's holes with: its pair's place in the experiment's full
+    list (``position``) and its variant's place among the experiment's ``variants`` (E5: the hole
+    sizes; E7: the resolutions, then the holed variant), so a subset (``--every``, ``--pairs``) cuts
+    the same holes as the full run."""
+    return position * variants + variant
 
 
 def protocol_rows(experiment: str) -> tuple[list, str, str]:
@@ -164,7 +174,7 @@ def protocol_rows(experiment: str) -> tuple[list, str, str]:
     seeds them (the row's place in the experiment's full list), the others ``holes = 0``."""
     pairs, src_set, tgt_set = protocol_pairs(experiment)
     if experiment == "e5":
-        return ([(p["source"], p["target"], h, n * len(E5_HOLES) + k) for n, p in enumerate(pairs)
+        return ([(p["source"], p["target"], h, hole_seed(n, k, len(E5_HOLES))) for n, p in enumerate(pairs)
                  for k, h in enumerate(E5_HOLES)], src_set, tgt_set)
     return [(p["source"], p["target"], 0.0, 0) for p in pairs], src_set, tgt_set
 
