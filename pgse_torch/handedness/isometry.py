@@ -21,10 +21,12 @@ images, each solved again in its basin (one LBP batch for all meshes and modes,
 3. with ``turn_check`` (the default): the orientation at the template's extremities (:mod:`.chirality`).
    The turn keeps the orientation on the whole but reverses it at the hands and feet; of the
    candidates left by 1, those whose refined map reads under ``CHIRALITY_FLAG`` there are out
-   too, where any other is left (:func:`turned_out`). The clear test of the hybrid
+   too, where any other is left (:func:`turned_out`), and so are those another candidate out-reads
+   there by more than ``CHIRALITY_GAP`` at a residual within ``CHIRALITY_TIE`` of theirs (where
+   the residuals tie, the extremities decide). The clear test of the hybrid
    (:func:`~.hybrid.isometry_margin`) still counts them.
 
-No threshold but the mirrored line (a majority of triples), the extremities' line and the
+No threshold but the mirrored line (a majority of triples), the extremities' lines and the
 refinement's own schedule.
 The option ``twin_judge="curvature"`` takes, of the orientation-keeping candidates, the one whose
 dense map carries the data's signed mean curvature best instead (:class:`~.curvature.CurvatureJudge`,
