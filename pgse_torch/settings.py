@@ -123,12 +123,14 @@ class MatcherSettings:
             of a match more. The labels stay this unit's. Off by default.
         turn_check: the orientation at the template's extremities
             (:mod:`~pgse_torch.handedness.chirality`) in the handedness decision: a candidate's refined map
-            under ``CHIRALITY_FLAG`` there counts as turned; the isometry decision takes, of the
-            candidates that keep the orientation, one that is not turned where there is one, and the
-            hybrid keeps the isometry decision's answer over the search's where only the search's is
-            turned (BENCHMARKS.md, "The extremities' orientation"). With ``judge_vertices`` (the
+            under ``CHIRALITY_FLAG`` there counts as turned, and so does one another candidate out-reads
+            there by more than ``CHIRALITY_GAP`` at a residual within ``CHIRALITY_TIE`` of its own; the
+            isometry decision takes, of the candidates that keep the orientation, one that is not turned
+            where there is one, and the hybrid keeps the isometry decision's answer over the search's
+            where the search's is turned or out-read by it (BENCHMARKS.md, "The extremities decide
+            between tied candidates"). With ``judge_vertices`` (the
             candidates judged on subsets, as ``FAST`` does) only the hybrid's part applies. On by
-            default (since algorithm 10); off, the whole-body criteria alone decide, as before.
+            default (since algorithm 10; the tie rule since 11); off, the whole-body criteria alone decide.
         polish_twin: where the isometry decision takes a twin (a mode image) over the first answer,
             polish it as the first answer was (``polish``) and refine it again; the polished map
             is kept unless it scores mirrored. Off by default (an option under study: the mode

@@ -610,10 +610,8 @@ def chirality_flag_table(runs: list[tuple[dict, str, str]], thresholds=(-0.4, -0
     def orient(p):
         return float(flag_score(p, "result"))
 
-    def best(p):
-        x = p["info"].get("chirality_best", best_chirality({k: float("nan") if v is None else v
-                                                             for k, v in p["info"].items() if "chirality" in k}))
-        return float("nan") if x is None else float(x)
+    def best(p):  # what result.flagged reads as info["chirality_best"], recomputed for runs that lack it
+        return best_chirality(p["info"])
 
     mirrored = [(p, d) for p, d in rows if p["flipped"]]
     other = [(p, d) for p, d in rows if not p["flipped"] and p["feature_no_flip"]["mean"] > 0.15]

@@ -12,7 +12,8 @@ from the same first answer (``orientation="search"``: the orientation search, th
 restarts judged by curvature: :mod:`.turn`, :mod:`.curvature`), and its answer is kept unless its
 refined map scores mirrored or, where the isometry decision's is not, turned. Turned: the
 orientation at the template's extremities (:mod:`.chirality`) is reversed, as a turn of a body
-reverses it at the hands and feet; with ``turn_check`` (the default) such a candidate does not
+reverses it at the hands and feet, or another candidate whose residual ties reads clearly higher
+there; with ``turn_check`` (the default) such a candidate does not
 count as keeping the orientation. Other options: ``"isometry"`` alone; ``"modes"`` (the twins judged by
 orientation and curvature, :mod:`.decision`); ``"search"`` with ``isometry_fallback=True`` (the
 search's answer decided again by the isometry decision where its refined map scores mirrored,

@@ -60,7 +60,8 @@ class HandednessSettings:
     #: (MatcherSettings.polish_twin) polish a twin the isometry decision takes, then refine it again
     polish_twin: bool = False
     #: (MatcherSettings.turn_check) a refined map whose extremities' orientation is under
-    #: CHIRALITY_FLAG (:mod:`.chirality`) counts as turned in the isometry decision and the hybrid
+    #: CHIRALITY_FLAG (:mod:`.chirality`), or out-read there by a candidate whose residual ties,
+    #: counts as turned in the isometry decision and the hybrid
     turn_check: bool = True
     #: orientation="hybrid": the isometry decision's answer is taken without the search where its
     #: refined map scores at least ``isometry_accept`` and the next orientation-keeping candidate's
